@@ -1,0 +1,210 @@
+"""`sccm` command line: argument parsing, output folders and summaries; the work is the library's.
+
+Conventions of every command: ``--config`` (default configs/paper.toml), ``--out DIR`` (default
+``out/<command>``) holding ``summary.json`` with the inputs and key numbers, exit code 0 only on
+success, errors as one line unless ``--debug``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from sccm_jax.arm import DEFAULT_CONFIG
+from sccm_jax.errors import InputError, SccmError
+
+Handler = Callable[[argparse.Namespace], int]
+_COMMANDS: dict[str, tuple[Callable[[argparse.ArgumentParser], None], Handler, str]] = {}
+
+
+def command(name: str, help: str, args: Callable[[argparse.ArgumentParser], None] | None = None):
+    """Register a handler as ``sccm <name>``; `args` adds the command's own options."""
+
+    def register(handler: Handler) -> Handler:
+        _COMMANDS[name] = (args or (lambda p: None), handler, help)
+        return handler
+
+    return register
+
+
+def parse_floats(text: str, name: str, count: int | None = None) -> np.ndarray:
+    """'1,2,3' -> array; InputError naming the option when malformed or of the wrong length."""
+    try:
+        vals = np.asarray([float(v) for v in text.replace(" ", "").split(",") if v != ""])
+    except ValueError:
+        raise InputError(name, f"expected comma-separated numbers, got {text!r}") from None
+    if count is not None and vals.size != count:
+        raise InputError(name, f"expected {count} numbers, got {vals.size}")
+    if not np.all(np.isfinite(vals)):
+        raise InputError(name, "values must be finite")
+    return vals
+
+
+def out_dir(args: argparse.Namespace) -> Path:
+    return Path(args.out) if args.out else Path("out") / args.command
+
+
+# ------------------------------------------------------------------------------------------
+# sccm kinematics
+# ------------------------------------------------------------------------------------------
+
+
+def _kinematics_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--segment-angles-deg",
+        required=True,
+        help="bending angles per segment, 'alpha_0,beta_0,alpha_1,beta_1,...' [deg]; "
+        "each joint of segment s turns alpha_s/n_s about its y axis and beta_s/n_s about x",
+    )
+    p.add_argument("--json", action="store_true", help="print machine-readable JSON")
+
+
+@command("kinematics", "cable lengths and end pose of one configuration (Sec. 2)", _kinematics_args)
+def cmd_kinematics(args: argparse.Namespace) -> int:
+    import sccm_jax as sj
+    from sccm_jax.studies.kinematics import configuration_report
+
+    arm = sj.load_arm(args.config)
+    seg = parse_floats(args.segment_angles_deg, "--segment-angles-deg", 2 * arm.n_segments)
+    result = configuration_report(arm, np.deg2rad(seg.reshape(-1, 2)))
+    inputs = {"config": args.config, "segment_angles_deg": seg.reshape(-1, 2)}
+    from sccm_jax.io import write_summary
+
+    write_summary(out_dir(args), "kinematics", inputs, result)
+    if args.json:
+        from sccm_jax.io import to_jsonable
+
+        print(json.dumps(to_jsonable({"inputs": inputs, **result}), indent=2))
+    else:
+        print(f"arm {arm.name}: {arm.n_segments} segments, {arm.n_joints} joints, ", end="")
+        print(f"{arm.n_cables} cables")
+        print("cable length changes from theta = 0 [mm]:")
+        for y, dl in enumerate(result["cable_length_change_m"]):
+            print(f"  cable {y:2d} (segment {arm.cable_segment[y]}): {1e3 * dl:+9.4f}")
+        p = 1e3 * np.asarray(result["end_position_m"])
+        print(f"end position [mm]: x={p[0]:.3f} y={p[1]:.3f} z={p[2]:.3f}")
+        print("end orientation R (columns: end-frame axes in world):")
+        for row in result["end_rotation"]:
+            print("  " + " ".join(f"{v:+.6f}" for v in row))
+        print(f"end z axis tilt from base z [deg]: {result['end_tilt_deg']:.4f}")
+        print(f"summary: {out_dir(args) / 'summary.json'}")
+    return 0
+
+
+# ------------------------------------------------------------------------------------------
+# sccm export-mjcf
+# ------------------------------------------------------------------------------------------
+
+
+def _export_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("-o", "--output", default="arm.xml", help="MJCF file to write (default arm.xml)")
+    p.add_argument("--no-tool", action="store_true", help="leave out the end tool body")
+    p.add_argument(
+        "--springs",
+        action="store_true",
+        help="give the cable tendons their stiffness (driving: k_y [N/m], rest length at the "
+        "configured pretension at theta = 0; linkage: fixed tendons, k_c [N m/rad])",
+    )
+
+
+@command(
+    "export-mjcf", "write a MuJoCo MJCF model (opens in python -m mujoco.viewer)", _export_args
+)
+def cmd_export_mjcf(args: argparse.Namespace) -> int:
+    import mujoco
+
+    import sccm_jax as sj
+    from sccm_jax import io, mjcf
+
+    arm = sj.load_arm(args.config)
+    rest = None
+    if args.springs:
+        rest = mjcf.pretensioned_rest_lengths(arm)
+    xml = mjcf.export_mjcf(arm, tool=not args.no_tool, springs=args.springs, tendon_rest=rest)
+    model = mujoco.MjModel.from_xml_string(xml)  # compile before writing: never a broken file
+    io.write_text(Path(args.output), xml)
+    io.write_summary(
+        out_dir(args),
+        "export-mjcf",
+        {"config": args.config, "tool": not args.no_tool, "springs": args.springs},
+        {"file": args.output, "nq": model.nq, "nbody": model.nbody, "ntendon": model.ntendon},
+    )
+    print(
+        f"wrote {args.output}: {model.nbody - 1} bodies, {model.nq} hinges, {model.ntendon} tendons"
+    )
+    return 0
+
+
+# ------------------------------------------------------------------------------------------
+# sccm reproduce
+# ------------------------------------------------------------------------------------------
+
+
+def _reproduce_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--quick", action="store_true", help="coarser sweeps and shorter horizons")
+    p.add_argument("--only", default="", help="comma-separated study names to run (default: all)")
+
+
+@command("reproduce", "run the paper's studies and write out/report.md", _reproduce_args)
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from sccm_jax.report import reproduce
+
+    only = [s for s in args.only.split(",") if s]
+    report = reproduce(args.config, Path(args.out or "out"), quick=args.quick, only=only)
+    return 0 if report["ok"] else 1
+
+
+# ------------------------------------------------------------------------------------------
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="sccm", description="Differentiable simulator of cable-driven continuous manipulators"
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name, (add_args, _, help_text) in _COMMANDS.items():
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        p.add_argument(
+            "--config", default=DEFAULT_CONFIG, help=f"arm config TOML (default {DEFAULT_CONFIG})"
+        )
+        p.add_argument("--out", default=None, help=f"output folder (default out/{name})")
+        p.add_argument("--debug", action="store_true", help="show full tracebacks on errors")
+        add_args(p)
+    return parser
+
+
+def _join_negative_values(argv: list[str]) -> list[str]:
+    """'--opt -1,2' -> '--opt=-1,2': argparse would read a leading '-' as an option."""
+    out: list[str] = []
+    for tok in argv:
+        if out and out[-1].startswith("--") and "=" not in out[-1] and re.match(r"^-[\d.]", tok):
+            out[-1] = f"{out[-1]}={tok}"
+        else:
+            out.append(tok)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    args = build_parser().parse_args(_join_negative_values(argv))
+    _, handler, _ = _COMMANDS[args.command]
+    try:
+        return handler(args)
+    except (SccmError, OSError) as e:
+        if args.debug:
+            raise
+        print(f"sccm {args.command}: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"sccm {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

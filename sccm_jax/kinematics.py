@@ -1,0 +1,207 @@
+"""Kinematics (paper Sec. 2): driving space <-> joint space <-> task space.
+
+All functions are pure, jit/vmap/grad compatible, float64, SI units (m, rad).
+
+Frames (spec): world = base; at theta = 0 the backbone lies along +z with P_0 at the origin;
+``R_j = R_(j-1) Rx(t2_j) Ry(t1_j)``, ``P_(j+1) = P_j + R_j [0, 0, a_j]``; the end frame is
+(P_N, R_(N-1)).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from sccm_jax.arm import Arm
+
+
+def rot_x(angle: jax.Array) -> jax.Array:
+    """Rotation matrix about x by `angle` [rad]."""
+    c, s = jnp.cos(angle), jnp.sin(angle)
+    o, z = jnp.ones_like(c), jnp.zeros_like(c)
+    return jnp.stack([jnp.stack([o, z, z]), jnp.stack([z, c, -s]), jnp.stack([z, s, c])])
+
+
+def rot_y(angle: jax.Array) -> jax.Array:
+    """Rotation matrix about y by `angle` [rad]."""
+    c, s = jnp.cos(angle), jnp.sin(angle)
+    o, z = jnp.ones_like(c), jnp.zeros_like(c)
+    return jnp.stack([jnp.stack([c, z, s]), jnp.stack([z, o, z]), jnp.stack([-s, z, c])])
+
+
+def joint_pairs(arm: Arm, theta: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """Split theta (2N,) into (t1, t2), each (N,)."""
+    t = jnp.reshape(theta, (arm.n_joints, 2))
+    return t[:, 0], t[:, 1]
+
+
+# ------------------------------------------------------------------------------------------
+# Driving space <-> joint space (Eq. 1-6)
+# ------------------------------------------------------------------------------------------
+
+
+def crossing_vector(t1, t2, radius, angle, offset):
+    """Cable piece across one cross-axis joint, in the proximal frame (Eq. 1).
+
+    ``Rx(t2) Ry(t1) [r cos b, r sin b, d] - [r cos b, r sin b, -d]``, elementwise over broadcast
+    inputs; returns a tuple of the three components [m].
+    """
+    x, y, z = radius * jnp.cos(angle), radius * jnp.sin(angle), offset
+    # Ry(t1) then Rx(t2), applied to the distal hole
+    c1, s1, c2, s2 = jnp.cos(t1), jnp.sin(t1), jnp.cos(t2), jnp.sin(t2)
+    x1, y1, z1 = c1 * x + s1 * z, y, -s1 * x + c1 * z
+    x2, y2, z2 = x1, c2 * y1 - s2 * z1, s2 * y1 + c2 * z1
+    return x2 - x, y2 - y, z2 + offset
+
+
+def crossing_length(t1, t2, radius, angle, offset):
+    """Length of a cable across one joint, Eq. 1-2: ``(a^2 + b^2 + c^2)^(1/2)`` [m]."""
+    a, b, c = crossing_vector(t1, t2, radius, angle, offset)
+    return jnp.sqrt(a * a + b * b + c * c)
+
+
+def _crossing_inputs(arm: Arm, theta: jax.Array):
+    t1, t2 = joint_pairs(arm, theta)
+    return t1[None, :], t2[None, :], arm.hole_radius, arm.hole_angle, arm.disc_offset[None, :]
+
+
+def crossing_lengths(arm: Arm, theta: jax.Array) -> jax.Array:
+    """(W, N) length of every driving cable across every joint; 0 where it does not cross."""
+    return jnp.where(arm.crossing_mask, crossing_length(*_crossing_inputs(arm, theta)), 0.0)
+
+
+def cable_lengths(arm: Arm, theta: jax.Array) -> jax.Array:
+    """(W,) driving-cable lengths: sum of the joint-crossing pieces (Eq. 6 integrated) [m].
+
+    At theta = 0 each equals 2 d times the number of joints crossed; the fixed in-link pieces
+    are not included.
+    """
+    return jnp.sum(crossing_lengths(arm, theta), axis=1)
+
+
+def _crossing_fn(arm: Arm):
+    _, _, r, b, d = _crossing_inputs(arm, jnp.zeros(2 * arm.n_joints))
+    return lambda t1, t2: crossing_length(t1, t2, r, b, d)
+
+
+def crossing_gradients(arm: Arm, theta: jax.Array) -> jax.Array:
+    """(W, N, 2) d l_yj / d (t1_j, t2_j) by forward-mode autodiff (the rows of Eq. 4)."""
+    t1, t2 = joint_pairs(arm, theta)
+    f, shape = _crossing_fn(arm), arm.hole_angle.shape
+    t1b, t2b = jnp.broadcast_to(t1, shape), jnp.broadcast_to(t2, shape)
+    one, zero = jnp.ones(shape), jnp.zeros(shape)
+    g1 = jax.jvp(f, (t1b, t2b), (one, zero))[1]
+    g2 = jax.jvp(f, (t1b, t2b), (zero, one))[1]
+    return jnp.where(arm.crossing_mask[..., None], jnp.stack([g1, g2], axis=-1), 0.0)
+
+
+def crossing_hessians(arm: Arm, theta: jax.Array) -> jax.Array:
+    """(W, N, 2, 2) second derivatives of each crossing length in its own joint's angles.
+
+    A cable length is a sum of per-joint terms, so the Hessian H_y of Eq. 21 is block diagonal
+    with these 2 x 2 blocks; no dense W x 2N x 2N tensor is formed.
+    """
+    t1, t2 = joint_pairs(arm, theta)
+    f, shape = _crossing_fn(arm), arm.hole_angle.shape
+    x = (jnp.broadcast_to(t1, shape), jnp.broadcast_to(t2, shape))
+    one, zero = jnp.ones(shape), jnp.zeros(shape)
+    dirs = ((one, zero), (zero, one))
+
+    def dfd(u):  # directional derivative along u, as a function of the angles
+        return lambda a, b: jax.jvp(f, (a, b), u)[1]
+
+    h = [[jax.jvp(dfd(u), x, v)[1] for v in dirs] for u in dirs]
+    h = jnp.stack([jnp.stack(row, axis=-1) for row in h], axis=-2)
+    return jnp.where(arm.crossing_mask[..., None, None], h, 0.0)
+
+
+def cable_jacobian(arm: Arm, theta: jax.Array) -> jax.Array:
+    """(W, 2N) G_theta of Eq. 4-6: ``dL/dt = G_theta dtheta/dt`` (autodiff of Eq. 1)."""
+    g = crossing_gradients(arm, theta)
+    return jnp.reshape(g, (arm.n_cables, 2 * arm.n_joints))
+
+
+# ------------------------------------------------------------------------------------------
+# Joint space -> task space (Eq. 7-10)
+# ------------------------------------------------------------------------------------------
+
+
+def link_frames(arm: Arm, theta: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """Joint centres and link orientations (Eq. 7-9, spec conventions).
+
+    Returns ``positions`` (N + 1, 3) = P_0 .. P_N and ``rotations`` (N, 3, 3) = R_0 .. R_(N-1),
+    world frame [m]. A `lax.scan` over joints: compile time does not grow with N.
+    """
+    t1, t2 = joint_pairs(arm, theta)
+
+    def step(carry, xs):
+        rot, pos = carry
+        a1, a2, length = xs
+        rot = rot @ rot_x(a2) @ rot_y(a1)
+        nxt = pos + rot @ jnp.array([0.0, 0.0, 1.0]) * length
+        return (rot, nxt), (rot, nxt)
+
+    init = (jnp.eye(3, dtype=theta.dtype), jnp.zeros(3, dtype=theta.dtype))
+    _, (rots, nxt) = jax.lax.scan(step, init, (t1, t2, arm.link_length.astype(theta.dtype)))
+    return jnp.concatenate([init[1][None], nxt], axis=0), rots
+
+
+def end_pose(arm: Arm, theta: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """End position P_N (3,) [m] and orientation R_(N-1) (3, 3) (Eq. 9)."""
+    pos, rot = link_frames(arm, theta)
+    return pos[-1], rot[-1]
+
+
+def joint_axes(arm: Arm, theta: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """World axis (2N, 3) and pivot (2N, 3) of every joint angle, in theta order.
+
+    ``t2_j`` turns about ``R_(j-1) x``; ``t1_j`` about ``R_(j-1) Rx(t2_j) y``; both pivot at P_j.
+    """
+    _, t2 = joint_pairs(arm, theta)
+    pos, rots = link_frames(arm, theta)
+    prev = jnp.concatenate([jnp.eye(3, dtype=theta.dtype)[None], rots[:-1]], axis=0)
+    axis_t2 = prev[:, :, 0]
+    axis_t1 = (prev @ jax.vmap(rot_x)(t2))[:, :, 1]
+    axes = jnp.stack([axis_t1, axis_t2], axis=1).reshape(-1, 3)
+    pivots = jnp.repeat(pos[:-1], 2, axis=0)
+    return axes, pivots
+
+
+def point_jacobian(arm: Arm, theta: jax.Array, point: jax.Array, last_joint: int) -> jax.Array:
+    """(6, 2N) geometric Jacobian of a point rigidly attached after joint `last_joint`.
+
+    Rows: linear velocity of the point, then angular velocity of its body, world axes.
+    """
+    axes, pivots = joint_axes(arm, theta)
+    active = (jnp.arange(2 * arm.n_joints) // 2 <= last_joint)[:, None]
+    lin = jnp.where(active, jnp.cross(axes, point[None, :] - pivots), 0.0)
+    ang = jnp.where(active, axes, 0.0)
+    return jnp.concatenate([lin.T, ang.T], axis=0)
+
+
+def end_jacobian(arm: Arm, theta: jax.Array) -> jax.Array:
+    """(6, 2N) J_theta of Eq. 10: rows [dP_N/dtheta; angular velocity of the end frame]."""
+    p_end, _ = end_pose(arm, theta)
+    return point_jacobian(arm, theta, p_end, arm.n_joints - 1)
+
+
+# ------------------------------------------------------------------------------------------
+# Segment space <-> joint space (synchronous rotation)
+# ------------------------------------------------------------------------------------------
+
+
+def joint_angles(arm: Arm, seg_angles: jax.Array) -> jax.Array:
+    """Segment bending angles (S, 2) [alpha_s, beta_s] -> theta (2N,) (synchronous rotation).
+
+    Each joint of segment s turns ``t1 = alpha_s / n_s``, ``t2 = beta_s / n_s`` [rad].
+    """
+    seg_angles = jnp.asarray(seg_angles)
+    n = jnp.asarray(arm.joints_per_segment, dtype=seg_angles.dtype)[:, None]
+    per_joint = (seg_angles / n)[arm.joint_segment]
+    return jnp.reshape(per_joint, (2 * arm.n_joints,))
+
+
+def segment_angles(arm: Arm, theta: jax.Array) -> jax.Array:
+    """theta (2N,) -> least-squares segment angles (S, 2): ``alpha_s = sum_j t1_j`` over s."""
+    t = jnp.reshape(theta, (arm.n_joints, 2))
+    return jax.ops.segment_sum(t, jnp.asarray(arm.joint_segment), num_segments=arm.n_segments)

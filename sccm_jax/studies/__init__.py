@@ -1,0 +1,1 @@
+"""Batched studies over the library: each a function of an `Arm` and a study description."""
