@@ -8,6 +8,8 @@ import jax
 jax.config.update("jax_enable_x64", True)
 
 from sccm_jax.arm import Arm, ConfigError, arm_from_dict, load_arm  # noqa: E402
+from sccm_jax.cables import CableState, cable_energy, cable_forces, cable_state  # noqa: E402
+from sccm_jax.chain import mass_matrix  # noqa: E402
 from sccm_jax.kinematics import (  # noqa: E402
     cable_jacobian,
     cable_lengths,
@@ -18,20 +20,40 @@ from sccm_jax.kinematics import (  # noqa: E402
     link_frames,
     segment_angles,
 )
+from sccm_jax.modal import modes, natural_frequencies  # noqa: E402
+from sccm_jax.stiffness import (  # noqa: E402
+    cartesian_stiffness,
+    critical_tension,
+    end_stiffness,
+    joint_stiffness,
+    joint_stiffness_parts,
+)
 
 __version__ = "0.1.0"
 
 __all__ = [
     "Arm",
+    "CableState",
     "ConfigError",
     "arm_from_dict",
+    "cable_energy",
+    "cable_forces",
     "cable_jacobian",
     "cable_lengths",
+    "cable_state",
+    "cartesian_stiffness",
+    "critical_tension",
     "crossing_lengths",
     "end_jacobian",
     "end_pose",
+    "end_stiffness",
     "joint_angles",
+    "joint_stiffness",
+    "joint_stiffness_parts",
     "link_frames",
     "load_arm",
+    "mass_matrix",
+    "modes",
+    "natural_frequencies",
     "segment_angles",
 ]

@@ -142,6 +142,44 @@ def cmd_export_mjcf(args: argparse.Namespace) -> int:
 
 
 # ------------------------------------------------------------------------------------------
+# sccm sweep
+# ------------------------------------------------------------------------------------------
+
+
+def _sweep_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--study",
+        required=True,
+        help="study TOML, e.g. configs/studies/tension_sweep.toml (output: out/<study name>)",
+    )
+
+
+@command(
+    "sweep",
+    "batched end stiffness / frequency sweep over tension and configuration (Sec. 5.2-5.3)",
+    _sweep_args,
+)
+def cmd_sweep(args: argparse.Namespace) -> int:
+    import sccm_jax as sj
+    from sccm_jax.studies.sweep import load_study, run_study
+
+    study = load_study(args.study)
+    arm = sj.load_arm(args.config)
+    out = Path(args.out) if args.out else Path("out") / study.name
+    res = run_study(arm, study, out, config=args.config)
+    print(
+        f"study {study.name}: {res['samples']} samples ({res['configurations']} configurations) "
+        f"in {res['seconds_including_compilation']:.1f} s (compilation included)"
+    )
+    print(
+        f"buckled samples (K_theta not positive definite): {res['buckled_samples']}; "
+        f"critical uniform tension min {res['critical_tension_n']['min']:.1f} N"
+    )
+    print(f"wrote {', '.join(res['files'])} and summary.json to {out}")
+    return 0
+
+
+# ------------------------------------------------------------------------------------------
 # sccm reproduce
 # ------------------------------------------------------------------------------------------
 

@@ -23,6 +23,18 @@ STUDIES: dict[str, tuple[str, str]] = {
         "Kinematics of the paper configuration (Sec. 2, Eq. 33)",
         "sccm_jax.studies.kinematics:reproduce",
     ),
+    "fig7": (
+        "End stiffness at the Eq. 33 configuration (Sec. 5.1, Eq. 35, Fig. 7)",
+        "sccm_jax.studies.stiffness_paper:fig7",
+    ),
+    "fig8_table3": (
+        "Stiffness factor against driving tension (Sec. 5.2, Fig. 8, Table 3)",
+        "sccm_jax.studies.stiffness_paper:fig8_table3",
+    ),
+    "fig9": (
+        "Natural frequencies against driving tension (Sec. 5.3, Eq. 36, Fig. 9)",
+        "sccm_jax.studies.stiffness_paper:fig9",
+    ),
 }
 
 ROW_KEYS = ("quantity", "paper", "model", "difference", "cause")

@@ -9,3 +9,32 @@ import numpy as np
 CONFIGURATION_EQ33_DEG = np.array(
     [(-6.5, -7.8), (-13.5, -2.0), (15.0, 9.6), (15.0, 8.0), (-12.2, 0.7)]
 )
+
+# Eq. 35: end Cartesian stiffness K_e at the Eq. 33 configuration, printed with the unit "Nm/rad"
+# for every entry (the driving tension used is left blank in Sec. 5.1).
+END_STIFFNESS_EQ35 = np.array(
+    [
+        [304.3, 110.5, 0.0, 25.1, 0.0, 39.3],
+        [110.5, 257.7, 0.0, 60.3, 0.0, 0.0],
+        [0.0, 0.0, 145.7, 0.0, 53.2, 19.7],
+        [25.1, 60.3, 0.0, 17.8, 0.0, 0.0],
+        [0.0, 0.0, 53.2, 0.0, 44.1, 9.7],
+        [39.3, 0.0, 19.7, 0.0, 9.7, 62.2],
+    ]
+)
+
+# Table 3 / Sec. 5.2: stiffness factor sigma at a driving tension [N] over sigma at 0 N
+# ("more than 1.8 / 22 / 100 times").
+STIFFNESS_FACTOR_RATIO_TABLE3 = {100.0: 1.8, 500.0: 22.0, 1000.0: 100.0}
+
+# Sec. 5.3 / Fig. 9: first-order (fundamental) natural frequency [Hz] at a driving tension [N].
+FIRST_FREQUENCY_FIG9_HZ = {100.0: 0.057, 500.0: 0.124, 1000.0: 0.172}
+
+# Sec. 5.5 / Fig. 22-23, slit crossing: smallest slit height of the sailboard, end-tool height and
+# largest link outer diameter [mm]; tolerance across the slit (47 - 35) / 2 [mm]; largest
+# oscillation amplitude of the end after entering the slit [mm].
+SLIT_GAP_MM = 47.0
+SLIT_TOOL_HEIGHT_MM = 35.0
+SLIT_LINK_DIAMETER_MM = 35.0
+SLIT_TOLERANCE_MM = 6.0
+SLIT_AMPLITUDE_MM = 3.8

@@ -1,0 +1,74 @@
+"""Rigid link chain of the arm (paper Eq. 28, 36): mass matrix, bias forces, energies.
+
+Two backends give the same quantities, in theta ordering ``[t1_0, t2_0, t1_1, ...]``:
+
+* ``"recursive"`` (default): pure JAX (`sccm_jax.chain.recursive`), compile time constant in the
+  number of links, differentiable in theta, theta_dot and every arm leaf.
+* ``"mjx"``: MuJoCo MJX on the exported MJCF (`sccm_jax.chain.mjx`); the arm's numbers are read
+  at trace time, so it is not differentiable in arm parameters, and its compile time grows
+  steeply with the number of links on CPU (see docs/chain.md).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from sccm_jax.arm import Arm
+from sccm_jax.chain import recursive
+from sccm_jax.errors import InputError
+
+BACKENDS = ("recursive", "mjx")
+
+
+def _backend(name: str):
+    if name == "recursive":
+        return recursive
+    if name == "mjx":
+        from sccm_jax.chain import mjx  # imports mujoco.mjx only when asked for
+
+        return mjx
+    raise InputError("backend", f"must be one of {BACKENDS}, got {name!r}")
+
+
+def _vector(arm: Arm, x, name: str) -> jax.Array:
+    x = jnp.asarray(x)
+    if x.shape != (2 * arm.n_joints,):
+        raise InputError(name, f"must have shape ({2 * arm.n_joints},) for this arm, got {x.shape}")
+    if not jnp.issubdtype(x.dtype, jnp.floating):
+        x = x.astype(jnp.float64)
+    return x
+
+
+def mass_matrix(arm: Arm, theta, tool: bool = False, backend: str = "recursive") -> jax.Array:
+    """(2N, 2N) symmetric positive definite mass matrix M(theta) of Eq. 28 and 36 [kg m^2, rad].
+
+    tool: include the tool fixed to the last link. backend: "recursive" or "mjx".
+    """
+    return _backend(backend).mass_matrix(arm, _vector(arm, theta, "theta"), tool)
+
+
+def bias_forces(
+    arm: Arm, theta, theta_dot, tool: bool = False, backend: str = "recursive"
+) -> jax.Array:
+    """(2N,) Coriolis, centrifugal and gravity forces c + g of Eq. 28 [N m].
+
+    Convention of MuJoCo's ``qfrc_bias``: ``M(theta) theta_dd + bias_forces = tau``; gravity is
+    ``arm.gravity`` (zero by default).
+    """
+    theta, theta_dot = _vector(arm, theta, "theta"), _vector(arm, theta_dot, "theta_dot")
+    return _backend(backend).bias_forces(arm, theta, theta_dot, tool)
+
+
+def kinetic_energy(arm: Arm, theta, theta_dot, tool: bool = False) -> jax.Array:
+    """Kinetic energy of the links (and tool) ``0.5 theta_dot^T M theta_dot`` [J]."""
+    theta, theta_dot = _vector(arm, theta, "theta"), _vector(arm, theta_dot, "theta_dot")
+    return recursive.kinetic_energy(arm, theta, theta_dot, tool)
+
+
+def gravity_potential(arm: Arm, theta, tool: bool = False) -> jax.Array:
+    """Gravitational potential energy ``-sum m g . c`` of the links (and tool) [J]."""
+    return recursive.gravity_potential(arm, _vector(arm, theta, "theta"), tool)
+
+
+__all__ = ["BACKENDS", "bias_forces", "gravity_potential", "kinetic_energy", "mass_matrix"]

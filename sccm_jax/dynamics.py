@@ -1,0 +1,658 @@
+"""Forward dynamics of the arm (paper Sec. 4.1, Eq. 28-32) and its time integration.
+
+Equation of motion (Eq. 28), the rigid chain driven by the cable network::
+
+    M(theta) theta_dd + bias(theta, theta_dot) = f(theta, theta_dot, t),
+
+M and bias (Coriolis, centrifugal and gravity forces) from `sccm_jax.chain` (the tool fixed to
+the last link when asked), f [N m] the generalized applied force: by default the cable network
+of `sccm_jax.cables.cable_forces` (driving cables with capstan friction, Eq. 18, 30-32, and
+linkage cables with damping, Eq. 29) at the motor take-up ``l_m(t)`` of the plan.
+
+Integrators (one step of size h from (theta, v) = (theta_n, theta_dot_n); ``g = f - bias``):
+
+* ``"semi_implicit_euler"`` (symplectic Euler, explicit forces):
+  ``v' = v + h M^-1 g``, ``theta' = theta + h v'``. Stable only for h below ~2 / omega_max.
+* ``"linear_implicit_euler"`` and ``"linear_implicit_midpoint"``: one Newton step of the
+  implicit Euler (gamma = 1) or implicit midpoint (gamma = 1/2) rule, linearized with the
+  force Jacobians ``K = -df/dtheta`` and ``D = -df/dtheta_dot`` (forward-mode autodiff)::
+
+      (M + gamma h D + gamma^2 h^2 K) dv = h (g - gamma h K v),
+      v' = v + dv,   theta' = theta + h (v + gamma dv).
+
+  gamma = 1 is the scheme ``(M + h D + h^2 K) dv = h (f - h K v)`` (L-stable, first order,
+  damps fast modes numerically); gamma = 1/2 is A-stable, second order and free of numerical
+  damping for a linear system (energy-conserving), the default. M and bias are taken at the
+  start of the step.
+
+Divergence is detected, not hidden: after every step the state must be finite, every joint
+angle within `Settings.angle_limit` and the kinetic energy ``0.5 v'^T M v'`` within
+`Settings.energy_limit`. The first step that fails is recorded (time and reason) and the state
+is frozen at the last good one; `simulate` then raises `PhysicalFailure` naming the time.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+import time as _time
+from collections.abc import Callable
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from sccm_jax.arm import Arm
+from sccm_jax.cables import cable_energy, cable_forces, cable_state
+from sccm_jax.chain import bias_forces, gravity_potential, kinetic_energy, mass_matrix
+from sccm_jax.errors import InputError, PhysicalFailure
+from sccm_jax.kinematics import end_pose
+from sccm_jax.planning import Plan, motor_at
+
+# integrator name -> gamma of the linearly implicit scheme (None: explicit)
+INTEGRATORS: dict[str, float | None] = {
+    "semi_implicit_euler": None,
+    "linear_implicit_euler": 1.0,
+    "linear_implicit_midpoint": 0.5,
+}
+DEFAULT_INTEGRATOR = "linear_implicit_midpoint"
+
+# failure codes of `Rollout.failure`
+FAILURES = {0: "none", 1: "non-finite state", 2: "joint angle limit", 3: "kinetic energy limit"}
+
+ForceFn = Callable[[jax.Array, jax.Array, jax.Array], jax.Array]
+
+
+@dataclasses.dataclass(frozen=True)
+class Settings:
+    """How to integrate (static: hashable, fixes the compiled program).
+
+    integrator: a key of `INTEGRATORS`; time_step: h [s]; output_every: steps per stored
+    sample; jacobian_every: steps that share one force Jacobian (K, D) of the implicit schemes
+    (a divisor of output_every); tool: include the tool in M and bias; backend: chain
+    backend ("recursive", "mjx");
+    angle_limit: largest |theta_i| before the rollout counts as diverged [rad];
+    energy_limit: largest kinetic energy before it counts as diverged [J];
+    checkpoint: rematerialize each step in reverse mode (memory O(steps x state)).
+    """
+
+    integrator: str = DEFAULT_INTEGRATOR
+    time_step: float = 2e-3
+    output_every: int = 5
+    jacobian_every: int = 1
+    tool: bool = True
+    backend: str = "recursive"
+    angle_limit: float = 1.0
+    energy_limit: float = 10.0
+    checkpoint: bool = True
+
+    def __post_init__(self):
+        if self.integrator not in INTEGRATORS:
+            raise InputError(
+                "integrator", f"must be one of {list(INTEGRATORS)}, got {self.integrator!r}"
+            )
+        if not (np.isfinite(self.time_step) and self.time_step > 0):
+            raise InputError("time_step", f"must be a positive time [s], got {self.time_step}")
+        for name in ("output_every", "jacobian_every"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and value >= 1):
+                raise InputError(name, f"must be an integer >= 1, got {value}")
+        if self.output_every % self.jacobian_every:
+            raise InputError(
+                "jacobian_every",
+                f"{self.jacobian_every} must divide output_every ({self.output_every})",
+            )
+        for name in ("angle_limit", "energy_limit"):
+            value = getattr(self, name)
+            if not value > 0:
+                raise InputError(name, f"must be positive, got {value}")
+
+    @property
+    def output_dt(self) -> float:
+        return self.time_step * self.output_every
+
+
+class Carry(NamedTuple):
+    """Integrator state between steps: joint angles and rates, step counter, failure record."""
+
+    theta: jax.Array  # (2N,) [rad]
+    theta_dot: jax.Array  # (2N,) [rad/s]
+    step: jax.Array  # () int, steps taken
+    failure: jax.Array  # () int, key of FAILURES (0 while healthy)
+    failure_time: jax.Array  # () [s] time of the first failed step (inf while healthy)
+
+
+def initial_carry(theta0, theta_dot0) -> Carry:
+    theta0 = jnp.asarray(theta0, dtype=jnp.float64)
+    theta_dot0 = jnp.zeros_like(theta0) if theta_dot0 is None else jnp.asarray(theta_dot0)
+    return Carry(
+        theta0, theta_dot0.astype(jnp.float64), jnp.asarray(0), jnp.asarray(0), jnp.asarray(jnp.inf)
+    )
+
+
+def force_jacobians(
+    force_fn: ForceFn, theta: jax.Array, theta_dot: jax.Array, t: jax.Array
+) -> tuple[jax.Array, jax.Array]:
+    """``K = -df/dtheta`` [N m/rad] and ``D = -df/dtheta_dot`` [N m s/rad], (2N, 2N) each, by
+    forward-mode autodiff of the generalized force (one pass each: the velocity tangents are
+    much cheaper than the angle tangents, which move the cable geometry)."""
+    df_dx = jax.jacfwd(force_fn, argnums=0)(theta, theta_dot, t)
+    df_dv = jax.jacfwd(force_fn, argnums=1)(theta, theta_dot, t)
+    return -df_dx, -df_dv
+
+
+def step(
+    arm: Arm,
+    force_fn: ForceFn,
+    theta: jax.Array,
+    theta_dot: jax.Array,
+    t: jax.Array,
+    settings: Settings,
+    jacobians: tuple[jax.Array, jax.Array] | None = None,
+) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """One step of Eq. 28 (module docstring). Returns theta', theta_dot' and the kinetic energy
+    ``0.5 v'^T M v'`` [J] (M as used in the step).
+
+    jacobians: (K, D) to use in the implicit schemes (default: `force_jacobians` at this state).
+    """
+    h = settings.time_step
+    gamma = INTEGRATORS[settings.integrator]
+    chain_args = dict(tool=settings.tool, backend=settings.backend)
+    force = force_fn(theta, theta_dot, t)
+    if gamma is None:
+        mass = mass_matrix(arm, theta, **chain_args)
+        bias = bias_forces(arm, theta, theta_dot, **chain_args)
+        theta_dot_new = theta_dot + h * jnp.linalg.solve(mass, force - bias)
+        theta_new = theta + h * theta_dot_new
+    else:
+        # the chain terms at the predicted theta of the rule (midpoint or end), velocity v
+        theta_rule = theta + gamma * h * theta_dot
+        mass = mass_matrix(arm, theta_rule, **chain_args)
+        bias = bias_forces(arm, theta_rule, theta_dot, **chain_args)
+        if jacobians is None:
+            jacobians = force_jacobians(force_fn, theta, theta_dot, t)
+        stiffness, damping = jacobians
+        lhs = mass + gamma * h * damping + (gamma * h) ** 2 * stiffness
+        rhs = h * (force - bias - gamma * h * stiffness @ theta_dot)
+        dv = jnp.linalg.solve(lhs, rhs)
+        theta_dot_new = theta_dot + dv
+        theta_new = theta + h * (theta_dot + gamma * dv)
+    energy = 0.5 * theta_dot_new @ mass @ theta_dot_new
+    return theta_new, theta_dot_new, energy
+
+
+def advance(
+    arm: Arm, force_fn: ForceFn, carry: Carry, n_samples: int, settings: Settings, t0=0.0
+) -> tuple[Carry, tuple[jax.Array, jax.Array]]:
+    """Integrate ``n_samples * settings.output_every`` steps with `lax.scan` from `carry`.
+
+    Time of step k (counted in `carry.step`) is ``t0 + k h``. Returns the final carry and the
+    stored samples (theta, theta_dot), each (n_samples, 2N), taken after every
+    `output_every` steps. The implicit schemes refresh the force Jacobians every
+    `jacobian_every` steps. A failed step freezes the state and records `failure` (module
+    docstring); later steps keep it.
+    """
+    h = settings.time_step
+    implicit = INTEGRATORS[settings.integrator] is not None
+
+    def one(carry: Carry, jacobians):
+        t = t0 + carry.step * h
+        theta, theta_dot, energy = step(
+            arm, force_fn, carry.theta, carry.theta_dot, t, settings, jacobians
+        )
+        finite = jnp.all(jnp.isfinite(theta)) & jnp.all(jnp.isfinite(theta_dot))
+        code = jnp.where(
+            ~finite,
+            1,
+            jnp.where(
+                jnp.max(jnp.abs(theta)) > settings.angle_limit,
+                2,
+                jnp.where(energy > settings.energy_limit, 3, 0),
+            ),
+        )
+        fresh = (carry.failure == 0) & (code > 0)
+        healthy = (carry.failure == 0) & (code == 0)
+        return Carry(
+            jnp.where(healthy, theta, carry.theta),
+            jnp.where(healthy, theta_dot, carry.theta_dot),
+            carry.step + 1,
+            jnp.where(fresh, code, carry.failure),
+            jnp.where(fresh, t + h, carry.failure_time),
+        )
+
+    def window(carry: Carry, _):
+        jacobians = None
+        if implicit:
+            jacobians = force_jacobians(force_fn, carry.theta, carry.theta_dot, t0 + carry.step * h)
+        carry, _ = jax.lax.scan(
+            lambda c, _: (one(c, jacobians), None), carry, None, length=settings.jacobian_every
+        )
+        return carry, None
+
+    if settings.checkpoint:
+        window = jax.checkpoint(window)
+
+    def sample(carry: Carry, _):
+        n_windows = settings.output_every // settings.jacobian_every
+        carry, _ = jax.lax.scan(window, carry, None, length=n_windows)
+        return carry, (carry.theta, carry.theta_dot)
+
+    return jax.lax.scan(sample, carry, None, length=n_samples)
+
+
+def cable_force_fn(arm: Arm, plan_time: jax.Array, motor: jax.Array) -> ForceFn:
+    """f(theta, theta_dot, t) of the cable network (`cables.cable_forces`) driven by the motor
+    take-up knots `motor` (K, W) [m] at `plan_time` (K,) [s], linear in between (`motor_at`)."""
+
+    def force(theta, theta_dot, t):
+        return cable_forces(arm, theta, theta_dot, motor_at(plan_time, motor, t))
+
+    return force
+
+
+def motor_rollout(
+    arm: Arm,
+    plan_time: jax.Array,
+    motor: jax.Array,
+    theta0: jax.Array,
+    theta_dot0: jax.Array | None,
+    n_samples: int,
+    settings: Settings,
+) -> tuple[Carry, tuple[jax.Array, jax.Array]]:
+    """Rollout of Eq. 28 under the cable network and a motor profile, from t = 0 (`advance`).
+
+    Differentiable in every arm leaf (pretension, friction, ...), the motor knots `motor`
+    (K, W) and the initial state; jit with `n_samples` and `settings` static.
+    """
+    force_fn = cable_force_fn(arm, plan_time, motor)
+    return advance(arm, force_fn, initial_carry(theta0, theta_dot0), n_samples, settings)
+
+
+_chunk = jax.jit(
+    lambda arm, plan_time, motor, carry, n_samples, settings: advance(
+        arm, cable_force_fn(arm, plan_time, motor), carry, n_samples, settings
+    ),
+    static_argnames=("n_samples", "settings"),
+)
+
+
+class Simulation(NamedTuple):
+    """Time series of a simulated plan (numpy arrays), sampled every `Settings.output_dt`."""
+
+    time: np.ndarray  # (T,) [s], starting at 0
+    theta: np.ndarray  # (T, 2N) [rad]
+    theta_dot: np.ndarray  # (T, 2N) [rad/s]
+    theta_plan: np.ndarray  # (T, 2N) [rad]
+    motor: np.ndarray  # (T, W) take-up l_m [m]
+    motor_tension: np.ndarray  # (T, W) driving tension at the motor end [N]
+    anchor_tension: np.ndarray  # (T, W) driving tension at the anchor [N]
+    linkage_tension: np.ndarray  # (T, P, 2, 2) pair, direction (t1, t2), side (+, -) [N]
+    end_position: np.ndarray  # (T, 3) P_N [m]
+    end_position_plan: np.ndarray  # (T, 3) [m]
+    kinetic_energy: np.ndarray  # (T,) [J]
+    elastic_energy: np.ndarray  # (T,) cable network [J]
+    gravity_energy: np.ndarray  # (T,) [J]
+    failure: str  # "none" or the reason of the divergence
+    failure_time: float  # [s], inf when none
+    wall_time: float  # [s] of the rollout (compile included)
+
+
+def _interp_rows(t_new, t_old, rows):
+    rows = np.asarray(rows)
+    flat = rows.reshape(rows.shape[0], -1)
+    out = np.stack([np.interp(t_new, t_old, col) for col in flat.T], axis=-1)
+    return out.reshape((len(t_new),) + rows.shape[1:])
+
+
+def _observe(arm: Arm, theta, theta_dot, motor, tool: bool):
+    """Per-sample cable tensions, end position and energies (vmap over samples)."""
+
+    def one(th, td, m):
+        state = cable_state(arm, th, td, m)
+        return (
+            state.motor_tension,
+            state.anchor_tension,
+            state.linkage_tension,
+            end_pose(arm, th)[0],
+            kinetic_energy(arm, th, td, tool=tool),
+            cable_energy(arm, th, m),
+            gravity_potential(arm, th, tool=tool),
+        )
+
+    return jax.vmap(one)(theta, theta_dot, motor)
+
+
+_observe_jit = jax.jit(_observe, static_argnames=("tool",))
+
+
+def simulate_plan(
+    arm: Arm,
+    plan: Plan,
+    settings: Settings = Settings(),
+    end_time: float | None = None,
+    chunks: int = 1,
+    progress: Callable[[str], None] | None = None,
+    raise_on_failure: bool = True,
+) -> Simulation:
+    """Simulate the arm following `plan` with the motors on `plan.motor` (Sec. 5.4, Fig. 10).
+
+    Starts at rest on the plan's first posture; runs to `end_time` [s] (default: the plan's
+    end; the motors hold after it) in `chunks` jit-compiled pieces (the same program each),
+    reporting "t = ... s" lines to `progress` after each. Raises `PhysicalFailure` with the time
+    of divergence unless `raise_on_failure` is False (then `Simulation.failure` says it).
+    """
+    plan_time = jnp.asarray(plan.time)
+    t_end = float(plan_time[-1]) if end_time is None else float(end_time)
+    if not (np.isfinite(t_end) and t_end > 0):
+        raise InputError("end_time", f"must be a positive time [s], got {end_time}")
+    if not (isinstance(chunks, int) and chunks >= 1):
+        raise InputError("chunks", f"must be an integer >= 1, got {chunks}")
+    n_total = int(np.ceil(t_end / settings.output_dt - 1e-9))
+    per_chunk = int(np.ceil(n_total / chunks))
+    carry = initial_carry(plan.joint_angles[0], None)
+    motor = jnp.asarray(plan.motor)
+    thetas, rates = [], []
+    wall0 = _time.perf_counter()
+    for c in range(chunks):
+        carry, (th, td) = _chunk(arm, plan_time, motor, carry, per_chunk, settings)
+        thetas.append(np.asarray(th))
+        rates.append(np.asarray(td))
+        if progress is not None:
+            t_now = min((c + 1) * per_chunk, n_total) * settings.output_dt
+            wall = _time.perf_counter() - wall0
+            progress(
+                f"t = {t_now:7.3f} / {n_total * settings.output_dt:.3f} s simulated, "
+                f"{wall:6.1f} s wall"
+            )
+        if int(carry.failure) != 0:
+            break
+    wall = _time.perf_counter() - wall0
+    theta0 = np.asarray(plan.joint_angles[0])[None]
+    theta = np.concatenate([theta0] + thetas)[: n_total + 1]
+    theta_dot = np.concatenate([np.zeros_like(theta0)] + rates)[: n_total + 1]
+    t = np.arange(theta.shape[0]) * settings.output_dt
+    failure, failure_time = FAILURES[int(carry.failure)], float(carry.failure_time)
+    if failure != "none":
+        keep = t < failure_time
+        t, theta, theta_dot = t[keep], theta[keep], theta_dot[keep]
+        if raise_on_failure:
+            raise PhysicalFailure(
+                f"simulation diverged at t = {failure_time:.4f} s ({failure}; integrator "
+                f"{settings.integrator}, h = {settings.time_step:g} s): try a smaller time_step "
+                "or an implicit integrator"
+            )
+    motor_t = np.asarray(jax.vmap(lambda s: motor_at(plan_time, motor, s))(jnp.asarray(t)))
+    obs = _observe_jit(
+        arm, jnp.asarray(theta), jnp.asarray(theta_dot), jnp.asarray(motor_t), settings.tool
+    )
+    obs = [np.asarray(o) for o in obs]
+    plan_t = np.asarray(plan_time)
+    return Simulation(
+        time=t,
+        theta=theta,
+        theta_dot=theta_dot,
+        theta_plan=_interp_rows(t, plan_t, plan.joint_angles),
+        motor=motor_t,
+        motor_tension=obs[0],
+        anchor_tension=obs[1],
+        linkage_tension=obs[2],
+        end_position=obs[3],
+        end_position_plan=_interp_rows(t, plan_t, plan.end_position),
+        kinetic_energy=obs[4],
+        elastic_energy=obs[5],
+        gravity_energy=obs[6],
+        failure=failure,
+        failure_time=failure_time,
+        wall_time=wall,
+    )
+
+
+def print_progress(line: str) -> None:
+    """Progress reporter for long runs: one line on stderr."""
+    print(f"  simulate: {line}", file=sys.stderr, flush=True)
+
+
+# ------------------------------------------------------------------------------------------
+# Scenarios: a plan and how to simulate it (configs/scenarios/*.toml)
+# ------------------------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class Scenario:
+    """A task to simulate: waypoints for `planning.plan_trajectory` and the integration.
+
+    friction / linkage_damping: keep the arm's hole_mu / linkage_damping (False: set to 0);
+    gravity: overrides the arm's [m/s^2] (None: keep); end_time: simulated span [s] (None: the
+    last waypoint); chunks: compiled pieces of the rollout (progress is reported between them).
+    """
+
+    name: str
+    waypoints: tuple
+    settings: Settings = Settings()
+    sample_dt: float = 0.01
+    ik_damping: float = 1e-3
+    ik_tolerance: float = 1e-4
+    joint_limit: float | None = None
+    end_time: float | None = None
+    friction: bool = True
+    linkage_damping: bool = True
+    gravity: tuple | None = None
+    chunks: int = 1
+    source: str = "<dict>"
+
+    def arm_for(self, arm: Arm) -> Arm:
+        """The arm as this scenario simulates it (friction, damping and gravity switches)."""
+        changes = {}
+        if not self.friction:
+            changes["hole_mu"] = jnp.zeros_like(arm.hole_mu)
+        if not self.linkage_damping:
+            changes["linkage_damping"] = jnp.zeros_like(arm.linkage_damping)
+        if self.gravity is not None:
+            changes["gravity"] = jnp.asarray(self.gravity, dtype=jnp.float64)
+        return arm.replace(**changes) if changes else arm
+
+
+_SCENARIO_KEYS = {
+    "": {"name", "description", "plan", "simulation"},
+    "plan": {
+        "sample_dt_s",
+        "ik_damping_m_per_rad",
+        "ik_tolerance_m",
+        "joint_limit_deg",
+        "waypoints",
+    },
+    "plan.waypoints": {"time_s", "segment_angles_deg", "end_position_m", "leg"},
+    "simulation": {
+        "end_time_s",
+        "integrator",
+        "time_step_s",
+        "output_dt_s",
+        "jacobian_every",
+        "tool",
+        "friction",
+        "linkage_damping",
+        "gravity_m_s2",
+        "chain_backend",
+        "angle_limit_rad",
+        "energy_limit_j",
+        "chunks",
+    },
+}
+
+
+def load_scenario(path) -> Scenario:
+    """Read and validate a scenario TOML (see configs/scenarios/paper_trajectory.toml)."""
+    import tomllib
+
+    from sccm_jax.arm import resolve_path
+    from sccm_jax.errors import ConfigError
+
+    p = resolve_path(path)
+    if not p.exists():
+        raise ConfigError(str(path), "<file>", "file not found")
+    try:
+        data = tomllib.loads(p.read_text())
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(str(path), "<file>", f"not valid TOML: {e}") from None
+    return scenario_from_dict(data, source=str(path))
+
+
+def scenario_from_dict(data: dict, source: str = "<dict>") -> Scenario:
+    """Validate a parsed scenario mapping; ConfigError naming the key and the reason."""
+    from sccm_jax.errors import ConfigError
+    from sccm_jax.planning import Waypoint
+
+    def fail(key, reason):
+        raise ConfigError(source, key, reason)
+
+    def check_keys(table, section):
+        if not isinstance(table, dict):
+            fail(section, "must be a table")
+        for key in table:
+            if key not in _SCENARIO_KEYS[section]:
+                fail(f"{section}.{key}".lstrip("."), "unknown key")
+
+    def number(table, key, section, default=None, positive=True):
+        if key not in table:
+            if default is None:
+                fail(f"{section}.{key}", "missing required key")
+            return default
+        x = table[key]
+        if isinstance(x, bool) or not isinstance(x, int | float) or not np.isfinite(x):
+            fail(f"{section}.{key}", f"must be a finite number, got {x!r}")
+        if positive and x <= 0:
+            fail(f"{section}.{key}", f"must be positive, got {x}")
+        return float(x)
+
+    def flag(table, key, section, default):
+        x = table.get(key, default)
+        if not isinstance(x, bool):
+            fail(f"{section}.{key}", f"must be true or false, got {x!r}")
+        return x
+
+    check_keys(data, "")
+    plan = data.get("plan")
+    if plan is None:
+        fail("plan", "missing required table")
+    check_keys(plan, "plan")
+    sim = data.get("simulation", {})
+    check_keys(sim, "simulation")
+    raw = plan.get("waypoints")
+    if not isinstance(raw, list) or len(raw) < 2:
+        fail("plan.waypoints", "needs at least two [[plan.waypoints]] tables")
+    waypoints = []
+    for i, wp in enumerate(raw):
+        sec = f"plan.waypoints[{i}]"
+        if not isinstance(wp, dict):
+            fail(sec, "must be a table")
+        for key in wp:
+            if key not in _SCENARIO_KEYS["plan.waypoints"]:
+                fail(f"{sec}.{key}", "unknown key")
+        t = number(wp, "time_s", sec, positive=False)
+        seg = pos = None
+        try:
+            if "segment_angles_deg" in wp:
+                seg = np.deg2rad(np.asarray(wp["segment_angles_deg"], dtype=float))
+            if "end_position_m" in wp:
+                pos = np.asarray(wp["end_position_m"], dtype=float)
+        except (TypeError, ValueError):
+            fail(sec, "segment_angles_deg / end_position_m must be numbers")
+        leg = wp.get("leg", "cartesian")
+        waypoints.append(Waypoint(t, seg, pos, leg))
+    integ = sim.get("integrator", DEFAULT_INTEGRATOR)
+    if integ not in INTEGRATORS:
+        fail("simulation.integrator", f"must be one of {list(INTEGRATORS)}, got {integ!r}")
+    h = number(sim, "time_step_s", "simulation", 2e-3)
+    out_dt = number(sim, "output_dt_s", "simulation", 0.01)
+    every = int(round(out_dt / h))
+    if every < 1 or abs(every * h - out_dt) > 1e-9 * out_dt:
+        fail("simulation.output_dt_s", f"must be a whole number of time steps ({h} s)")
+    jac_every = sim.get("jacobian_every", 1)
+    if isinstance(jac_every, bool) or not isinstance(jac_every, int) or jac_every < 1:
+        fail("simulation.jacobian_every", f"must be an integer >= 1, got {jac_every!r}")
+    if every % jac_every:
+        fail("simulation.jacobian_every", f"must divide the {every} steps per output sample")
+    backend = sim.get("chain_backend", "recursive")
+    if backend not in ("recursive", "mjx"):
+        fail("simulation.chain_backend", f"must be 'recursive' or 'mjx', got {backend!r}")
+    gravity = sim.get("gravity_m_s2")
+    if gravity is not None:
+        ok = isinstance(gravity, list) and len(gravity) == 3
+        if not ok or not all(isinstance(g, int | float) and np.isfinite(g) for g in gravity):
+            fail("simulation.gravity_m_s2", "must be a list of 3 finite numbers [m/s^2]")
+        gravity = tuple(float(g) for g in gravity)
+    chunks = sim.get("chunks", 1)
+    if isinstance(chunks, bool) or not isinstance(chunks, int) or chunks < 1:
+        fail("simulation.chunks", f"must be an integer >= 1, got {chunks!r}")
+    name = data.get("name", "scenario")
+    if not isinstance(name, str):
+        fail("name", "must be a string")
+    limit = plan.get("joint_limit_deg")
+    settings = Settings(
+        integrator=integ,
+        time_step=h,
+        output_every=every,
+        jacobian_every=jac_every,
+        tool=flag(sim, "tool", "simulation", True),
+        backend=backend,
+        angle_limit=number(sim, "angle_limit_rad", "simulation", 1.0),
+        energy_limit=number(sim, "energy_limit_j", "simulation", 10.0),
+    )
+    return Scenario(
+        name=name,
+        waypoints=tuple(waypoints),
+        settings=settings,
+        sample_dt=number(plan, "sample_dt_s", "plan", 0.01),
+        ik_damping=number(plan, "ik_damping_m_per_rad", "plan", 1e-3),
+        ik_tolerance=number(plan, "ik_tolerance_m", "plan", 1e-4),
+        joint_limit=None if limit is None else np.deg2rad(number(plan, "joint_limit_deg", "plan")),
+        end_time=number(sim, "end_time_s", "simulation", 0.0) or None,
+        friction=flag(sim, "friction", "simulation", True),
+        linkage_damping=flag(sim, "linkage_damping", "simulation", True),
+        gravity=gravity,
+        chunks=chunks,
+        source=source,
+    )
+
+
+def plan_scenario(arm: Arm, scenario: Scenario) -> Plan:
+    """The scenario's plan (`planning.plan_trajectory` with its waypoints and options)."""
+    from sccm_jax.planning import plan_trajectory
+
+    return plan_trajectory(
+        arm,
+        scenario.waypoints,
+        sample_dt=scenario.sample_dt,
+        damping=scenario.ik_damping,
+        tolerance=scenario.ik_tolerance,
+        joint_limit=scenario.joint_limit,
+    )
+
+
+def simulate(
+    arm: Arm,
+    scenario: Scenario,
+    progress: Callable[[str], None] | None = None,
+    raise_on_failure: bool = True,
+) -> tuple[Plan, Simulation]:
+    """Plan and simulate a scenario (paper Sec. 5.4, Fig. 10): returns (plan, simulation).
+
+    `scenario` is a `Scenario` or a path to its TOML. Raises InputError / ConfigError on bad
+    input and PhysicalFailure when the plan is unreachable or the rollout diverges (with the
+    time), unless `raise_on_failure` is False for the latter.
+    """
+    if not isinstance(scenario, Scenario):
+        scenario = load_scenario(scenario)
+    arm = scenario.arm_for(arm)
+    plan = plan_scenario(arm, scenario)
+    sim = simulate_plan(
+        arm,
+        plan,
+        scenario.settings,
+        end_time=scenario.end_time,
+        chunks=scenario.chunks,
+        progress=progress,
+        raise_on_failure=raise_on_failure,
+    )
+    return plan, sim

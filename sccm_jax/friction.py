@@ -1,0 +1,137 @@
+"""Capstan friction of the driving cables at the disc holes (paper Eq. 30).
+
+A driving cable y runs from its motor (arriving along world +z at the base) through, at every
+joint j it crosses, a proximal hole (disc at -d before P_j, on link j - 1) and a distal hole
+(disc at +d after P_j, on link j), and is anchored at the distal hole of its last joint. At
+every hole the tension changes, going from the motor towards the anchor, by (Eq. 30)
+
+    T_anchor_side = T_motor_side * exp(-kappa mu eta),
+
+with eta the wrap angle at the hole (the angle between the cable's straight pieces on both
+sides of it), mu = ``arm.hole_mu`` and kappa in [-1, 1] the direction in which the cable slides
+through the hole: +1 towards the motor (the motor pulls in), -1 towards the anchor. kappa is
+smoothed as ``tanh(v / v_s)``, v the sliding speed towards the motor and v_s =
+``arm.sliding_velocity_scale``.
+
+Per-hole arrays have shape (W, N, 2): ``[..., 0]`` the proximal hole of joint j, ``[..., 1]``
+its distal hole. Holes a cable does not pass (joints beyond its anchor, and the anchor hole
+itself, where the cable ends) carry zeros.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from sccm_jax.arm import Arm
+from sccm_jax.kinematics import crossing_vector, joint_pairs
+
+
+def hole_mask(arm: Arm) -> np.ndarray:
+    """(W, N, 2) bool: the cable turns at this hole (proximal holes of crossed joints, distal
+    holes of crossed joints before the anchor)."""
+    crossed = arm.crossing_mask
+    before_anchor = np.arange(arm.n_joints)[None, :] < arm.cable_last_joint[:, None]
+    return np.stack([crossed, crossed & before_anchor], axis=-1)
+
+
+def _inbound_pieces(arm: Arm) -> jax.Array:
+    """(W, N, 3) the straight cable piece arriving at the proximal hole of joint j, in frame
+    R_(j-1) (constant: it lies inside link j - 1). For j = 0 it is the motor run, along +z.
+
+    Link j - 1 carries the cable from its distal hole of joint j - 1 (``[r cos b, r sin b, d]``
+    from P_(j-1)) to the proximal hole of joint j (``[r cos b, r sin b, a - d]`` from P_(j-1)).
+    """
+    r, b, d, a = arm.hole_radius, arm.hole_angle, arm.disc_offset, arm.link_length
+    x, y = r * jnp.cos(b), r * jnp.sin(b)
+    dz = a[:-1] - d[1:] - d[:-1]
+    piece = jnp.stack(
+        [x[:, 1:] - x[:, :-1], y[:, 1:] - y[:, :-1], jnp.broadcast_to(dz, x[:, 1:].shape)], -1
+    )
+    motor_run = jnp.broadcast_to(jnp.array([0.0, 0.0, 1.0]), (arm.n_cables, 1, 3))
+    return jnp.concatenate([motor_run, piece], axis=1)
+
+
+def _angle_between(u: jax.Array, v: jax.Array) -> jax.Array:
+    """Angle [rad] between vectors along the last axis, ``atan2(|u x v|, u . v)``.
+
+    The cross-product norm is made safe at exactly parallel vectors (gradient 0 there instead
+    of NaN; the wrap angle has a kink, like |x|, at that point).
+    """
+    cross = jnp.cross(u, v)
+    sq = jnp.sum(cross * cross, axis=-1)
+    positive = sq > 0
+    norm = jnp.where(positive, jnp.sqrt(jnp.where(positive, sq, 1.0)), 0.0)
+    return jnp.arctan2(norm, jnp.sum(u * v, axis=-1))
+
+
+def hole_wrap_angles(arm: Arm, theta: jax.Array) -> jax.Array:
+    """(W, N, 2) wrap angle eta of Eq. 30 at every hole [rad].
+
+    Proximal hole of joint j: angle between the inbound piece (link j - 1, or the motor run
+    along +z for j = 0) and the crossing piece, both in frame R_(j-1). Distal hole: angle
+    between the crossing piece and the outbound piece inside link j (the inbound piece of
+    joint j + 1), compared in frame R_(j-1) after rotating the outbound piece by
+    ``Rx(t2_j) Ry(t1_j)``. Zero at the anchor and at holes the cable does not pass.
+    """
+    t1, t2 = joint_pairs(arm, theta)
+    t1b, t2b = t1[None, :], t2[None, :]
+    cross_piece = jnp.stack(
+        crossing_vector(t1b, t2b, arm.hole_radius, arm.hole_angle, arm.disc_offset[None, :]), -1
+    )
+    inbound = _inbound_pieces(arm)
+    outbound = jnp.concatenate([inbound[:, 1:], inbound[:, :1]], axis=1)  # last column unused
+    ox, oy, oz = outbound[..., 0], outbound[..., 1], outbound[..., 2]
+    c1, s1, c2, s2 = jnp.cos(t1b), jnp.sin(t1b), jnp.cos(t2b), jnp.sin(t2b)
+    x1, y1, z1 = c1 * ox + s1 * oz, oy, -s1 * ox + c1 * oz  # Ry(t1)
+    outbound_prox = jnp.stack([x1, c2 * y1 - s2 * z1, s2 * y1 + c2 * z1], -1)  # then Rx(t2)
+    eta = jnp.stack(
+        [_angle_between(inbound, cross_piece), _angle_between(cross_piece, outbound_prox)], -1
+    )
+    return jnp.where(hole_mask(arm), eta, 0.0)
+
+
+def hole_shortening(arm: Arm, crossing_change: jax.Array) -> jax.Array:
+    """(W, N, 2) shortening of each cable beyond each hole, from per-crossing changes (W, N).
+
+    With an inextensible cable anchored at its distal end, the cable moves through a hole
+    towards the motor by as much as its path beyond that hole (towards the anchor) shortens.
+    Pass crossing-length rates [m/s] to get sliding velocities, or crossing-length changes
+    [m] for a quasi-static sliding displacement. The in-link pieces are rigid, so only the
+    crossings count: beyond the proximal hole of joint j lie crossings j .. last, beyond its
+    distal hole crossings j + 1 .. last.
+    """
+    change = jnp.where(arm.crossing_mask, crossing_change, 0.0)
+    beyond_prox = jnp.flip(jnp.cumsum(jnp.flip(change, axis=1), axis=1), axis=1)
+    beyond = jnp.stack([beyond_prox, beyond_prox - change], axis=-1)
+    return jnp.where(hole_mask(arm), -beyond, 0.0)
+
+
+def hole_sliding_velocity(
+    arm: Arm, crossing_gradient: jax.Array, theta_dot: jax.Array
+) -> jax.Array:
+    """(W, N, 2) sliding velocity of each cable through each hole, towards the motor [m/s].
+
+    ``crossing_gradient`` is `kinematics.crossing_gradients` (W, N, 2); the crossing-length
+    rates ``dl_yj/dt = grad_j l_yj . (t1_j, t2_j)_dot`` go through `hole_shortening`.
+    """
+    rates = jnp.einsum("wnk,nk->wn", crossing_gradient, jnp.reshape(theta_dot, (-1, 2)))
+    return hole_shortening(arm, rates)
+
+
+def sliding_direction(arm: Arm, velocity: jax.Array) -> jax.Array:
+    """kappa of Eq. 30 smoothed: ``tanh(v / v_s)``, v towards the motor [m/s], v_s from the arm."""
+    return jnp.tanh(velocity / arm.sliding_velocity_scale)
+
+
+def capstan_factors(arm: Arm, wrap: jax.Array, kappa: jax.Array) -> jax.Array:
+    """(W, N) tension in each crossing piece divided by the motor-end tension (Eq. 30 chained).
+
+    Crossing j of cable y lies after the holes prox_0, dist_0, ..., dist_(j-1), prox_j, so its
+    factor is ``exp(-mu sum kappa eta)`` over those holes; zero where the cable does not cross.
+    """
+    exponent = jnp.where(hole_mask(arm), -arm.hole_mu * kappa * wrap, 0.0)
+    prox, dist = exponent[..., 0], exponent[..., 1]
+    upto = jnp.cumsum(prox + dist, axis=1) - dist
+    return jnp.where(arm.crossing_mask, jnp.exp(upto), 0.0)

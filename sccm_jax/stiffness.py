@@ -1,0 +1,350 @@
+"""Stiffness model (paper Sec. 3, Eq. 11-27): joint stiffness, end stiffness, buckling.
+
+Joint space (Eq. 21-22, spec): with F_y the driving-cable tensions [N], H_y the exact Hessian of
+cable y's length in theta [m/rad^2], G the cable Jacobian (W, 2N) [m/rad], k the axial cable
+stiffnesses [N/m] and K_c the linkage-cable stiffness [N m/rad],
+
+    K_theta = sum_y F_y H_y  +  (G^T diag(k) G + K_c)      [N m/rad]
+              active part       passive part
+
+End (task) space (Eq. 26, compliance form of the spec; J is 6 x 2N, not square):
+
+    K_e = (J K_theta^-1 J^T)^-1,   wrench [f; m] against twist [v; omega] at P_N, world axes.
+
+K_e mixes units: the force-translation block is in N/m, the moment-rotation block in N m/rad and
+the coupling blocks in N/rad (the paper prints all of Eq. 35 as "Nm/rad").
+
+Where K_theta is not positive definite the arm has buckled under its cable tension: the compliance
+form has no physical meaning there. The batched functions then return NaN entries *and* a
+``positive_definite`` flag (`EndStiffness`); eager calls of `cartesian_stiffness` raise
+`PhysicalFailure`. `critical_tension` gives the tension scale at which this happens.
+
+Everything is pure, jit/vmap/grad compatible, float64, SI units.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.scipy.linalg import cho_solve, solve_triangular
+
+from sccm_jax.arm import Arm, driving_cable_stiffness, linkage_stiffness
+from sccm_jax.errors import InputError, PhysicalFailure
+from sccm_jax.kinematics import cable_jacobian, crossing_hessians, end_jacobian
+
+PLANES = {"XY": (0, 1), "XZ": (0, 2), "YZ": (1, 2)}
+
+
+# ------------------------------------------------------------------------------------------
+# Inputs
+# ------------------------------------------------------------------------------------------
+
+
+def _is_traced(x) -> bool:
+    return isinstance(x, jax.core.Tracer)
+
+
+def check_theta(arm: Arm, theta) -> jax.Array:
+    """theta as a float array of shape (2N,); InputError naming `theta` otherwise."""
+    theta = jnp.asarray(theta)
+    if theta.shape != (2 * arm.n_joints,):
+        raise InputError(
+            "theta", f"must have shape ({2 * arm.n_joints},) for this arm, got {theta.shape}"
+        )
+    if not jnp.issubdtype(theta.dtype, jnp.floating):
+        theta = theta.astype(jnp.float64)
+    if not _is_traced(theta) and not np.all(np.isfinite(np.asarray(theta))):
+        raise InputError("theta", "joint angles must be finite")
+    return theta
+
+
+def driving_tension(arm: Arm, tension, name: str = "tension") -> jax.Array:
+    """(W,) driving-cable tensions F_y [N] from a scalar (every cable) or a (W,) array.
+
+    InputError naming `name` on a wrong shape, or (when the value is concrete) on negative or
+    non-finite entries: a cable can only pull.
+    """
+    tension = jnp.asarray(tension)
+    if not jnp.issubdtype(tension.dtype, jnp.floating):
+        tension = tension.astype(jnp.float64)
+    if tension.shape not in ((), (arm.n_cables,)):
+        raise InputError(
+            name, f"must be a scalar or have shape ({arm.n_cables},), got {tension.shape}"
+        )
+    if not _is_traced(tension):
+        if not np.all(np.isfinite(np.asarray(tension))):
+            raise InputError(name, "must be finite")
+        if np.any(np.asarray(tension) < 0):
+            raise InputError(name, f"cables can only pull: got negative entries {tension}")
+    return jnp.broadcast_to(tension, (arm.n_cables,))
+
+
+# ------------------------------------------------------------------------------------------
+# Joint stiffness (Eq. 13-22)
+# ------------------------------------------------------------------------------------------
+
+
+class JointStiffness(NamedTuple):
+    """K_theta of Eq. 22 split as the paper does [N m/rad], each (2N, 2N).
+
+    active: ``sum_y F_y H_y`` (tension-dependent, "joint active stiffness");
+    passive: ``G^T diag(k) G + K_c`` (cable elasticity, "joint passive stiffness").
+    """
+
+    active: jax.Array
+    passive: jax.Array
+
+    @property
+    def total(self) -> jax.Array:
+        return self.active + self.passive
+
+
+def linkage_stiffness_matrix(arm: Arm) -> jax.Array:
+    """(2N, 2N) K_c of Eq. 13-16 [N m/rad], assembled from the routing.
+
+    Each coupled pair (j, j + 1) of `arm.linkage_pairs` adds the energy
+    ``0.5 k_c (t_j - t_(j+1))^2`` per direction, with ``k_c = linkage_stiffness(arm)[j]``
+    (Eq. 13: t1 pairs, short cables; Eq. 14: t2 pairs, long cables). Within a segment and a
+    direction this is the path-graph Laplacian; its null space is the synchronous rotation.
+    """
+    n2 = 2 * arm.n_joints
+    pairs = arm.linkage_pairs
+    if pairs.size == 0:
+        return jnp.zeros((n2, n2))
+    k = linkage_stiffness(arm)[pairs[:, 0]]  # (P, 2)
+    a = (2 * pairs[:, :1] + np.arange(2)).reshape(-1)  # theta index of joint j, t1 then t2
+    b = a + 2  # same direction at joint j + 1
+    kv = k.reshape(-1)
+    rows = np.concatenate([a, b, a, b])
+    cols = np.concatenate([a, b, b, a])
+    vals = jnp.concatenate([kv, kv, -kv, -kv])
+    return jnp.zeros((n2, n2), dtype=kv.dtype).at[rows, cols].add(vals)
+
+
+def _block_diagonal(blocks: jax.Array) -> jax.Array:
+    """(N, 2, 2) -> (2N, 2N) block-diagonal matrix."""
+    n = blocks.shape[0]
+    eye = jnp.eye(n, dtype=blocks.dtype)
+    return jnp.einsum("nij,nm->nimj", blocks, eye).reshape(2 * n, 2 * n)
+
+
+def active_stiffness(arm: Arm, theta, tension) -> jax.Array:
+    """(2N, 2N) ``sum_y F_y H_y`` of Eq. 21 [N m/rad]: the tension acting on the cable curvature.
+
+    H_y = d^2 l_y / d theta^2 is block diagonal (a cable length is a sum of per-joint terms), so
+    the sum is assembled from `kinematics.crossing_hessians` (W, N, 2, 2) without a dense
+    W x 2N x 2N tensor. For a straight cable between holes symmetric about the pin the diagonal
+    entries are negative (-d/2 at theta = 0): tension softens the arm.
+    """
+    theta = check_theta(arm, theta)
+    force = driving_tension(arm, tension)
+    blocks = jnp.einsum("w,wnij->nij", force, crossing_hessians(arm, theta))
+    return _block_diagonal(blocks)
+
+
+def passive_stiffness(arm: Arm, theta) -> jax.Array:
+    """(2N, 2N) ``G^T diag(k) G + K_c`` of Eq. 21-22 [N m/rad] (cable elasticity only)."""
+    theta = check_theta(arm, theta)
+    g = cable_jacobian(arm, theta)
+    k = driving_cable_stiffness(arm)
+    return g.T @ (k[:, None] * g) + linkage_stiffness_matrix(arm)
+
+
+def joint_stiffness_parts(arm: Arm, theta, tension) -> JointStiffness:
+    """K_theta of Eq. 22 as (active, passive) parts; ``.total`` is their sum [N m/rad]."""
+    return JointStiffness(active_stiffness(arm, theta, tension), passive_stiffness(arm, theta))
+
+
+def joint_stiffness(arm: Arm, theta, tension) -> jax.Array:
+    """(2N, 2N) joint stiffness K_theta = sum_y F_y H_y + G^T diag(k) G + K_c (Eq. 22) [N m/rad].
+
+    tension: scalar (the same tension in every driving cable) or (W,) [N].
+    """
+    return joint_stiffness_parts(arm, theta, tension).total
+
+
+# ------------------------------------------------------------------------------------------
+# End (Cartesian) stiffness (Eq. 23-27)
+# ------------------------------------------------------------------------------------------
+
+
+class Compliance(NamedTuple):
+    """End compliance ``C = J K_theta^-1 J^T`` (6, 6) and whether K_theta was positive definite."""
+
+    compliance: jax.Array
+    positive_definite: jax.Array
+
+
+def end_compliance(jacobian: jax.Array, k_theta: jax.Array) -> Compliance:
+    """C = J K^-1 J^T via the Cholesky factor K = L L^T: ``C = X^T X`` with ``X = L^-1 J^T``.
+
+    Units: [m/N] (translation per force), [rad/(N m)] (rotation per moment), [1/N] coupling.
+    NaN entries where K is not positive definite (the Cholesky factor fails), with the flag.
+    """
+    chol = jnp.linalg.cholesky(k_theta)
+    diag = jnp.diagonal(chol)
+    pd = jnp.all(jnp.isfinite(chol)) & jnp.all(diag > 0)
+    x = solve_triangular(chol, jacobian.T, lower=True)
+    c = x.T @ x
+    return Compliance(jnp.where(pd, c, jnp.nan), pd)
+
+
+def _stiffness_from_compliance(c: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """(K_e = C^-1, log det K_e = -log det C) through the Cholesky factor of C."""
+    chol = jnp.linalg.cholesky(c)
+    k_e = cho_solve((chol, True), jnp.eye(c.shape[0], dtype=c.dtype))
+    return 0.5 * (k_e + k_e.T), -2.0 * jnp.sum(jnp.log(jnp.diagonal(chol)))
+
+
+class EndStiffness(NamedTuple):
+    """End stiffness at P_N (wrench [f; m] per twist [v; omega], world axes).
+
+    total: K_e (6, 6) with the given tensions; passive: K_e of the passive joint stiffness alone
+    (zero tension); ``active = total - passive`` is the change the tensions make. (K_e is not
+    linear in K_theta, so this is the split the compliance form allows; the paper's
+    ``J^-T H F J^-1`` of Eq. 27 needs a square J.) compliance: ``J K_theta^-1 J^T``.
+    log_sigma: log of the stiffness factor sigma = det K_e (Sec. 5.2; units mixed as K_e's).
+    positive_definite / passive_positive_definite: whether the K_theta used is positive
+    definite; where not, the arm has buckled and the matching entries are NaN.
+    """
+
+    total: jax.Array
+    passive: jax.Array
+    compliance: jax.Array
+    log_sigma: jax.Array
+    positive_definite: jax.Array
+    passive_positive_definite: jax.Array
+
+    @property
+    def active(self) -> jax.Array:
+        return self.total - self.passive
+
+    @property
+    def sigma(self) -> jax.Array:
+        return jnp.exp(self.log_sigma)
+
+
+def end_stiffness_matrix(jacobian: jax.Array, k_theta: jax.Array):
+    """``(K_e, log det K_e, Compliance)`` of any joint stiffness: K_e = (J K_theta^-1 J^T)^-1.
+
+    The building block of `end_stiffness` / `cartesian_stiffness`, for studies that modify
+    K_theta. K_e and log det K_e are NaN where K_theta is not positive definite (see the flag).
+    """
+    comp = end_compliance(jacobian, k_theta)
+    safe = jnp.where(comp.positive_definite, comp.compliance, jnp.eye(6, dtype=k_theta.dtype))
+    k_e, log_sigma = _stiffness_from_compliance(safe)
+    k_e = jnp.where(comp.positive_definite, k_e, jnp.nan)
+    log_sigma = jnp.where(comp.positive_definite, log_sigma, jnp.nan)
+    return k_e, log_sigma, comp
+
+
+def end_stiffness(arm: Arm, theta, tension) -> EndStiffness:
+    """K_e = (J K_theta^-1 J^T)^-1 (Eq. 26, compliance form), its passive part, log sigma, flags.
+
+    Never raises for buckling: check ``positive_definite`` (this is the function to vmap).
+    """
+    parts = joint_stiffness_parts(arm, theta, tension)
+    jac = end_jacobian(arm, check_theta(arm, theta))
+    k_e, log_sigma, comp = end_stiffness_matrix(jac, parts.total)
+    k_p, _, comp_p = end_stiffness_matrix(jac, parts.passive)
+    return EndStiffness(
+        k_e, k_p, comp.compliance, log_sigma, comp.positive_definite, comp_p.positive_definite
+    )
+
+
+def _raise_if_buckled(pd, tension, what: str) -> None:
+    if not _is_traced(pd) and not bool(pd):
+        raise PhysicalFailure(
+            f"{what}: K_theta is not positive definite at driving tensions {np.asarray(tension)} N"
+            " - the arm has buckled under its cable tension (see critical_tension)"
+        )
+
+
+def cartesian_stiffness(arm: Arm, theta, tension) -> jax.Array:
+    """(6, 6) end stiffness K_e = (J K_theta^-1 J^T)^-1 (Eq. 26) [N/m | N/rad | N m/rad].
+
+    tension: scalar (every driving cable) or (W,) [N]. Eager calls raise `PhysicalFailure` if
+    K_theta is not positive definite (buckled arm); traced calls (jit/vmap) return NaN there -
+    use `end_stiffness` for the flag.
+    """
+    theta = check_theta(arm, theta)
+    k_theta = joint_stiffness(arm, theta, tension)
+    k_e, _, comp = end_stiffness_matrix(end_jacobian(arm, theta), k_theta)
+    _raise_if_buckled(comp.positive_definite, driving_tension(arm, tension), "cartesian_stiffness")
+    return k_e
+
+
+def log_stiffness_factor(arm: Arm, theta, tension) -> jax.Array:
+    """log sigma, sigma = det K_e = product of the eigenvalues of K_e (Sec. 5.2); NaN if buckled."""
+    theta = check_theta(arm, theta)
+    k_theta = joint_stiffness(arm, theta, tension)
+    return end_stiffness_matrix(end_jacobian(arm, theta), k_theta)[1]
+
+
+class Principal(NamedTuple):
+    """Eigen-decomposition of a symmetric stiffness: ascending values, unit directions (columns)."""
+
+    values: jax.Array
+    directions: jax.Array
+
+
+def principal_stiffness(k_e: jax.Array) -> Principal:
+    """Principal stiffnesses and directions of K_e (6, 6): ``K_e v = s v``, s ascending.
+
+    The eigenvectors of the full K_e mix translation and rotation, so their values mix units
+    (this is the decomposition behind sigma); `plane_ellipses` gives unit-consistent ones.
+    """
+    values, vectors = jnp.linalg.eigh(k_e)
+    return Principal(values, vectors)
+
+
+def directional_stiffness(compliance: jax.Array, direction) -> jax.Array:
+    """End stiffness along a unit force direction u (3,) [N/m]: ``1 / (u^T C_tt u)``.
+
+    A force along u with zero moment, the end free to rotate: displacement along u per force.
+    """
+    u = jnp.asarray(direction, dtype=compliance.dtype)
+    u = u / jnp.linalg.norm(u)
+    return 1.0 / (u @ compliance[:3, :3] @ u)
+
+
+def plane_ellipses(compliance: jax.Array) -> Principal:
+    """Translational stiffness ellipses of the end projected on the XY, XZ and YZ planes (Fig. 7).
+
+    For plane (i, j): ``K_p = (C[[i, j], [i, j]])^-1`` [N/m], the stiffness felt by a force in
+    the plane (no moment, other motions free). Returns values (3, 2) ascending [N/m] and
+    directions (3, 2, 2) (columns, in-plane axes), planes in `PLANES` order. The ellipse is the
+    image of the unit displacement circle under K_p: semi-axes = values along directions.
+    """
+    idx = jnp.asarray(list(PLANES.values()))
+    blocks = compliance[idx[:, :, None], idx[:, None, :]]  # (3, 2, 2)
+    values, vectors = jnp.linalg.eigh(jnp.linalg.inv(blocks))
+    return Principal(values, vectors)
+
+
+# ------------------------------------------------------------------------------------------
+# Stability (buckling under tension)
+# ------------------------------------------------------------------------------------------
+
+
+def critical_tension(arm: Arm, theta, direction=1.0) -> jax.Array:
+    """Smallest scale s >= 0 at which ``K_passive + s K_active(direction)`` stops being PD [-].
+
+    direction: tension pattern, scalar (all cables equal) or (W,) [N]; with a scalar 1 the result
+    is the critical tension of every cable [N]. Generalized eigenproblem: with K_passive = L L^T
+    and mu_min the smallest eigenvalue of ``L^-1 K_active L^-T``, s = -1 / mu_min if mu_min < 0,
+    else inf (tension never buckles the arm in this pattern); 0 if K_passive itself is not PD.
+    """
+    theta = check_theta(arm, theta)
+    parts = joint_stiffness_parts(arm, theta, driving_tension(arm, direction, "direction"))
+    chol = jnp.linalg.cholesky(parts.passive)
+    pd = jnp.all(jnp.isfinite(chol)) & jnp.all(jnp.diagonal(chol) > 0)
+    chol = jnp.where(pd, chol, jnp.eye(chol.shape[0], dtype=chol.dtype))
+    x = solve_triangular(chol, parts.active, lower=True)
+    reduced = solve_triangular(chol, x.T, lower=True)
+    mu_min = jnp.linalg.eigvalsh(0.5 * (reduced + reduced.T))[0]
+    scale = jnp.where(mu_min < 0, -1.0 / jnp.where(mu_min < 0, mu_min, -1.0), jnp.inf)
+    return jnp.where(pd, scale, 0.0)

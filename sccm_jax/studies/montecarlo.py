@@ -1,0 +1,567 @@
+"""Monte-Carlo robustness of the slit crossing (`sccm montecarlo --study ...slit_mc.toml`).
+
+Every sample is the whole crossing (`slit.crossing_sample`: static equilibrium, rollout of
+Eq. 28 under the nominal plan's motor profile, clearances) on an arm whose parameters are drawn
+from the study's distributions with `jax.random`. The motors follow the plan made for the
+nominal arm: the controller does not know the sample's errors.
+
+Parameters (each optional; absent = nominal):
+
+* ``hole_mu`` (Eq. 30), ``cable_modulus``, ``cable_area``, ``tool_mass``, ``pretension``:
+  drawn in absolute units around the arm's (mean) value and applied as a factor on the arm's
+  leaf (per-cable arrays keep their pattern; the tool inertia scales with its mass);
+* ``link_mass``: a factor on every link's mass and inertia;
+* ``hole_position``: manufacturing error of every hole of every disc, independently per
+  crossing (W, N): radial ``dr ~ N(0, std)`` on ``hole_radius`` and tangential
+  ``dt ~ N(0, std)`` on the circle (``hole_angle += dt / r``);
+* ``joint_offset``: assembly error of every joint, modelled as a clocking error of the joint's
+  discs about the link axis: ``hole_angle[:, j] += delta_j``, ``delta_j ~ N(0, std)`` (chosen
+  so that every model - stiffness, friction, dynamics - sees it through the Arm's existing
+  per-crossing leaves; a zero offset of the cross-axis angles themselves would need a new leaf).
+
+Sample i draws from ``fold_in(fold_in(PRNGKey(seed), i), parameter index)``: its parameters
+depend on (seed, i) only, so results do not depend on the chunk size, the device count or the
+total number of samples (the first 100 of a 1000-sample run are the 100-sample run).
+
+Sensitivities: ``d min_clearance / d p`` by reverse-mode autodiff through the whole rollout
+for the first `sensitivity_samples` samples, per parameter p of the scalar vector below (for
+the two error fields, p scales the sample's error pattern, so the derivative is the linearized
+effect of that sample's errors). Reported as the mean gradient and the "one-sigma effect":
+mean gradient x standard deviation for scalar parameters, RMS of the derivative for the fields.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from sccm_jax.arm import Arm
+from sccm_jax.dynamics import FAILURES, Settings
+from sccm_jax.sharding import device_summary, map_samples, sample_mesh
+from sccm_jax.studies.slit import (
+    Crossing,
+    Fields,
+    body_names,
+    crossing_sample,
+    load_scenario,
+    prepare_crossing,
+    read_toml,
+)
+
+# order of the scalar parameter vector p (units of the sampled value)
+PARAMETERS = (
+    "hole_mu",  # [-]
+    "cable_modulus",  # [Pa]
+    "cable_area",  # [m^2]
+    "link_mass",  # factor [-]
+    "tool_mass",  # [kg]
+    "pretension",  # [N]
+    "hole_position",  # scale of the hole-error field [-] (1 when sampled)
+    "joint_offset",  # scale of the joint-offset field [-] (1 when sampled)
+)
+SCALARS = PARAMETERS[:6]
+FIELDS = PARAMETERS[6:]
+UNITS = {
+    "hole_mu": "-",
+    "cable_modulus": "Pa",
+    "cable_area": "m^2",
+    "link_mass": "factor",
+    "tool_mass": "kg",
+    "pretension": "N",
+    "hole_position": "m (std)",
+    "joint_offset": "rad (std)",
+}
+Z95 = 1.959963984540054  # two-sided 95 % normal quantile
+
+
+def nominal_values(arm: Arm) -> np.ndarray:
+    """(6,) nominal scalar parameters of `arm` (means of its leaves; link_mass factor 1)."""
+    return np.array(
+        [
+            float(arm.hole_mu),
+            float(jnp.mean(arm.cable_modulus)),
+            float(jnp.mean(arm.cable_area)),
+            1.0,
+            float(arm.tool_mass),
+            float(jnp.mean(arm.cable_pretension)),
+        ]
+    )
+
+
+@dataclasses.dataclass(frozen=True)
+class Distribution:
+    """Distribution of one parameter, in factors of its nominal value.
+
+    kind "normal": ``factor = mean + std * z``, z standard normal truncated to [-4, 4];
+    kind "uniform": ``factor ~ U(low, high)``. For the error fields (hole_position,
+    joint_offset) `std` is absolute [m] or [rad] and the mean is 0.
+    """
+
+    kind: str
+    mean: float = 1.0
+    std: float = 0.0
+    low: float = 1.0
+    high: float = 1.0
+
+    @property
+    def sigma(self) -> float:
+        """Standard deviation of the factor (or of the field entries)."""
+        if self.kind == "uniform":
+            return (self.high - self.low) / math.sqrt(12.0)
+        return self.std
+
+
+@dataclasses.dataclass(frozen=True)
+class MonteCarloStudy:
+    """A Monte-Carlo study file (configs/studies/slit_mc.toml), validated."""
+
+    name: str
+    description: str
+    scenario: str
+    samples: int
+    seed: int
+    chunk: int
+    sensitivity_samples: int
+    quick: bool
+    parameters: tuple[tuple[str, Distribution], ...]
+    source: str
+
+    def distribution(self, name: str) -> Distribution | None:
+        return dict(self.parameters).get(name)
+
+
+_STUDY_KEYS = {
+    "name",
+    "description",
+    "scenario",
+    "samples",
+    "seed",
+    "chunk",
+    "sensitivity_samples",
+    "quick",
+    "parameters",
+}
+_SCALAR_KEYS = {
+    "distribution",
+    "mean",
+    "std",
+    "relative_std",
+    "low",
+    "high",
+    "relative_low",
+    "relative_high",
+}
+
+
+def _scalar_distribution(t: Fields, nominal: float | None) -> Distribution:
+    """Factor distribution from absolute keys (need `nominal`) or relative ones."""
+    kind = t.string("distribution", choices=("normal", "uniform"))
+
+    def absolute(key: str) -> float:
+        if nominal is None:
+            raise t.error(key, "this parameter is a factor: use the relative_* keys")
+        return t.number(key) / nominal
+
+    if kind == "normal":
+        mean = absolute("mean") if t.has("mean") else 1.0
+        if t.has("std") == t.has("relative_std"):
+            raise t.error("std", "give exactly one of std and relative_std")
+        std = absolute("std") if t.has("std") else t.number("relative_std", lo=0.0)
+        if std < 0:
+            raise t.error("std", "must be >= 0")
+        if mean - 4 * std <= 0:
+            raise t.error("std", "mean - 4 std must stay positive (a physical quantity)")
+        return Distribution("normal", mean=mean, std=std)
+    if t.has("low") or t.has("high"):
+        low, high = absolute("low"), absolute("high")
+    else:
+        low, high = t.number("relative_low", above=0.0), t.number("relative_high", above=0.0)
+    if not 0 < low <= high:
+        raise t.error("low", f"need 0 < low <= high, got factors {low}, {high}")
+    return Distribution("uniform", low=low, high=high)
+
+
+def _field_distribution(t: Fields, unit_key: str) -> Distribution:
+    t.string("distribution", choices=("normal",))
+    return Distribution("normal", mean=0.0, std=t.number(unit_key, lo=0.0))
+
+
+def study_from_dict(data: dict, arm: Arm, source: str = "<dict>") -> MonteCarloStudy:
+    """Validate a parsed study mapping against `arm` (for the nominal values)."""
+    top = Fields(data, source, "", _STUDY_KEYS)
+    name = top.string("name")
+    if not name.replace("_", "").replace("-", "").isalnum():
+        raise top.error("name", "must be letters, digits, _ or -")
+    params = top.table("parameters", set(PARAMETERS))
+    nominal = dict(zip(SCALARS, nominal_values(arm), strict=True))
+    dists = []
+    for p in PARAMETERS:
+        if not params.has(p):
+            continue
+        if p == "hole_position":
+            t = params.table(p, {"distribution", "std_m"})
+            dists.append((p, _field_distribution(t, "std_m")))
+        elif p == "joint_offset":
+            t = params.table(p, {"distribution", "std_rad"})
+            dists.append((p, _field_distribution(t, "std_rad")))
+        else:
+            t = params.table(p, _SCALAR_KEYS)
+            dists.append((p, _scalar_distribution(t, None if p == "link_mass" else nominal[p])))
+    return MonteCarloStudy(
+        name=name,
+        description=top.string("description", ""),
+        scenario=top.string("scenario"),
+        samples=top.number("samples", lo=1, integer=True),
+        seed=top.number("seed", 0, lo=0, integer=True),
+        chunk=top.number("chunk", 64, lo=1, integer=True),
+        sensitivity_samples=top.number("sensitivity_samples", 0, lo=0, integer=True),
+        quick=top.boolean("quick", False),
+        parameters=tuple(dists),
+        source=source,
+    )
+
+
+def load_study(path, arm: Arm) -> MonteCarloStudy:
+    """Read and validate a Monte-Carlo study TOML (ConfigError names file, key and reason)."""
+    data, src = read_toml(path)
+    return study_from_dict(data, arm, src)
+
+
+# ------------------------------------------------------------------------------------------
+# Sampling
+# ------------------------------------------------------------------------------------------
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Draw:
+    """One sample's parameters: the scalar vector p (8,) and the error fields."""
+
+    values: jax.Array  # (8,) in PARAMETERS order (units in UNITS)
+    hole_radial: jax.Array  # (W, N) [m]
+    hole_tangential: jax.Array  # (W, N) [m]
+    joint_offset: jax.Array  # (N,) [rad]
+
+
+def draw(study: MonteCarloStudy, arm: Arm, index: jax.Array) -> Draw:
+    """Parameters of sample `index` (pure: a function of seed and index only)."""
+    key = jax.random.fold_in(jax.random.PRNGKey(study.seed), index)
+    nominal = jnp.asarray(nominal_values(arm))
+    factors = []
+    for q, p in enumerate(SCALARS):
+        d = study.distribution(p)
+        k = jax.random.fold_in(key, q)
+        if d is None:
+            f = jnp.ones(())
+        elif d.kind == "normal":
+            f = d.mean + d.std * jax.random.truncated_normal(k, -4.0, 4.0, (), jnp.float64)
+        else:
+            f = jax.random.uniform(k, (), jnp.float64, d.low, d.high)
+        factors.append(f)
+    values = jnp.concatenate([jnp.stack(factors) * nominal, jnp.ones(2)])
+    shape = (arm.n_cables, arm.n_joints)
+    hp, jo = study.distribution("hole_position"), study.distribution("joint_offset")
+    k_hole = jax.random.fold_in(key, PARAMETERS.index("hole_position"))
+    k_joint = jax.random.fold_in(key, PARAMETERS.index("joint_offset"))
+    hole = jax.random.normal(k_hole, (2, *shape), jnp.float64) * (0.0 if hp is None else hp.std)
+    joint = jax.random.normal(k_joint, (arm.n_joints,), jnp.float64) * (
+        0.0 if jo is None else jo.std
+    )
+    return Draw(values, hole[0], hole[1], joint)
+
+
+def perturbed_arm(arm: Arm, values: jax.Array, d: Draw) -> Arm:
+    """The arm of one sample: scalar parameters `values` (8,) and the error fields of `d`."""
+    nominal = jnp.asarray(nominal_values(arm))
+    f = values[:6] / nominal
+    mu, modulus, area, link_mass, tool_mass, pretension = (f[i] for i in range(6))
+    radius = arm.hole_radius + values[6] * d.hole_radial
+    angle = (
+        arm.hole_angle
+        + values[6] * d.hole_tangential / arm.hole_radius
+        + values[7] * d.joint_offset[None, :]
+    )
+    return arm.replace(
+        hole_mu=arm.hole_mu * mu,
+        cable_modulus=arm.cable_modulus * modulus,
+        cable_area=arm.cable_area * area,
+        link_mass=arm.link_mass * link_mass,
+        link_inertia=arm.link_inertia * link_mass,
+        tool_mass=arm.tool_mass * tool_mass,
+        tool_inertia=arm.tool_inertia * tool_mass,
+        cable_pretension=arm.cable_pretension * pretension,
+        hole_radius=radius,
+        hole_angle=angle,
+    )
+
+
+def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion (95 % by default)."""
+    if n == 0:
+        return 0.0, 1.0
+    p = successes / n
+    denom = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+# ------------------------------------------------------------------------------------------
+# Running
+# ------------------------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class Setup:
+    """Everything a per-sample function closes over (the arm, the plan, the settings)."""
+
+    study: MonteCarloStudy
+    arm: Arm
+    crossing: Crossing
+    settings: Settings
+
+
+def sample_fn(setup: Setup):
+    """``i -> (Draw.values, CrossingMetrics)`` of sample i (pure, for `sharding.map_samples`)."""
+
+    def fn(index):
+        d = draw(setup.study, setup.arm, index)
+        arm = perturbed_arm(setup.arm, d.values, d)
+        return d.values, crossing_sample(arm, setup.crossing, setup.settings)
+
+    return fn
+
+
+def sensitivity_fn(setup: Setup):
+    """``i -> d min_clearance / d p`` (8,) of sample i (reverse mode through the rollout)."""
+
+    def fn(index):
+        d = draw(setup.study, setup.arm, index)
+
+        def clearance(values):
+            arm = perturbed_arm(setup.arm, values, d)
+            return crossing_sample(arm, setup.crossing, setup.settings).min_clearance
+
+        return jax.grad(clearance)(d.values)
+
+    return fn
+
+
+def prepare(study: MonteCarloStudy, arm: Arm, scenario=None) -> Setup:
+    """Load the study's scenario (or take `scenario`) and plan the crossing on the nominal arm."""
+    sc = load_scenario(study.scenario, quick=study.quick) if scenario is None else scenario
+    return Setup(study, arm, prepare_crossing(arm, sc), sc.settings)
+
+
+def run_samples(setup: Setup, n: int, chunk: int, mesh=None, progress=None) -> dict:
+    """Values (n, 8) and metrics (dict of (n,) arrays) of samples 0 .. n - 1 (sharded, chunked)."""
+    values, metrics = map_samples(sample_fn(setup), n, chunk, mesh, progress)
+    return {"values": values, **metrics._asdict()}
+
+
+def run_sensitivities(setup: Setup, n: int, chunk: int, mesh=None) -> np.ndarray:
+    """(n, 8) gradients of the smallest clearance for samples 0 .. n - 1."""
+    return map_samples(sensitivity_fn(setup), n, chunk, mesh)
+
+
+def summarize(study: MonteCarloStudy, arm: Arm, res: dict, grads: np.ndarray | None) -> dict:
+    """Statistics of a run: P(contact) with its Wilson interval, distributions, failed samples,
+    sensitivities."""
+    n = res["values"].shape[0]
+    diverged = res["failure"] != 0
+    ok = ~diverged
+    contact = res["contact"].astype(bool) & ok
+    n_ok = int(ok.sum())
+    lo, hi = wilson_interval(int(contact.sum()), n_ok)
+    fail = contact | diverged
+    flo, fhi = wilson_interval(int(fail.sum()), n)
+    names = body_names(arm)
+
+    def stats(x):
+        x = np.asarray(x)[ok]
+        if x.size == 0:
+            return None
+        q = np.quantile(x, [0.05, 0.5, 0.95])
+        return {
+            "mean": float(x.mean()),
+            "std": float(x.std()),
+            "min": float(x.min()),
+            "max": float(x.max()),
+            "q05": float(q[0]),
+            "median": float(q[1]),
+            "q95": float(q[2]),
+        }
+
+    failed = []
+    for i in np.flatnonzero(fail):
+        row = {
+            "index": int(i),
+            "parameters": dict(zip(PARAMETERS, res["values"][i].tolist(), strict=True)),
+        }
+        if diverged[i]:
+            row["failure"] = (
+                f"simulation {FAILURES[int(res['failure'][i])]} at "
+                f"t = {float(res['failure_time'][i]):.3f} s"
+            )
+        else:
+            b = int(res["first_contact_body"][i])
+            row["failure"] = (
+                f"contact of {names[b]} at t = {float(res['first_contact_time'][i]):.3f} s"
+            )
+            row["min_clearance_m"] = float(res["min_clearance"][i])
+        failed.append(row)
+    out = {
+        "samples": n,
+        "simulated": n_ok,
+        "diverged": int(diverged.sum()),
+        "contacts": int(contact.sum()),
+        "p_contact": (int(contact.sum()) / n_ok) if n_ok else None,
+        "p_contact_wilson95": [lo, hi],
+        "p_failure": int(fail.sum()) / n,
+        "p_failure_wilson95": [flo, fhi],
+        "entered": int((res["entered"].astype(bool) & ok).sum()),
+        "amplitude_m": stats(res["amplitude"]),
+        "max_deviation_m": stats(res["max_deviation"]),
+        "min_clearance_m": stats(res["min_clearance"]),
+        "failed_samples": failed,
+    }
+    if grads is not None and grads.shape[0]:
+        good = np.all(np.isfinite(grads), axis=1) & ok[: grads.shape[0]]
+        g = grads[good]
+        sens = {}
+        for q, p in enumerate(PARAMETERS):
+            d = study.distribution(p)
+            mean = float(g[:, q].mean()) if g.size else float("nan")
+            if d is None:
+                effect = None
+            elif p in FIELDS:
+                effect = float(np.sqrt(np.mean(g[:, q] ** 2)))
+            else:
+                effect = mean * d.sigma * float(nominal_values(arm)[q])
+            sens[p] = {
+                "mean_gradient": mean,
+                "unit": f"m per {UNITS[p]}",
+                "one_sigma_effect_m": effect,
+            }
+        out["sensitivity_samples"] = int(good.sum())
+        out["sensitivities"] = sens
+    return out
+
+
+def histograms(res: dict, out_dir: Path, title: str) -> list[Path]:
+    """Histograms of the smallest clearance, the oscillation amplitude and the largest deviation
+    of the simulated samples (Fig. 23 quantities), with the paper's amplitude and tolerance."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from sccm_jax.io import save_figure
+    from sccm_jax.studies.paper import SLIT_AMPLITUDE_MM, SLIT_TOLERANCE_MM
+
+    ok = res["failure"] == 0
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4))
+    panels = [
+        ("min_clearance", "smallest clearance [mm]", [(0.0, "contact", "r")]),
+        (
+            "amplitude",
+            "oscillation amplitude after entry [mm]",
+            [(SLIT_AMPLITUDE_MM, "paper 3.8 mm", "k"), (SLIT_TOLERANCE_MM, "tolerance 6 mm", "r")],
+        ),
+        (
+            "max_deviation",
+            "largest deviation from the plan [mm]",
+            [(SLIT_TOLERANCE_MM, "tolerance 6 mm", "r")],
+        ),
+    ]
+    for ax, (key, label, marks) in zip(axes, panels, strict=True):
+        ax.hist(1e3 * np.asarray(res[key])[ok], bins=30, color="tab:blue", alpha=0.8)
+        for x, text, color in marks:
+            ax.axvline(x, color=color, ls="--", label=text)
+        ax.set_xlabel(label)
+        ax.set_ylabel("samples")
+        ax.legend(fontsize=8)
+    fig.suptitle(title)
+    return [save_figure(fig, Path(out_dir) / "histograms.png")]
+
+
+def sensitivity_figure(summary: dict, out_dir: Path) -> list[Path]:
+    """Bar chart of the one-sigma effects on the smallest clearance [mm]."""
+    sens = summary.get("sensitivities")
+    if not sens:
+        return []
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from sccm_jax.io import save_figure
+
+    names = [p for p, s in sens.items() if s["one_sigma_effect_m"] is not None]
+    vals = [1e3 * sens[p]["one_sigma_effect_m"] for p in names]
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    ax.barh(names, vals, color=["tab:red" if v < 0 else "tab:green" for v in vals])
+    ax.axvline(0, color="k", lw=0.8)
+    ax.set_xlabel("clearance change per one standard deviation [mm]")
+    ax.set_title(f"sensitivities ({summary['sensitivity_samples']} samples, reverse-mode AD)")
+    return [save_figure(fig, Path(out_dir) / "sensitivities.png")]
+
+
+def run_study(
+    study: MonteCarloStudy,
+    arm: Arm,
+    out_dir: Path,
+    config: str = "",
+    mesh=None,
+    progress=None,
+    setup: Setup | None = None,
+) -> dict:
+    """Run the study, write samples.npz, figures and summary.json to `out_dir`; return the
+    summary's results."""
+    from sccm_jax import io
+
+    mesh = sample_mesh() if mesh is None else mesh
+    t0 = time.perf_counter()
+    setup = prepare(study, arm) if setup is None else setup
+    t_plan = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    res = run_samples(setup, study.samples, study.chunk, mesh, progress)
+    t_samples = time.perf_counter() - t0
+    grads = None
+    t0 = time.perf_counter()
+    n_sens = min(study.sensitivity_samples, study.samples)
+    if n_sens:
+        grads = run_sensitivities(setup, n_sens, min(study.chunk, n_sens), mesh)
+    t_sens = time.perf_counter() - t0
+    summary = summarize(study, arm, res, grads)
+    summary["seconds"] = {"plan": t_plan, "samples": t_samples, "sensitivities": t_sens}
+    summary["samples_per_second"] = study.samples / t_samples
+    out_dir = Path(out_dir)
+    io.write_npz(
+        out_dir / "samples.npz",
+        parameter_names=np.asarray(PARAMETERS),
+        **res,
+        **({"clearance_gradients": grads} if grads is not None else {}),
+    )
+    figs = histograms(res, out_dir, f"{study.name}: {study.samples} samples, seed {study.seed}")
+    figs += sensitivity_figure(summary, out_dir)
+    summary["files"] = ["samples.npz", *[Path(f).name for f in figs]]
+    inputs = {
+        "study_file": study.source,
+        "study": dataclasses.asdict(study),
+        "config": config,
+        "arm": arm.name,
+        "seed": study.seed,
+        "samples": study.samples,
+        "chunk": study.chunk,
+        "devices": device_summary(mesh),
+        "nominal_values": dict(zip(SCALARS, nominal_values(arm).tolist(), strict=True)),
+    }
+    io.write_summary(out_dir, "montecarlo", inputs, summary)
+    return summary

@@ -1,0 +1,661 @@
+"""Slit crossing (paper Sec. 5.5, Fig. 22-23): slit geometry, clearance and contact checks.
+
+The slit is the gap between two parallel plates (the stacked sailboards). Slit frame: origin on
+the lower surface at the mouth, unit ``axis`` along the slit into it (X of Fig. 23), unit
+``normal`` from the lower to the upper surface (Y of Fig. 23); the plates are unbounded along
+``axis x normal``. In slit coordinates ``(x, y)`` the lower plate is the rectangle
+``[0, depth] x [-thickness, 0]`` and the upper plate ``[0, depth] x [gap, gap + thickness]``.
+
+Bodies (all pure jnp, jit/vmap/grad compatible, SI units): link j is the capsule of radius
+``link_diameter_j / 2`` around the segment P_j -> P_(j+1); the tool is a sphere of diameter
+``tool_height`` centred at the tool centre ``P_N + tool_com z_N`` (assumed shape: it gives the
+tool the same 35 mm extent across the slit at any tilt, as Fig. 23 draws it). The plates being
+unbounded along the third slit axis, the 3-D distance between a body and a plate is the 2-D
+distance of their projections on the slit plane. Clearance = signed distance minus radius:
+positive = free, negative = penetration depth (the minimum translation distance).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from sccm_jax.arm import Arm
+from sccm_jax.cables import cable_forces
+from sccm_jax.chain import bias_forces
+from sccm_jax.dynamics import DEFAULT_INTEGRATOR, INTEGRATORS, Settings, motor_rollout
+from sccm_jax.errors import ConfigError, InputError, PhysicalFailure
+from sccm_jax.kinematics import end_pose, joint_angles, link_frames
+from sccm_jax.planning import Waypoint, motor_at, plan_trajectory
+
+
+@dataclasses.dataclass(frozen=True)
+class Slit:
+    """Geometry of the slit [m]: frame (origin, axis, normal), gap, depth, plate thickness."""
+
+    origin: jax.Array  # (3,) lower surface at the mouth, world
+    axis: jax.Array  # (3,) unit, along the slit into it
+    normal: jax.Array  # (3,) unit, lower -> upper surface, orthogonal to axis
+    gap: jax.Array  # () distance between the surfaces (47 mm in the paper)
+    depth: jax.Array  # () length of the plates along the axis
+    thickness: jax.Array  # () plate thickness (only matters at the mouth's corners)
+
+
+jax.tree_util.register_dataclass(
+    Slit, data_fields=[f.name for f in dataclasses.fields(Slit)], meta_fields=[]
+)
+
+
+def make_slit(origin, axis, normal, gap, depth, thickness) -> Slit:
+    """A validated `Slit`; `normal` is orthogonalized against `axis`. InputError on bad values."""
+    origin, axis, normal = (np.asarray(v, dtype=float) for v in (origin, axis, normal))
+    for name, v in (("origin", origin), ("axis", axis), ("normal", normal)):
+        if v.shape != (3,) or not np.all(np.isfinite(v)):
+            raise InputError(f"slit.{name}", "must be 3 finite numbers")
+    if np.linalg.norm(axis) == 0:
+        raise InputError("slit.axis", "must be a non-zero vector")
+    axis = axis / np.linalg.norm(axis)
+    normal = normal - (normal @ axis) * axis
+    if np.linalg.norm(normal) < 1e-9:
+        raise InputError("slit.normal", "must not be parallel to the slit axis")
+    normal = normal / np.linalg.norm(normal)
+    for name, v in (("gap", gap), ("depth", depth), ("thickness", thickness)):
+        if not (np.isfinite(v) and v > 0):
+            raise InputError(f"slit.{name}", f"must be a positive length [m], got {v}")
+    f = lambda x: jnp.asarray(x, dtype=jnp.float64)  # noqa: E731
+    return Slit(f(origin), f(axis), f(normal), f(gap), f(depth), f(thickness))
+
+
+def slit_coordinates(slit: Slit, points: jax.Array) -> jax.Array:
+    """(..., 3) world points -> (..., 2) slit coordinates (x along the slit, y above the lower
+    surface) [m]."""
+    rel = points - slit.origin
+    return jnp.stack([rel @ slit.axis, rel @ slit.normal], axis=-1)
+
+
+def plates(slit: Slit) -> tuple[jax.Array, jax.Array]:
+    """Lower corners (2, 2) and upper corners (2, 2) of the [lower, upper] plate rectangles."""
+    zero = jnp.zeros_like(slit.gap)
+    lo = jnp.array([[zero, -slit.thickness], [zero, slit.gap]])
+    hi = jnp.array([[slit.depth, zero], [slit.depth, slit.gap + slit.thickness]])
+    return lo, hi
+
+
+# ------------------------------------------------------------------------------------------
+# 2-D signed distance between a segment and a rectangle
+# ------------------------------------------------------------------------------------------
+
+
+def _norm(v: jax.Array) -> jax.Array:
+    """Euclidean norm over the last axis with a finite gradient at 0."""
+    sq = jnp.sum(v * v, axis=-1)
+    pos = sq > 0
+    return jnp.where(pos, jnp.sqrt(jnp.where(pos, sq, 1.0)), 0.0)
+
+
+def _point_box_distance(p: jax.Array, lo: jax.Array, hi: jax.Array) -> jax.Array:
+    """Unsigned distance from point p (2,) to the rectangle [lo, hi] (0 inside)."""
+    centre, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    return _norm(jnp.maximum(jnp.abs(p - centre) - half, 0.0))
+
+
+def _point_segment_distance(p: jax.Array, a: jax.Array, b: jax.Array) -> jax.Array:
+    ab = b - a
+    t = jnp.clip((p - a) @ ab / jnp.maximum(ab @ ab, 1e-300), 0.0, 1.0)
+    return _norm(p - (a + t * ab))
+
+
+def segment_box_distance(a: jax.Array, b: jax.Array, lo: jax.Array, hi: jax.Array) -> jax.Array:
+    """Signed distance [m] between the segment a-b (2,) and the rectangle [lo, hi] (2,).
+
+    Apart: the exact distance, the smallest of endpoint-to-rectangle and corner-to-segment
+    distances. Overlapping: minus the penetration depth, the smallest overlap of the projections
+    on the separating-axis candidates (the rectangle's axes and the segment's normal), exact for
+    convex polygons. A zero-length segment is a point.
+    """
+    corners = jnp.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
+    apart = jnp.minimum(
+        jnp.minimum(_point_box_distance(a, lo, hi), _point_box_distance(b, lo, hi)),
+        jnp.min(jax.vmap(lambda c: _point_segment_distance(c, a, b))(corners)),
+    )
+    ab = b - a
+    length = _norm(ab)
+    perp = jnp.array([-ab[1], ab[0]]) / jnp.maximum(length, 1e-300)
+    seg_normal = jnp.where(length > 0, perp, jnp.array([1.0, 0.0]))
+    axes = jnp.stack([jnp.array([1.0, 0.0]), jnp.array([0.0, 1.0]), seg_normal])
+
+    def overlap(u):  # shortest translation along u that separates the projections
+        seg = jnp.stack([a @ u, b @ u])
+        box = corners @ u
+        return jnp.minimum(box.max() - seg.min(), seg.max() - box.min())
+
+    overlaps = jax.vmap(overlap)(axes)
+    return jnp.where(jnp.all(overlaps > 0), -jnp.min(overlaps), apart)
+
+
+# ------------------------------------------------------------------------------------------
+# Bodies of the arm and their clearances
+# ------------------------------------------------------------------------------------------
+
+
+def body_names(arm: Arm) -> list[str]:
+    """Names of the N + 1 bodies in clearance order: links, then the tool."""
+    seg = arm.joint_segment
+    return [f"link {j} (segment {seg[j]})" for j in range(arm.n_joints)] + ["tool"]
+
+
+def body_capsules(arm: Arm, theta: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """Capsules of the N links and the tool: starts (N + 1, 3), ends (N + 1, 3), radii (N + 1,).
+
+    Link j: P_j -> P_(j+1), radius link_diameter_j / 2. Tool: the point P_N + tool_com z_N
+    (a sphere), radius tool_height / 2 (module docstring) [m].
+    """
+    pos, rot = link_frames(arm, theta)
+    centre = tool_centre(arm, pos[-1], rot[-1])
+    starts = jnp.concatenate([pos[:-1], centre[None]])
+    ends = jnp.concatenate([pos[1:], centre[None]])
+    radii = jnp.concatenate([0.5 * arm.link_diameter, 0.5 * arm.tool_height[None]])
+    return starts, ends, radii
+
+
+def tool_centre(arm: Arm, end_position: jax.Array, end_rotation: jax.Array) -> jax.Array:
+    """Tool centre ``P_N + tool_com * z_N`` (3,) [m] (the tool's centre of mass)."""
+    return end_position + arm.tool_com * end_rotation[:, 2]
+
+
+def body_clearances(arm: Arm, slit: Slit, theta: jax.Array) -> jax.Array:
+    """(N + 1, 2) clearance of every body to the [lower, upper] plate at theta [m].
+
+    Signed distance of the capsule axis to the plate minus the capsule radius (module
+    docstring): negative where the body penetrates the plate.
+    """
+    starts, ends, radii = body_capsules(arm, theta)
+    a, b = slit_coordinates(slit, starts), slit_coordinates(slit, ends)
+    lo, hi = plates(slit)
+
+    def per_body(pa, pb):
+        return jax.vmap(lambda plo, phi: segment_box_distance(pa, pb, plo, phi))(lo, hi)
+
+    return jax.vmap(per_body)(a, b) - radii[:, None]
+
+
+def trajectory_clearances(arm: Arm, slit: Slit, thetas: jax.Array) -> jax.Array:
+    """(T, N + 1, 2) `body_clearances` along a trajectory of joint angles (T, 2N) [m]."""
+    return jax.vmap(lambda th: body_clearances(arm, slit, th))(thetas)
+
+
+def contact_report(time: np.ndarray, clearances: np.ndarray, names: list[str]) -> dict:
+    """Where and when the arm touches the slit, from clearances (T, B, 2) along `time` (T,).
+
+    Returns the smallest clearance and where it occurs, and the first contact (clearance <= 0):
+    its time, body and surface, or None when the arm never touches. The first contact is the
+    first sample at or after the true touching instant, so it is late by less than a sample.
+    """
+    c = np.asarray(clearances)
+    t = np.asarray(time)
+    k, b, s = np.unravel_index(int(np.argmin(c)), c.shape)
+    surfaces = ("lower", "upper")
+    out = {
+        "smallest_clearance_m": float(c[k, b, s]),
+        "smallest_clearance_time_s": float(t[k]),
+        "smallest_clearance_body": names[b],
+        "smallest_clearance_surface": surfaces[s],
+        "contact": bool(c[k, b, s] <= 0),
+        "first_contact": None,
+    }
+    touching = c <= 0
+    if touching.any():
+        k = int(np.argmax(touching.any(axis=(1, 2))))
+        b, s = np.argwhere(touching[k])[np.argmin(c[k][touching[k]])]
+        out["first_contact"] = {
+            "time_s": float(t[k]),
+            "body": names[b],
+            "surface": surfaces[s],
+            "penetration_m": float(-c[k, b, s]),
+            "bodies_touching": sorted({names[i] for i in np.argwhere(touching.any(axis=2))[:, 1]}),
+        }
+    return out
+
+
+# ------------------------------------------------------------------------------------------
+# Study files (TOML)
+# ------------------------------------------------------------------------------------------
+
+
+def read_toml(path) -> tuple[dict, str]:
+    """Parsed TOML and its name for messages; ConfigError when missing or malformed."""
+    import tomllib
+
+    from sccm_jax.arm import resolve_path
+
+    p, src = resolve_path(path), str(path)
+    if not p.exists():
+        raise ConfigError(src, "<file>", "file not found")
+    try:
+        return tomllib.loads(p.read_text()), src
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(src, "<file>", f"not valid TOML: {e}") from None
+
+
+class Fields:
+    """Typed reads of one TOML table; every error is a ConfigError naming file and key."""
+
+    def __init__(self, data: dict, source: str, prefix: str = "", known: set[str] | None = None):
+        if not isinstance(data, dict):
+            raise ConfigError(source, prefix or "<file>", "must be a table")
+        self.data, self.source, self.prefix = data, source, prefix
+        for key in data:
+            if known is not None and key not in known:
+                raise ConfigError(source, self.key(key), f"unknown key (known: {sorted(known)})")
+
+    def key(self, key: str) -> str:
+        return f"{self.prefix}.{key}" if self.prefix else key
+
+    def error(self, key: str, reason: str) -> ConfigError:
+        return ConfigError(self.source, self.key(key), reason)
+
+    def has(self, key: str) -> bool:
+        return key in self.data
+
+    def _get(self, key: str, default):
+        if key not in self.data:
+            if default is None:
+                raise self.error(key, "missing required key")
+            return default
+        return self.data[key]
+
+    def number(self, key, default=None, lo=None, above=None, integer=False) -> float:
+        """A finite number; `lo`: inclusive lower bound, `above`: exclusive lower bound."""
+        x = self._get(key, default)
+        kinds = int if integer else int | float
+        if isinstance(x, bool) or not isinstance(x, kinds) or not np.isfinite(x):
+            raise self.error(key, f"must be a finite {'integer' if integer else 'number'}")
+        if lo is not None and x < lo:
+            raise self.error(key, f"must be >= {lo}, got {x}")
+        if above is not None and x <= above:
+            raise self.error(key, f"must be > {above}, got {x}")
+        return int(x) if integer else float(x)
+
+    def array(self, key, shape: tuple, default=None) -> np.ndarray:
+        x = self._get(key, default)
+        try:
+            arr = np.asarray(x, dtype=float)
+        except (TypeError, ValueError):
+            raise self.error(key, f"must be numbers of shape {shape}") from None
+        if arr.shape != tuple(shape) or not np.all(np.isfinite(arr)):
+            raise self.error(key, f"must be finite numbers of shape {shape}, got {arr.shape}")
+        return arr
+
+    def string(self, key, default=None, choices=None) -> str:
+        x = self._get(key, default)
+        if not isinstance(x, str) or (choices is not None and x not in choices):
+            raise self.error(key, f"must be one of {list(choices)}" if choices else "a string")
+        return x
+
+    def boolean(self, key, default=None) -> bool:
+        x = self._get(key, default)
+        if not isinstance(x, bool):
+            raise self.error(key, "must be true or false")
+        return x
+
+    def table(self, key, known: set[str] | None = None, required: bool = False) -> Fields:
+        if required and key not in self.data:
+            raise self.error(key, "missing required table")
+        return Fields(self.data.get(key, {}), self.source, self.key(key), known)
+
+
+# ------------------------------------------------------------------------------------------
+# The scenario: slit placement and approach path
+# ------------------------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class SlitScenario:
+    """A slit crossing (configs/scenarios/slit_crossing.toml). Lengths [m], times [s].
+
+    The end point P_N moves on a straight line of `approach_length` along `direction` (default:
+    the end axis at the start) in `approach_time` (minimum-jerk timing), then the motors hold
+    for `settle_time`. The slit's centre line runs along that direction through the planned
+    tool centre at the end of the approach, shifted by `path_offset` along the normal; the
+    mouth lies `insertion` before that point. `normal_hint` is orthogonalized to the direction.
+    """
+
+    name: str
+    gap: float
+    depth: float
+    thickness: float
+    insertion: float
+    path_offset: float
+    normal_hint: tuple[float, float, float]
+    start_segment_angles: tuple[tuple[float, float], ...]  # (S, 2) [rad]
+    direction: tuple[float, float, float] | None
+    approach_length: float
+    approach_time: float
+    settle_time: float
+    settings: Settings
+    source: str
+
+    @property
+    def horizon(self) -> float:
+        return self.approach_time + self.settle_time
+
+
+_SCENARIO_TIMES = {"duration_s", "settle_s", "time_step_s", "output_every"}
+
+
+def scenario_from_dict(data: dict, source: str = "<dict>", quick: bool = False) -> SlitScenario:
+    """Validate a parsed scenario mapping; `quick` applies its ``[quick]`` overrides."""
+    top = Fields(
+        data, source, "", {"name", "description", "slit", "approach", "simulation", "quick"}
+    )
+    name = top.string("name")
+    sl = top.table(
+        "slit",
+        {"gap_m", "depth_m", "plate_thickness_m", "insertion_m", "path_offset_m", "normal"},
+        required=True,
+    )
+    ap = top.table(
+        "approach",
+        {"start_segment_angles_deg", "direction", "length_m", "duration_s", "settle_s"},
+        required=True,
+    )
+    sim = top.table("simulation", {"integrator", "time_step_s", "output_every", "tool"})
+    fast = top.table("quick", _SCENARIO_TIMES)
+    over = fast.data if quick else {}
+
+    def timed(table: Fields, key: str, **kw):
+        return (
+            Fields(over, source, "quick").number(key, **kw)
+            if key in over
+            else table.number(key, **kw)
+        )
+
+    seg = ap.data.get("start_segment_angles_deg")
+    if not isinstance(seg, list) or not seg:
+        raise ap.error("start_segment_angles_deg", "must be a list of [alpha, beta] per segment")
+    seg = ap.array("start_segment_angles_deg", (len(seg), 2))
+    direction = None
+    if ap.has("direction"):
+        d = ap.array("direction", (3,))
+        if np.linalg.norm(d) == 0:
+            raise ap.error("direction", "must be a non-zero vector")
+        direction = tuple(d / np.linalg.norm(d))
+    settings = Settings(
+        integrator=sim.string("integrator", DEFAULT_INTEGRATOR, tuple(INTEGRATORS)),
+        time_step=timed(sim, "time_step_s", default=2e-3, above=0.0),
+        output_every=timed(sim, "output_every", default=10, lo=1, integer=True),
+        tool=sim.boolean("tool", True),
+    )
+    return SlitScenario(
+        name=name,
+        gap=sl.number("gap_m", above=0.0),
+        depth=sl.number("depth_m", above=0.0),
+        thickness=sl.number("plate_thickness_m", above=0.0),
+        insertion=sl.number("insertion_m", lo=0.0),
+        path_offset=sl.number("path_offset_m", 0.0),
+        normal_hint=tuple(sl.array("normal", (3,))),
+        start_segment_angles=tuple(map(tuple, np.deg2rad(seg))),
+        direction=direction,
+        approach_length=ap.number("length_m", above=0.0),
+        approach_time=timed(ap, "duration_s", above=0.0),
+        settle_time=timed(ap, "settle_s", lo=0.0),
+        settings=settings,
+        source=source,
+    )
+
+
+def load_scenario(path, quick: bool = False) -> SlitScenario:
+    """Read and validate a slit-crossing scenario TOML (ConfigError names file, key, reason)."""
+    data, src = read_toml(path)
+    return scenario_from_dict(data, src, quick)
+
+
+class Crossing(NamedTuple):
+    """A planned crossing, ready to simulate (a pytree; one shared by every Monte-Carlo sample).
+
+    time: (K,) output grid = motor knots, step `settings.output_dt` [s]; motor: (K, W) planned
+    take-up l_m (Eq. 32) [m]; theta_plan: (K, 2N) planned joint angles [rad]; tool_plan: (K, 2)
+    planned tool centre in slit coordinates [m]. After the approach the plan holds.
+    """
+
+    slit: Slit
+    time: jax.Array
+    motor: jax.Array
+    theta_plan: jax.Array
+    tool_plan: jax.Array
+
+
+def _check_output_grid(scenario: SlitScenario) -> int:
+    dt = scenario.settings.output_dt
+    for what, t in (("approach.duration_s", scenario.approach_time), ("horizon", scenario.horizon)):
+        if abs(t / dt - round(t / dt)) > 1e-6:
+            raise ConfigError(
+                scenario.source,
+                what,
+                f"{t} s is not a multiple of the output step {dt} s (time_step_s * output_every)",
+            )
+    return int(round(scenario.horizon / dt)) + 1
+
+
+def aligned_posture(
+    arm: Arm, seg_start, target, direction, damping: float = 1e-2, iterations: int = 30
+) -> tuple[np.ndarray, float]:
+    """Segment angles (S, 2) [rad] with P_N at `target` and the end axis z_N along `direction`.
+
+    Levenberg-Marquardt iterations over the 2S segment angles q from `seg_start` on the
+    residual ``r = [P_N(q) - target; (z_N(q) - direction) * 1 m]`` (the axis error weighs like a
+    position error): ``(J^T J + lambda^2 I) dq = -J^T r``. With more angles than constraints the
+    damped steps stay near the start posture. Returns q and the residual norm [m] (the caller
+    checks it).
+    """
+    q0 = jnp.asarray(seg_start, dtype=jnp.float64).reshape(-1)
+    target, direction = jnp.asarray(target), jnp.asarray(direction)
+    lam2 = damping**2
+
+    def residual(q):
+        p, r = end_pose(arm, joint_angles(arm, q.reshape(-1, 2)))
+        return jnp.concatenate([p - target, r[:, 2] - direction])
+
+    def iterate(_, q):
+        jac = jax.jacfwd(residual)(q)
+        lhs = jac.T @ jac + lam2 * jnp.eye(q.shape[0])
+        return q - jnp.linalg.solve(lhs, jac.T @ residual(q))
+
+    q = jax.lax.fori_loop(0, iterations, iterate, q0)
+    return np.asarray(q).reshape(-1, 2), float(jnp.linalg.norm(residual(q)))
+
+
+def prepare_crossing(arm: Arm, scenario: SlitScenario, tolerance: float = 1e-4) -> Crossing:
+    """Plan the approach on `arm` and place the slit (`SlitScenario`).
+
+    The end of the approach is the posture with P_N on the straight line and the end axis along
+    it (`aligned_posture`); the plan (`planning.plan_trajectory`, one Cartesian leg with
+    minimum-jerk timing) follows the line with the posture interpolated between the two. Raises
+    PhysicalFailure when no aligned posture reaches the end of the line within `tolerance` [m].
+    """
+    seg0 = np.asarray(scenario.start_segment_angles)
+    if seg0.shape != (arm.n_segments, 2):
+        raise ConfigError(
+            scenario.source,
+            "approach.start_segment_angles_deg",
+            f"has {seg0.shape[0]} segments, the arm has {arm.n_segments}",
+        )
+    n_out = _check_output_grid(scenario)
+    dt = scenario.settings.output_dt
+    p0, r0 = end_pose(arm, joint_angles(arm, jnp.asarray(seg0)))
+    direction = np.asarray(r0[:, 2] if scenario.direction is None else scenario.direction)
+    direction = direction / np.linalg.norm(direction)
+    target = np.asarray(p0) + scenario.approach_length * direction
+    seg1, miss = aligned_posture(arm, seg0, target, direction)
+    if not miss <= tolerance:
+        raise PhysicalFailure(
+            f"slit scenario {scenario.name}: no posture puts the end point at "
+            f"{np.round(target, 4).tolist()} m with the end axis along the approach "
+            f"(residual {1e3 * miss:.2f} mm); shorten approach.length_m or change the start"
+        )
+    plan = plan_trajectory(
+        arm,
+        [
+            Waypoint(0.0, segment_angles=seg0),
+            Waypoint(scenario.approach_time, segment_angles=seg1, leg="cartesian"),
+        ],
+        sample_dt=dt,
+    )
+    time = jnp.arange(n_out) * dt
+    motor = jax.vmap(lambda t: motor_at(plan.time, plan.motor, t))(time)
+    held = n_out - plan.joint_angles.shape[0]
+    theta_plan = jnp.concatenate(
+        [plan.joint_angles, jnp.repeat(plan.joint_angles[-1:], held, axis=0)]
+    )
+    tool_world = jax.vmap(lambda th: tool_centre(arm, *end_pose(arm, th)))(theta_plan)
+    normal = np.asarray(scenario.normal_hint, dtype=float)
+    normal = normal - (normal @ direction) * direction
+    if np.linalg.norm(normal) < 1e-9:
+        raise ConfigError(scenario.source, "slit.normal", "is parallel to the approach direction")
+    normal = normal / np.linalg.norm(normal)
+    origin = (
+        np.asarray(tool_world[-1])
+        - (scenario.path_offset + 0.5 * scenario.gap) * normal
+        - scenario.insertion * direction
+    )
+    slit = make_slit(origin, direction, normal, scenario.gap, scenario.depth, scenario.thickness)
+    return Crossing(slit, time, motor, theta_plan, slit_coordinates(slit, tool_world))
+
+
+# ------------------------------------------------------------------------------------------
+# Simulating the crossing
+# ------------------------------------------------------------------------------------------
+
+
+def static_equilibrium(arm: Arm, theta: jax.Array, motor: jax.Array, iterations: int = 8):
+    """Joint angles at rest under the motor take-up `motor` (W,): Newton on Eq. 28 at rest.
+
+    Solves ``f(theta) - bias(theta, 0) = 0`` (cable network force `cables.cable_forces` at zero
+    rate, so no friction; bias = gravity) from `theta`, with the Jacobian by forward-mode
+    autodiff. Returns theta (2N,) [rad] and the residual force norm [N m].
+    """
+    tool = True
+
+    def residual(th):
+        return cable_forces(arm, th, None, motor) - bias_forces(
+            arm, th, jnp.zeros_like(th), tool=tool
+        )
+
+    def newton(_, th):
+        return th - jnp.linalg.solve(jax.jacfwd(residual)(th), residual(th))
+
+    theta = jax.lax.fori_loop(0, iterations, newton, theta)
+    return theta, jnp.linalg.norm(residual(theta))
+
+
+class CrossingMetrics(NamedTuple):
+    """Scalars of one simulated crossing (a pytree: vmap gives one array per field).
+
+    Lengths [m], times [s]. Deviation = tool-centre height above the lower surface minus the
+    planned height; "after entry" = from the first sample with the tool centre past the mouth.
+    amplitude: half the peak-to-peak deviation after entry (the oscillation, Fig. 23);
+    max_deviation: largest |deviation| after entry; rms_oscillation: RMS of the deviation about
+    its mean after entry; min_clearance: smallest clearance of any body to either plate, with
+    its time and body index (N = the tool); first_contact_time: inf when no contact;
+    first_contact_body: -1 when none; failure: `dynamics.FAILURES` code; equilibrium_residual:
+    of the start [N m].
+    """
+
+    amplitude: jax.Array
+    max_deviation: jax.Array
+    rms_oscillation: jax.Array
+    entered: jax.Array
+    entry_time: jax.Array
+    min_clearance: jax.Array
+    min_clearance_time: jax.Array
+    min_clearance_body: jax.Array
+    contact: jax.Array
+    first_contact_time: jax.Array
+    first_contact_body: jax.Array
+    failure: jax.Array
+    failure_time: jax.Array
+    equilibrium_residual: jax.Array
+
+
+def shaped_motor(crossing: Crossing, fraction, delay) -> jax.Array:
+    """(K, W) motor take-up through a two-impulse input shaper [m] (differentiable).
+
+    ``l_m'(t) = (1 - fraction) l_m(t) + fraction l_m(t - delay)``: the classic zero-vibration
+    shaper cancels a mode of period 2 delay when fraction = 1/2 (no damping). fraction in
+    [0, 1], delay [s]; (0, any) is the plan itself.
+    """
+    late = jax.vmap(lambda t: motor_at(crossing.time, crossing.motor, t - delay))(crossing.time)
+    return (1.0 - fraction) * crossing.motor + fraction * late
+
+
+def crossing_rollout(
+    arm: Arm, crossing: Crossing, settings: Settings, motor: jax.Array | None = None
+):
+    """Simulate the crossing from rest at the static equilibrium of the first motor knots.
+
+    Returns theta (K, 2N) on `crossing.time` [rad], the final `dynamics.Carry` (failure code and
+    time) and the equilibrium residual [N m]. motor: (K, W) take-up (default the plan's).
+    Pure; jit with `settings` static.
+    """
+    motor = crossing.motor if motor is None else motor
+    theta0, res = static_equilibrium(arm, crossing.theta_plan[0], motor[0])
+    n = crossing.time.shape[0] - 1
+    carry, (theta, _) = motor_rollout(arm, crossing.time, motor, theta0, None, n, settings)
+    return jnp.concatenate([theta0[None], theta]), carry, res
+
+
+def tool_track(arm: Arm, slit: Slit, thetas: jax.Array) -> jax.Array:
+    """(T, 2) tool centre in slit coordinates along joint angles (T, 2N) [m]."""
+    world = jax.vmap(lambda th: tool_centre(arm, *end_pose(arm, th)))(thetas)
+    return slit_coordinates(slit, world)
+
+
+def crossing_metrics(arm: Arm, crossing: Crossing, theta: jax.Array, carry, residual):
+    """`CrossingMetrics` of a simulated crossing theta (K, 2N) (pure, differentiable a.e.)."""
+    time = crossing.time
+    tool = tool_track(arm, crossing.slit, theta)
+    entered = jax.lax.cummax((tool[:, 0] >= 0).astype(jnp.int32)) > 0
+    any_entry = jnp.any(entered)
+    n_after = jnp.maximum(jnp.sum(entered), 1)
+    dev = tool[:, 1] - crossing.tool_plan[:, 1]
+    hi = jnp.max(jnp.where(entered, dev, -jnp.inf))
+    lo = jnp.min(jnp.where(entered, dev, jnp.inf))
+    mean = jnp.sum(jnp.where(entered, dev, 0.0)) / n_after
+    rms = jnp.sqrt(jnp.sum(jnp.where(entered, (dev - mean) ** 2, 0.0)) / n_after)
+    clear = trajectory_clearances(arm, crossing.slit, theta)  # (K, B, 2)
+    per_time_body = jnp.min(clear, axis=2)  # (K, B)
+    flat = jnp.argmin(per_time_body)
+    k_min, b_min = jnp.unravel_index(flat, per_time_body.shape)
+    touching = per_time_body <= 0
+    touch_any = jnp.any(touching, axis=1)
+    k_first = jnp.argmax(touch_any)
+    contact = jnp.any(touch_any)
+    zero = jnp.zeros((), time.dtype)
+    return CrossingMetrics(
+        amplitude=jnp.where(any_entry, 0.5 * (hi - lo), zero),
+        max_deviation=jnp.where(any_entry, jnp.maximum(hi, -lo), zero),
+        rms_oscillation=rms,
+        entered=any_entry,
+        entry_time=jnp.where(any_entry, time[jnp.argmax(entered)], jnp.inf),
+        min_clearance=per_time_body[k_min, b_min],
+        min_clearance_time=time[k_min],
+        min_clearance_body=b_min,
+        contact=contact,
+        first_contact_time=jnp.where(contact, time[k_first], jnp.inf),
+        first_contact_body=jnp.where(contact, jnp.argmin(per_time_body[k_first]), -1),
+        failure=carry.failure,
+        failure_time=carry.failure_time,
+        equilibrium_residual=residual,
+    )
+
+
+def crossing_sample(
+    arm: Arm, crossing: Crossing, settings: Settings, motor: jax.Array | None = None
+) -> CrossingMetrics:
+    """Rollout and metrics of one crossing: the per-sample model of Monte-Carlo and tuning."""
+    theta, carry, res = crossing_rollout(arm, crossing, settings, motor)
+    return crossing_metrics(arm, crossing, theta, carry, res)
