@@ -21,6 +21,7 @@ from sccm_jax.kinematics import (  # noqa: E402
     segment_angles,
 )
 from sccm_jax.modal import modes, natural_frequencies  # noqa: E402
+from sccm_jax.statics import equilibrium, holding_tensions, tangent_stiffness  # noqa: E402
 from sccm_jax.stiffness import (  # noqa: E402
     cartesian_stiffness,
     critical_tension,
@@ -47,6 +48,8 @@ __all__ = [
     "end_jacobian",
     "end_pose",
     "end_stiffness",
+    "equilibrium",
+    "holding_tensions",
     "joint_angles",
     "joint_stiffness",
     "joint_stiffness_parts",
@@ -56,4 +59,5 @@ __all__ = [
     "modes",
     "natural_frequencies",
     "segment_angles",
+    "tangent_stiffness",
 ]

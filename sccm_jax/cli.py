@@ -180,6 +180,144 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 # ------------------------------------------------------------------------------------------
+# sccm slit, sccm montecarlo, sccm tune (studies of issue 6)
+# ------------------------------------------------------------------------------------------
+
+
+def _slit_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--scenario",
+        default="configs/scenarios/slit_crossing.toml",
+        help="slit-crossing scenario TOML (output: out/<scenario name>)",
+    )
+    p.add_argument("--quick", action="store_true", help="the scenario's [quick] horizon and step")
+
+
+@command(
+    "slit", "simulate a slit crossing and check the clearances (Sec. 5.5, Fig. 23)", _slit_args
+)
+def cmd_slit(args: argparse.Namespace) -> int:
+    import sccm_jax as sj
+    from sccm_jax.studies.slit import load_scenario, run_scenario
+
+    scenario = load_scenario(args.scenario, quick=args.quick)
+    arm = sj.load_arm(args.config)
+    out = Path(args.out) if args.out else Path("out") / scenario.name
+    res = run_scenario(arm, scenario, out, config=args.config)
+    c = res["contact"]
+    print(
+        f"scenario {scenario.name}: {res['steps']} steps in {res['wall_seconds']:.1f} s, "
+        f"simulation {res['failure']}"
+    )
+    print(
+        f"oscillation amplitude after entry {1e3 * res['amplitude_m']:.2f} mm, largest deviation "
+        f"{1e3 * res['max_deviation_m']:.2f} mm, smallest clearance "
+        f"{1e3 * c['smallest_clearance_m']:.2f} mm ({c['smallest_clearance_body']}, "
+        f"{c['smallest_clearance_surface']} surface, t = {c['smallest_clearance_time_s']:.2f} s)"
+    )
+    first = c["first_contact"]
+    print(
+        "no contact"
+        if first is None
+        else f"CONTACT: {first['body']} touches the {first['surface']} surface at "
+        f"t = {first['time_s']:.2f} s"
+    )
+    print(f"wrote {', '.join(res['files'])} and summary.json to {out}")
+    return 0
+
+
+def _montecarlo_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--study", required=True, help="study TOML, e.g. configs/studies/slit_mc.toml")
+    p.add_argument("--samples", type=int, default=None, help="override the study's samples")
+    p.add_argument("--seed", type=int, default=None, help="override the study's seed")
+    p.add_argument("--chunk", type=int, default=None, help="override samples per compiled call")
+    p.add_argument("--batch", type=int, default=None, help="override samples vmap-ed per device")
+    p.add_argument(
+        "--sensitivity-samples", type=int, default=None, help="override sensitivity_samples"
+    )
+    p.add_argument("--quick", action="store_true", help="use the scenario's [quick] settings")
+
+
+@command(
+    "montecarlo",
+    "Monte-Carlo robustness of the slit crossing, sharded over all devices",
+    _montecarlo_args,
+)
+def cmd_montecarlo(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    import sccm_jax as sj
+    from sccm_jax.studies.montecarlo import load_study, run_study
+
+    arm = sj.load_arm(args.config)
+    study = load_study(args.study, arm)
+    changes = {
+        k: v
+        for k, v in {
+            "samples": args.samples,
+            "seed": args.seed,
+            "chunk": args.chunk,
+            "batch": args.batch,
+            "sensitivity_samples": args.sensitivity_samples,
+        }.items()
+        if v is not None
+    }
+    for k, v in changes.items():
+        if v < (0 if k in ("seed", "sensitivity_samples") else 1):
+            raise InputError(f"--{k.replace('_', '-')}", f"must not be {v}")
+    study = dataclasses.replace(study, quick=study.quick or args.quick, **changes)
+    out = Path(args.out) if args.out else Path("out") / study.name
+
+    def progress(done: int, n: int) -> None:
+        print(f"  {done}/{n} samples", file=sys.stderr, flush=True)
+
+    res = run_study(study, arm, out, config=args.config, progress=progress)
+    lo, hi = res["p_contact_wilson95"]
+    p = res["p_contact"]
+    print(
+        f"study {study.name}: {res['samples']} samples, seed {study.seed}, "
+        f"{res['samples_per_second']:.2f} samples/s"
+    )
+    print(
+        f"P(contact) = {'n/a' if p is None else f'{p:.4f}'} (95 % Wilson [{lo:.4f}, {hi:.4f}]) "
+        f"over {res['simulated']} simulated samples; {res['diverged']} diverged"
+    )
+    a = res["amplitude_m"]
+    if a is not None:
+        print(
+            f"amplitude after entry: median {1e3 * a['median']:.2f} mm, q95 {1e3 * a['q95']:.2f} mm"
+        )
+    print(f"wrote {', '.join(res['files'])} and summary.json to {out}")
+    return 0
+
+
+def _tune_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--study", required=True, help="tuning TOML, e.g. configs/studies/tune_*.toml")
+    p.add_argument("--steps", type=int, default=None, help="override the optimizer's steps")
+    p.add_argument("--seed", type=int, default=None, help="override the random-search seed")
+    p.add_argument("--quick", action="store_true", help="use the scenario's [quick] settings")
+
+
+@command("tune", "gradient-based tension tuning against a random search", _tune_args)
+def cmd_tune(args: argparse.Namespace) -> int:
+    import sccm_jax as sj
+    from sccm_jax.studies.tune import load_study, run_study
+
+    arm = sj.load_arm(args.config)
+    study = load_study(args.study, arm, steps=args.steps, seed=args.seed, quick=args.quick)
+    out = Path(args.out) if args.out else Path("out") / study.name
+    res = run_study(study, arm, out, config=args.config)
+    a, r = res["adam"], res["random_search"]
+    print(f"study {study.name} ({study.objective}): {res['evaluations']} model evaluations each")
+    print(f"  adam:          objective {a['objective']:.6g} in {a['seconds']:.1f} s")
+    print(f"  random search: objective {r['objective']:.6g} in {r['seconds']:.1f} s")
+    for name, c in res["constraints"].items():
+        print(f"  constraint {name}: {c}")
+    print(f"wrote {', '.join(res['files'])} and summary.json to {out}")
+    return 0
+
+
+# ------------------------------------------------------------------------------------------
 # sccm reproduce
 # ------------------------------------------------------------------------------------------
 

@@ -269,12 +269,22 @@ def motor_rollout(
     return advance(arm, force_fn, initial_carry(theta0, theta_dot0), n_samples, settings)
 
 
-_chunk = jax.jit(
-    lambda arm, plan_time, motor, carry, n_samples, settings: advance(
-        arm, cable_force_fn(arm, plan_time, motor), carry, n_samples, settings
-    ),
-    static_argnames=("n_samples", "settings"),
-)
+def _chunk_advance(arm, plan_time, motor, carry, n_samples, settings):
+    return advance(arm, cable_force_fn(arm, plan_time, motor), carry, n_samples, settings)
+
+
+_chunk = jax.jit(_chunk_advance, static_argnames=("n_samples", "settings"))
+
+
+def _chunk_runner(arm: Arm, settings: Settings):
+    """The jit-compiled chunk: the arm is a traced argument (one compile for every arm of the
+    same structure), except for the MJX chain backend, which needs it concrete (closed over)."""
+    if settings.backend != "mjx":
+        return _chunk
+    return jax.jit(
+        lambda _, *args, **kw: _chunk_advance(arm, *args, **kw),
+        static_argnames=("n_samples", "settings"),
+    )
 
 
 class Simulation(NamedTuple):
@@ -353,9 +363,10 @@ def simulate_plan(
     carry = initial_carry(plan.joint_angles[0], None)
     motor = jnp.asarray(plan.motor)
     thetas, rates = [], []
+    run = _chunk_runner(arm, settings)
     wall0 = _time.perf_counter()
     for c in range(chunks):
-        carry, (th, td) = _chunk(arm, plan_time, motor, carry, per_chunk, settings)
+        carry, (th, td) = run(arm, plan_time, motor, carry, n_samples=per_chunk, settings=settings)
         thetas.append(np.asarray(th))
         rates.append(np.asarray(td))
         if progress is not None:

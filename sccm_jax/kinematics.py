@@ -130,20 +130,16 @@ def link_frames(arm: Arm, theta: jax.Array) -> tuple[jax.Array, jax.Array]:
     """Joint centres and link orientations (Eq. 7-9, spec conventions).
 
     Returns ``positions`` (N + 1, 3) = P_0 .. P_N and ``rotations`` (N, 3, 3) = R_0 .. R_(N-1),
-    world frame [m]. A `lax.scan` over joints: compile time does not grow with N.
+    world frame [m]. ``R_j`` is a prefix product of the joint rotations (`lax.associative_scan`,
+    log N depth: compile time barely grows with N, and it runs in parallel on a GPU) and
+    ``P_(j+1) = sum_(i <= j) a_i R_i z`` a prefix sum.
     """
     t1, t2 = joint_pairs(arm, theta)
-
-    def step(carry, xs):
-        rot, pos = carry
-        a1, a2, length = xs
-        rot = rot @ rot_x(a2) @ rot_y(a1)
-        nxt = pos + rot @ jnp.array([0.0, 0.0, 1.0]) * length
-        return (rot, nxt), (rot, nxt)
-
-    init = (jnp.eye(3, dtype=theta.dtype), jnp.zeros(3, dtype=theta.dtype))
-    _, (rots, nxt) = jax.lax.scan(step, init, (t1, t2, arm.link_length.astype(theta.dtype)))
-    return jnp.concatenate([init[1][None], nxt], axis=0), rots
+    local = jax.vmap(lambda a1, a2: rot_x(a2) @ rot_y(a1))(t1, t2)
+    rots = jax.lax.associative_scan(jnp.matmul, local)
+    steps = rots[:, :, 2] * arm.link_length.astype(theta.dtype)[:, None]
+    pos = jnp.concatenate([jnp.zeros((1, 3), theta.dtype), jnp.cumsum(steps, axis=0)], axis=0)
+    return pos, rots
 
 
 def end_pose(arm: Arm, theta: jax.Array) -> tuple[jax.Array, jax.Array]:

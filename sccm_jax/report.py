@@ -35,6 +35,10 @@ STUDIES: dict[str, tuple[str, str]] = {
         "Natural frequencies against driving tension (Sec. 5.3, Eq. 36, Fig. 9)",
         "sccm_jax.studies.stiffness_paper:fig9",
     ),
+    "capstan_hysteresis": (
+        "Capstan friction hysteresis of a bend-and-return cycle (Sec. 4.1, Eq. 30)",
+        "sccm_jax.studies.hysteresis:reproduce",
+    ),
 }
 
 ROW_KEYS = ("quantity", "paper", "model", "difference", "cause")

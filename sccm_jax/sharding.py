@@ -1,11 +1,14 @@
 """The sample axis of a batched study, sharded over devices and run in memory-bounded chunks.
 
-A study is a function of one sample *index* (``fn(i) -> pytree of arrays``, pure jnp; the
-sample's inputs are drawn from the index inside it, so nothing large travels from the host).
-`map_samples` evaluates it for ``i = 0 .. n - 1``: chunk by chunk (a Python loop over one
-compiled program, so memory is bounded by the chunk), each chunk `vmap`-ed and split over the
-devices of a one-axis `Mesh` by `shard_map` (no communication: samples are independent). The
-result for sample i does not depend on the chunk size or on the device count.
+A study is a function of one sample *index* (``fn(static, data, i) -> pytree of arrays``, pure
+jnp; the sample's inputs are drawn from the index inside it, so nothing large travels from the
+host; `data` is shared by all samples). `map_samples` evaluates it for ``i = 0 .. n - 1``, chunk
+by chunk (a Python loop over one compiled program), each chunk split over the devices of a
+one-axis `Mesh` by `shard_map` (no communication: samples are independent) and, on each device,
+`vmap`-ed over `batch` samples at a time (`lax.map`; the batch bounds the memory). Every sample
+goes through the same vmap-of-`batch` program, so its result is bit-identical whatever the chunk
+size and the device count (a vmap of another width may round differently, and the stiff
+friction dynamics can amplify a last-bit difference).
 
 Multi-host: start every process with ``jax.distributed.initialize()`` (coordinator address,
 process count and id from the arguments or the cluster's environment) before anything else;
@@ -16,10 +19,10 @@ process (`multihost_utils.process_allgather`). See docs/studies.md for the comma
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Sequence
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
@@ -37,11 +40,14 @@ def sample_mesh(devices: Sequence[jax.Device] | None = None) -> Mesh:
     return Mesh(np.asarray(devs), (AXIS,))
 
 
-def chunk_size(requested: int, n_devices: int) -> int:
-    """The chunk actually used: `requested` rounded up to a multiple of the device count."""
+def chunk_size(requested: int, batch: int, n_devices: int) -> int:
+    """Samples per compiled call: `requested` rounded up to a multiple of batch x devices."""
     if requested < 1:
         raise InputError("chunk", f"must be a positive number of samples, got {requested}")
-    return -(-requested // n_devices) * n_devices
+    if batch < 1:
+        raise InputError("batch", f"must be a positive number of samples, got {batch}")
+    step = batch * n_devices
+    return -(-requested // step) * step
 
 
 def _indices(mesh: Mesh, start: int, size: int) -> jax.Array:
@@ -59,35 +65,52 @@ def _to_host(tree):
     return jax.tree.map(np.asarray, tree)
 
 
-def sharded_batch(fn: Callable, mesh: Mesh) -> Callable:
-    """jit of ``vmap(fn)`` over a 1-D index array, split over the mesh's devices (shard_map)."""
-    batched = jax.shard_map(jax.vmap(fn), mesh=mesh, in_specs=P(AXIS), out_specs=P(AXIS))
-    return jax.jit(batched)
+@functools.lru_cache(maxsize=16)
+def sharded_batch(fn: Callable, static, mesh: Mesh, batch: int) -> Callable:
+    """Compiled ``fn(static, data, i)`` over a 1-D index array: split over the mesh's devices
+    (`shard_map`, `data` replicated), each device `vmap`-ing `batch` samples at a time in a
+    `lax.map` loop over its share. Cached on (fn, static, mesh, batch): a rerun with other data
+    of the same shapes (another seed, other spreads) reuses the compiled program."""
+
+    def per_device(data, indices):
+        return jax.lax.map(lambda i: fn(static, data, i), indices, batch_size=batch)
+
+    # check_vma=False: per-sample loops start from replicated data and become per-device values;
+    # nothing is communicated, so the varying-axes typing has nothing to protect.
+    sharded = jax.shard_map(
+        per_device, mesh=mesh, in_specs=(P(), P(AXIS)), out_specs=P(AXIS), check_vma=False
+    )
+    return jax.jit(sharded)
 
 
 def map_samples(
-    fn: Callable[[jax.Array], object],
+    fn: Callable,
     n: int,
     chunk: int,
+    data=None,
+    static=None,
     mesh: Mesh | None = None,
     progress: Callable[[int, int], None] | None = None,
-    batch: Callable | None = None,
+    batch: int = 1,
 ):
-    """``fn(i)`` for i = 0 .. n - 1, stacked along a leading axis (NumPy arrays on the host).
+    """``fn(static, data, i)`` for i = 0 .. n - 1, stacked along a leading axis (NumPy arrays).
 
-    chunk: samples per compiled call (rounded up to a multiple of the device count; the last
-    chunk is padded with extra indices whose results are dropped). mesh: default every device.
-    progress(done, n) is called after each chunk. batch: a `sharded_batch(fn, mesh)` to reuse
-    (skips recompilation across calls).
+    fn: a module-level function (it keys the compilation cache); static: hashable, fixed at
+    trace time (e.g. `dynamics.Settings`); data: a pytree of arrays shared by every sample.
+    batch: samples `vmap`-ed together on one device (bounds the memory held at once);
+    chunk: samples per compiled call (rounded up to a multiple of batch x devices; the last
+    chunk is padded with extra indices whose results are dropped). Every sample is computed by
+    the same vmap-of-`batch` program whatever the chunk and the device count, so its result is
+    bit-identical across them. mesh: default every device. progress(done, n) after each chunk.
     """
     if n < 1:
         raise InputError("samples", f"must be a positive number, got {n}")
     mesh = sample_mesh() if mesh is None else mesh
-    size = chunk_size(min(chunk, n), mesh.devices.size)
-    run = sharded_batch(fn, mesh) if batch is None else batch
+    size = chunk_size(min(chunk, n), batch, mesh.devices.size)
+    run = sharded_batch(fn, static, mesh, batch)
     parts = []
     for start in range(0, n, size):
-        parts.append(_to_host(run(_indices(mesh, start, size))))
+        parts.append(_to_host(run(data, _indices(mesh, start, size))))
         if progress is not None:
             progress(min(start + size, n), n)
     return jax.tree.map(lambda *xs: np.concatenate(xs)[:n], *parts)
@@ -102,8 +125,3 @@ def device_summary(mesh: Mesh) -> dict:
         "devices": [str(d) for d in devs],
         "process_count": jax.process_count(),
     }
-
-
-def as_index(i) -> jax.Array:
-    """An int32 scalar sample index (for calling a per-sample function directly)."""
-    return jnp.asarray(i, dtype=jnp.int32)

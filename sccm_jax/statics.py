@@ -34,8 +34,8 @@ class Equilibrium(NamedTuple):
     """Result of `equilibrium` (a pytree: vmap-able).
 
     theta (2N,) [rad]; residual (2N,) force imbalance left [N m]; residual_norm max |residual|;
-    iterations; converged (residual_norm <= tol); stiffness (2N, 2N) tangent ``-dr/dtheta``
-    at theta [N m/rad]; sliding (W, N, 2) the kappa used at theta.
+    iterations; converged (residual_norm <= tol); sliding (W, N, 2) the kappa used at theta.
+    The stiffness at the solution is `tangent_stiffness`.
     """
 
     theta: jax.Array
@@ -43,7 +43,6 @@ class Equilibrium(NamedTuple):
     residual_norm: jax.Array
     iterations: jax.Array
     converged: jax.Array
-    stiffness: jax.Array
     sliding: jax.Array
 
     def raise_if_failed(self, where: str = "equilibrium") -> Equilibrium:
@@ -71,6 +70,23 @@ def sliding_since(arm: Arm, theta, previous, slide_length) -> jax.Array:
     return jnp.tanh(hole_shortening(arm, change) / slide_length)
 
 
+def static_residual(arm: Arm, theta, motor, external_wrench=None, sliding=None) -> jax.Array:
+    """(2N,) force imbalance ``tau_cable + J^T w`` at rest [N m] (zero at an equilibrium)."""
+    tau = cable_forces(arm, theta, None, motor, sliding=sliding)
+    if external_wrench is None:
+        return tau
+    return tau + end_jacobian(arm, theta).T @ external_wrench
+
+
+def tangent_stiffness(arm: Arm, theta, motor, external_wrench=None, sliding=None) -> jax.Array:
+    """(2N, 2N) ``-d static_residual / d theta`` at fixed sliding directions [N m/rad].
+
+    Frictionless and without a wrench it is the Hessian of the cable energy; with taut cables
+    it equals the paper's K_theta = sum F H + G^T K G + K_c (Eq. 22) up to the smooth clamp.
+    """
+    return -jax.jacfwd(lambda th: static_residual(arm, th, motor, external_wrench, sliding))(theta)
+
+
 def equilibrium(
     arm: Arm,
     motor,
@@ -95,17 +111,13 @@ def equilibrium(
     """
     n2 = 2 * arm.n_joints
     motor = _vector(motor, (arm.n_cables,), "motor")
-    wrench = (
-        jnp.zeros(6)
-        if external_wrench is None
-        else _vector(external_wrench, (6,), "external_wrench")
-    )
+    wrench = None if external_wrench is None else _vector(external_wrench, (6,), "external_wrench")
     theta0 = jnp.zeros(n2) if theta0 is None else _vector(theta0, (n2,), "theta0")
     if sliding is not None and previous is not None:
         raise InputError("sliding", "give either an imposed sliding or a previous configuration")
     if previous is not None:
         previous = _vector(previous, (n2,), "previous")
-    if not slide_length > 0:
+    if isinstance(slide_length, int | float) and not slide_length > 0:
         raise InputError("slide_length", f"must be positive, got {slide_length}")
 
     def kappa(theta):
@@ -116,8 +128,7 @@ def equilibrium(
         return sliding_array(arm, 0.0)
 
     def residual(theta):
-        tau = cable_forces(arm, theta, None, motor, sliding=kappa(theta))
-        return tau + end_jacobian(arm, theta).T @ wrench
+        return static_residual(arm, theta, motor, wrench, kappa(theta))
 
     def merit(r):
         return jnp.max(jnp.abs(r))
@@ -155,7 +166,6 @@ def equilibrium(
         residual_norm=norm,
         iterations=it,
         converged=norm <= tol,
-        stiffness=-jax.jacfwd(residual)(theta),
         sliding=kappa(theta),
     )
 
@@ -213,13 +223,9 @@ def holding_tensions(
     """
     n2, n_seg = 2 * arm.n_joints, arm.n_segments
     theta = _vector(theta, (n2,), "theta")
-    wrench = (
-        jnp.zeros(6)
-        if external_wrench is None
-        else _vector(external_wrench, (6,), "external_wrench")
-    )
+    wrench = None if external_wrench is None else _vector(external_wrench, (6,), "external_wrench")
     common = jnp.broadcast_to(jnp.asarray(common_tension, dtype=jnp.float64), (n_seg,))
-    if not 0 < t_min < t_max:
+    if isinstance(t_min, int | float) and isinstance(t_max, int | float) and not 0 < t_min < t_max:
         raise InputError("t_min, t_max", f"need 0 < t_min < t_max, got {t_min}, {t_max}")
     kappa = sliding_array(arm, 0.0 if sliding is None else sliding)
     factors = capstan_factors(arm, hole_wrap_angles(arm, theta), kappa)  # (W, N)
@@ -228,8 +234,11 @@ def holding_tensions(
     seg_of_joint = jnp.asarray(arm.joint_segment)
     unit = jax.ops.segment_sum(jnp.moveaxis(per_joint, 1, 0), seg_of_joint, num_segments=n_seg)
     unit = jnp.moveaxis(unit, 1, 2)  # (S, 2, W)
-    load = jnp.reshape(end_jacobian(arm, theta).T @ wrench, (arm.n_joints, 2))
-    load = jax.ops.segment_sum(load, seg_of_joint, num_segments=n_seg)  # (S, 2)
+    if wrench is None:
+        load = jnp.zeros((n_seg, 2))
+    else:
+        load = jnp.reshape(end_jacobian(arm, theta).T @ wrench, (arm.n_joints, 2))
+        load = jax.ops.segment_sum(load, seg_of_joint, num_segments=n_seg)  # (S, 2)
     # per-cable bounds on the motor-end tension from the crossing tensions (F > 0 scales them)
     crossed = jnp.asarray(arm.crossing_mask)
     lo = t_min / jnp.min(jnp.where(crossed, factors, jnp.inf), axis=1)
@@ -264,9 +273,7 @@ def holding_tensions(
     segment_residual = load - jnp.einsum("skw,w->sk", unit, tension)
     balance_ok = jnp.max(jnp.abs(segment_residual), axis=1) <= 1e-9 * (1 + jnp.max(jnp.abs(load)))
     motor = cable_lengths(arm, theta) - rest_lengths(arm) - _tension_to_elongation(arm, tension)
-    joint_residual = (
-        cable_forces(arm, theta, None, motor, sliding=kappa) + end_jacobian(arm, theta).T @ wrench
-    )
+    joint_residual = static_residual(arm, theta, motor, wrench, kappa)
     return HoldingTensions(
         motor=motor,
         tension=tension,

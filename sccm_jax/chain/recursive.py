@@ -5,7 +5,7 @@ a motion vector is ``[omega; v_O]``, a force vector ``[moment about O; force]``.
 is a revolute axis ``u`` through pivot ``p`` (`kinematics.joint_axes`), so its motion subspace is
 ``S = [u; p x u]``. Because every quantity is expressed in the one world frame, the recursions
 over the chain become prefix sums over links: no Python loop over links is traced and the compile
-time does not grow with N (the only `lax.scan` is the one in `kinematics.link_frames`).
+time does not grow with N (the only recursion is the associative scan of `link_frames`).
 
 * `mass_matrix`: composite-rigid-body algorithm. With ``I^c_k`` the summed spatial inertia of
   links k..N-1 (and the tool), ``M[a, b] = S_a^T I^c_max(k(a), k(b)) S_b`` for joint angles a, b

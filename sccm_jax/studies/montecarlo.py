@@ -80,16 +80,16 @@ UNITS = {
 Z95 = 1.959963984540054  # two-sided 95 % normal quantile
 
 
-def nominal_values(arm: Arm) -> np.ndarray:
+def nominal_values(arm: Arm) -> jax.Array:
     """(6,) nominal scalar parameters of `arm` (means of its leaves; link_mass factor 1)."""
-    return np.array(
+    return jnp.stack(
         [
-            float(arm.hole_mu),
-            float(jnp.mean(arm.cable_modulus)),
-            float(jnp.mean(arm.cable_area)),
-            1.0,
-            float(arm.tool_mass),
-            float(jnp.mean(arm.cable_pretension)),
+            arm.hole_mu,
+            jnp.mean(arm.cable_modulus),
+            jnp.mean(arm.cable_area),
+            jnp.ones_like(arm.hole_mu),
+            arm.tool_mass,
+            jnp.mean(arm.cable_pretension),
         ]
     )
 
@@ -127,6 +127,7 @@ class MonteCarloStudy:
     samples: int
     seed: int
     chunk: int
+    batch: int
     sensitivity_samples: int
     quick: bool
     parameters: tuple[tuple[str, Distribution], ...]
@@ -143,6 +144,7 @@ _STUDY_KEYS = {
     "samples",
     "seed",
     "chunk",
+    "batch",
     "sensitivity_samples",
     "quick",
     "parameters",
@@ -199,7 +201,7 @@ def study_from_dict(data: dict, arm: Arm, source: str = "<dict>") -> MonteCarloS
     if not name.replace("_", "").replace("-", "").isalnum():
         raise top.error("name", "must be letters, digits, _ or -")
     params = top.table("parameters", set(PARAMETERS))
-    nominal = dict(zip(SCALARS, nominal_values(arm), strict=True))
+    nominal = dict(zip(SCALARS, np.asarray(nominal_values(arm)).tolist(), strict=True))
     dists = []
     for p in PARAMETERS:
         if not params.has(p):
@@ -219,7 +221,8 @@ def study_from_dict(data: dict, arm: Arm, source: str = "<dict>") -> MonteCarloS
         scenario=top.string("scenario"),
         samples=top.number("samples", lo=1, integer=True),
         seed=top.number("seed", 0, lo=0, integer=True),
-        chunk=top.number("chunk", 64, lo=1, integer=True),
+        chunk=top.number("chunk", 256, lo=1, integer=True),
+        batch=top.number("batch", 16, lo=1, integer=True),
         sensitivity_samples=top.number("sensitivity_samples", 0, lo=0, integer=True),
         quick=top.boolean("quick", False),
         parameters=tuple(dists),
@@ -240,6 +243,41 @@ def load_study(path, arm: Arm) -> MonteCarloStudy:
 
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
+class Distributions:
+    """The study's distributions as arrays (traced: another seed or spread reuses the compiled
+    program). kind (6,): 0 nominal, 1 truncated normal, 2 uniform, per scalar parameter;
+    mean, std, low, high (6,) factors; field_std (2,): hole_position [m], joint_offset [rad]."""
+
+    seed: jax.Array
+    kind: jax.Array
+    mean: jax.Array
+    std: jax.Array
+    low: jax.Array
+    high: jax.Array
+    field_std: jax.Array
+
+
+_KINDS = {"normal": 1, "uniform": 2}
+
+
+def distributions(study: MonteCarloStudy) -> Distributions:
+    """`Distributions` of a study (arrays in `SCALARS` and `FIELDS` order)."""
+    ds = [study.distribution(p) or Distribution("nominal") for p in SCALARS]
+    fields = [study.distribution(p) for p in FIELDS]
+    f = lambda xs: jnp.asarray(xs, dtype=jnp.float64)  # noqa: E731
+    return Distributions(
+        seed=jnp.asarray(study.seed, dtype=jnp.uint32),
+        kind=jnp.asarray([_KINDS.get(d.kind, 0) for d in ds], dtype=jnp.int32),
+        mean=f([d.mean for d in ds]),
+        std=f([d.std for d in ds]),
+        low=f([d.low for d in ds]),
+        high=f([d.high for d in ds]),
+        field_std=f([0.0 if d is None else d.std for d in fields]),
+    )
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
 class Draw:
     """One sample's parameters: the scalar vector p (8,) and the error fields."""
 
@@ -249,37 +287,31 @@ class Draw:
     joint_offset: jax.Array  # (N,) [rad]
 
 
-def draw(study: MonteCarloStudy, arm: Arm, index: jax.Array) -> Draw:
-    """Parameters of sample `index` (pure: a function of seed and index only)."""
-    key = jax.random.fold_in(jax.random.PRNGKey(study.seed), index)
-    nominal = jnp.asarray(nominal_values(arm))
+def draw(dist: Distributions, arm: Arm, index: jax.Array) -> Draw:
+    """Parameters of sample `index` (pure: a function of the seed and the index only)."""
+    key = jax.random.fold_in(jax.random.PRNGKey(dist.seed), index)
     factors = []
-    for q, p in enumerate(SCALARS):
-        d = study.distribution(p)
+    for q in range(len(SCALARS)):
         k = jax.random.fold_in(key, q)
-        if d is None:
-            f = jnp.ones(())
-        elif d.kind == "normal":
-            f = d.mean + d.std * jax.random.truncated_normal(k, -4.0, 4.0, (), jnp.float64)
-        else:
-            f = jax.random.uniform(k, (), jnp.float64, d.low, d.high)
-        factors.append(f)
-    values = jnp.concatenate([jnp.stack(factors) * nominal, jnp.ones(2)])
+        z = jax.random.truncated_normal(k, -4.0, 4.0, (), jnp.float64)
+        u = jax.random.uniform(k, (), jnp.float64)
+        normal = dist.mean[q] + dist.std[q] * z
+        uniform = dist.low[q] + (dist.high[q] - dist.low[q]) * u
+        factors.append(
+            jnp.where(dist.kind[q] == 1, normal, jnp.where(dist.kind[q] == 2, uniform, 1.0))
+        )
+    values = jnp.concatenate([jnp.stack(factors) * nominal_values(arm), jnp.ones(2)])
     shape = (arm.n_cables, arm.n_joints)
-    hp, jo = study.distribution("hole_position"), study.distribution("joint_offset")
     k_hole = jax.random.fold_in(key, PARAMETERS.index("hole_position"))
     k_joint = jax.random.fold_in(key, PARAMETERS.index("joint_offset"))
-    hole = jax.random.normal(k_hole, (2, *shape), jnp.float64) * (0.0 if hp is None else hp.std)
-    joint = jax.random.normal(k_joint, (arm.n_joints,), jnp.float64) * (
-        0.0 if jo is None else jo.std
-    )
+    hole = jax.random.normal(k_hole, (2, *shape), jnp.float64) * dist.field_std[0]
+    joint = jax.random.normal(k_joint, (arm.n_joints,), jnp.float64) * dist.field_std[1]
     return Draw(values, hole[0], hole[1], joint)
 
 
 def perturbed_arm(arm: Arm, values: jax.Array, d: Draw) -> Arm:
     """The arm of one sample: scalar parameters `values` (8,) and the error fields of `d`."""
-    nominal = jnp.asarray(nominal_values(arm))
-    f = values[:6] / nominal
+    f = values[:6] / nominal_values(arm)
     mu, modulus, area, link_mass, tool_mass, pretension = (f[i] for i in range(6))
     radius = arm.hole_radius + values[6] * d.hole_radial
     angle = (
@@ -319,55 +351,54 @@ def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, floa
 
 @dataclasses.dataclass(frozen=True)
 class Setup:
-    """Everything a per-sample function closes over (the arm, the plan, the settings)."""
+    """What every sample shares: the nominal arm, the planned crossing and the settings."""
 
-    study: MonteCarloStudy
     arm: Arm
     crossing: Crossing
     settings: Settings
 
 
-def sample_fn(setup: Setup):
-    """``i -> (Draw.values, CrossingMetrics)`` of sample i (pure, for `sharding.map_samples`)."""
-
-    def fn(index):
-        d = draw(setup.study, setup.arm, index)
-        arm = perturbed_arm(setup.arm, d.values, d)
-        return d.values, crossing_sample(arm, setup.crossing, setup.settings)
-
-    return fn
+def _sample(settings: Settings, data, index):
+    """Per-sample model for `sharding.map_samples`: (Draw.values, CrossingMetrics) of sample i."""
+    dist, arm, crossing = data
+    d = draw(dist, arm, index)
+    return d.values, crossing_sample(perturbed_arm(arm, d.values, d), crossing, settings)
 
 
-def sensitivity_fn(setup: Setup):
-    """``i -> d min_clearance / d p`` (8,) of sample i (reverse mode through the rollout)."""
+def _sensitivity(settings: Settings, data, index):
+    """``d min_clearance / d p`` (8,) of sample i (reverse mode through the rollout)."""
+    dist, arm, crossing = data
+    d = draw(dist, arm, index)
 
-    def fn(index):
-        d = draw(setup.study, setup.arm, index)
+    def clearance(values):
+        return crossing_sample(perturbed_arm(arm, values, d), crossing, settings).min_clearance
 
-        def clearance(values):
-            arm = perturbed_arm(setup.arm, values, d)
-            return crossing_sample(arm, setup.crossing, setup.settings).min_clearance
-
-        return jax.grad(clearance)(d.values)
-
-    return fn
+    return jax.grad(clearance)(d.values)
 
 
 def prepare(study: MonteCarloStudy, arm: Arm, scenario=None) -> Setup:
     """Load the study's scenario (or take `scenario`) and plan the crossing on the nominal arm."""
     sc = load_scenario(study.scenario, quick=study.quick) if scenario is None else scenario
-    return Setup(study, arm, prepare_crossing(arm, sc), sc.settings)
+    return Setup(arm, prepare_crossing(arm, sc), sc.settings)
 
 
-def run_samples(setup: Setup, n: int, chunk: int, mesh=None, progress=None) -> dict:
+def run_samples(
+    study: MonteCarloStudy, setup: Setup, n: int, chunk: int, mesh=None, progress=None
+) -> dict:
     """Values (n, 8) and metrics (dict of (n,) arrays) of samples 0 .. n - 1 (sharded, chunked)."""
-    values, metrics = map_samples(sample_fn(setup), n, chunk, mesh, progress)
+    data = (distributions(study), setup.arm, setup.crossing)
+    values, metrics = map_samples(
+        _sample, n, chunk, data, setup.settings, mesh, progress, study.batch
+    )
     return {"values": values, **metrics._asdict()}
 
 
-def run_sensitivities(setup: Setup, n: int, chunk: int, mesh=None) -> np.ndarray:
+def run_sensitivities(
+    study: MonteCarloStudy, setup: Setup, n: int, chunk: int, mesh=None
+) -> np.ndarray:
     """(n, 8) gradients of the smallest clearance for samples 0 .. n - 1."""
-    return map_samples(sensitivity_fn(setup), n, chunk, mesh)
+    data = (distributions(study), setup.arm, setup.crossing)
+    return map_samples(_sensitivity, n, chunk, data, setup.settings, mesh, None, study.batch)
 
 
 def summarize(study: MonteCarloStudy, arm: Arm, res: dict, grads: np.ndarray | None) -> dict:
@@ -531,13 +562,13 @@ def run_study(
     setup = prepare(study, arm) if setup is None else setup
     t_plan = time.perf_counter() - t0
     t0 = time.perf_counter()
-    res = run_samples(setup, study.samples, study.chunk, mesh, progress)
+    res = run_samples(study, setup, study.samples, study.chunk, mesh, progress)
     t_samples = time.perf_counter() - t0
     grads = None
     t0 = time.perf_counter()
     n_sens = min(study.sensitivity_samples, study.samples)
     if n_sens:
-        grads = run_sensitivities(setup, n_sens, min(study.chunk, n_sens), mesh)
+        grads = run_sensitivities(study, setup, n_sens, min(study.chunk, n_sens), mesh)
     t_sens = time.perf_counter() - t0
     summary = summarize(study, arm, res, grads)
     summary["seconds"] = {"plan": t_plan, "samples": t_samples, "sensitivities": t_sens}
@@ -560,8 +591,9 @@ def run_study(
         "seed": study.seed,
         "samples": study.samples,
         "chunk": study.chunk,
+        "batch": study.batch,
         "devices": device_summary(mesh),
-        "nominal_values": dict(zip(SCALARS, nominal_values(arm).tolist(), strict=True)),
+        "nominal_values": dict(zip(SCALARS, np.asarray(nominal_values(arm)).tolist(), strict=True)),
     }
     io.write_summary(out_dir, "montecarlo", inputs, summary)
     return summary

@@ -27,7 +27,12 @@ import numpy as np
 from sccm_jax.arm import Arm
 from sccm_jax.cables import cable_forces
 from sccm_jax.chain import bias_forces
-from sccm_jax.dynamics import DEFAULT_INTEGRATOR, INTEGRATORS, Settings, motor_rollout
+from sccm_jax.dynamics import (
+    FAILURES,
+    INTEGRATORS,
+    Settings,
+    motor_rollout,
+)
 from sccm_jax.errors import ConfigError, InputError, PhysicalFailure
 from sccm_jax.kinematics import end_pose, joint_angles, link_frames
 from sccm_jax.planning import Waypoint, motor_at, plan_trajectory
@@ -105,7 +110,8 @@ def _point_box_distance(p: jax.Array, lo: jax.Array, hi: jax.Array) -> jax.Array
 
 def _point_segment_distance(p: jax.Array, a: jax.Array, b: jax.Array) -> jax.Array:
     ab = b - a
-    t = jnp.clip((p - a) @ ab / jnp.maximum(ab @ ab, 1e-300), 0.0, 1.0)
+    sq = ab @ ab
+    t = jnp.clip((p - a) @ ab / jnp.where(sq > 0, sq, 1.0), 0.0, 1.0)  # 0 for a point
     return _norm(p - (a + t * ab))
 
 
@@ -124,8 +130,8 @@ def segment_box_distance(a: jax.Array, b: jax.Array, lo: jax.Array, hi: jax.Arra
     )
     ab = b - a
     length = _norm(ab)
-    perp = jnp.array([-ab[1], ab[0]]) / jnp.maximum(length, 1e-300)
-    seg_normal = jnp.where(length > 0, perp, jnp.array([1.0, 0.0]))
+    perp = jnp.array([-ab[1], ab[0]]) / jnp.where(length > 0, length, 1.0)
+    seg_normal = jnp.where(length > 0, perp, jnp.array([1.0, 0.0]))  # any axis for a point
     axes = jnp.stack([jnp.array([1.0, 0.0]), jnp.array([0.0, 1.0]), seg_normal])
 
     def overlap(u):  # shortest translation along u that separates the projections
@@ -385,7 +391,7 @@ def scenario_from_dict(data: dict, source: str = "<dict>", quick: bool = False) 
             raise ap.error("direction", "must be a non-zero vector")
         direction = tuple(d / np.linalg.norm(d))
     settings = Settings(
-        integrator=sim.string("integrator", DEFAULT_INTEGRATOR, tuple(INTEGRATORS)),
+        integrator=sim.string("integrator", "linear_implicit_euler", tuple(INTEGRATORS)),
         time_step=timed(sim, "time_step_s", default=2e-3, above=0.0),
         output_every=timed(sim, "output_every", default=10, lo=1, integer=True),
         tool=sim.boolean("tool", True),
@@ -659,3 +665,226 @@ def crossing_sample(
     """Rollout and metrics of one crossing: the per-sample model of Monte-Carlo and tuning."""
     theta, carry, res = crossing_rollout(arm, crossing, settings, motor)
     return crossing_metrics(arm, crossing, theta, carry, res)
+
+
+# ------------------------------------------------------------------------------------------
+# One crossing: series, report, figure (Fig. 23)
+# ------------------------------------------------------------------------------------------
+
+_rollout_jit = jax.jit(crossing_rollout, static_argnames="settings")
+_metrics_jit = jax.jit(crossing_metrics)
+_clearances_jit = jax.jit(trajectory_clearances)
+_track_jit = jax.jit(tool_track)
+
+
+def simulate_crossing(arm: Arm, scenario: SlitScenario, crossing: Crossing | None = None) -> dict:
+    """Simulate one crossing; NumPy series, `CrossingMetrics` and the `contact_report`.
+
+    Series on the output grid: time (K,), theta (K, 2N), tool (K, 2) and tool_plan (K, 2) in
+    slit coordinates, clearances (K, N + 1, 2) [m].
+    """
+    import time as _time
+
+    cr = prepare_crossing(arm, scenario) if crossing is None else crossing
+    t0 = _time.perf_counter()
+    theta, carry, res = _rollout_jit(arm, cr, scenario.settings)
+    theta.block_until_ready()
+    wall = _time.perf_counter() - t0
+    metrics = jax.tree.map(np.asarray, _metrics_jit(arm, cr, theta, carry, res))
+    clear = np.asarray(_clearances_jit(arm, cr.slit, theta))
+    time = np.asarray(cr.time)
+    plan_clear = np.asarray(_clearances_jit(arm, cr.slit, cr.theta_plan))
+    return {
+        "time": time,
+        "theta": np.asarray(theta),
+        "tool": np.asarray(_track_jit(arm, cr.slit, theta)),
+        "tool_plan": np.asarray(cr.tool_plan),
+        "clearances": clear,
+        "metrics": metrics,
+        "contact": contact_report(time, clear, body_names(arm)),
+        "planned_contact": contact_report(time, plan_clear, body_names(arm)),
+        "failure": FAILURES[int(metrics.failure)],
+        "wall_seconds": wall,
+        "steps": (time.size - 1) * scenario.settings.output_every,
+    }
+
+
+def crossing_numbers(sim: dict) -> dict:
+    """The key numbers of `simulate_crossing` for summaries (JSON-ready)."""
+    m = sim["metrics"]
+    return {
+        "amplitude_m": float(m.amplitude),
+        "max_deviation_m": float(m.max_deviation),
+        "rms_oscillation_m": float(m.rms_oscillation),
+        "entered": bool(m.entered),
+        "entry_time_s": float(m.entry_time),
+        "contact": sim["contact"],
+        "planned_path": sim["planned_contact"],
+        "failure": sim["failure"],
+        "failure_time_s": float(m.failure_time),
+        "equilibrium_residual_n_m": float(m.equilibrium_residual),
+        "steps": sim["steps"],
+        "wall_seconds": sim["wall_seconds"],
+    }
+
+
+def crossing_figure(sims: dict[str, dict], scenario: SlitScenario, tool_height: float, path):
+    """Fig. 23: tool centre (solid) and its upper/lower surfaces (dashed) in the slit against
+    the safety lines (the plates, red); deviation from the plan; smallest clearance in time."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from sccm_jax.io import save_figure
+
+    fig, axes = plt.subplots(3, 1, figsize=(10, 11))
+    ax = axes[0]
+    half = 0.5e3 * tool_height
+    gap = 1e3 * scenario.gap
+    first = next(iter(sims.values()))
+    ax.plot(1e3 * first["tool_plan"][:, 0], 1e3 * first["tool_plan"][:, 1], "k:", label="plan")
+    for (label, sim), color in zip(sims.items(), ("tab:blue", "tab:green"), strict=False):
+        x, y = 1e3 * sim["tool"][:, 0], 1e3 * sim["tool"][:, 1]
+        ax.plot(x, y, color=color, label=f"tool centre ({label})")
+        ax.plot(x, y + half, "--", color=color, lw=0.8)
+        ax.plot(x, y - half, "--", color=color, lw=0.8, label=f"tool surfaces ({label})")
+    x_max = 1e3 * max(float(s["tool"][:, 0].max()) for s in sims.values())
+    for y in (0.0, gap):
+        ax.plot([0.0, max(x_max, 1.0)], [y, y], "r", lw=2)
+    ax.axvline(0.0, color="r", lw=0.5, ls=":")
+    ax.set_xlabel("X: along the slit from the mouth [mm]")
+    ax.set_ylabel("Y: height above the lower surface [mm]")
+    ax.set_title(f"slit crossing ({scenario.name}): {gap:.0f} mm gap, safety lines in red")
+    ax.legend(fontsize=8, loc="best")
+    for label, sim in sims.items():
+        dev = 1e3 * (sim["tool"][:, 1] - sim["tool_plan"][:, 1])
+        axes[1].plot(sim["time"], dev, label=label)
+        clear = sim["clearances"].min(axis=2)
+        axes[2].plot(sim["time"], 1e3 * clear[:, -1], label=f"tool ({label})")
+        axes[2].plot(sim["time"], 1e3 * clear[:, :-1].min(axis=1), "--", label=f"links ({label})")
+    tol = 0.5 * (gap - 2 * half)
+    for s in (-tol, tol):
+        axes[1].axhline(s, color="r", ls="--", lw=0.8)
+    axes[1].set_ylabel("tool height - plan [mm]")
+    axes[1].set_title(f"deviation across the slit (tolerance +-{tol:.1f} mm dashed)")
+    axes[2].axhline(0.0, color="r", lw=1)
+    axes[2].set_ylabel("smallest clearance [mm]")
+    axes[2].set_xlabel("time [s]")
+    for a in axes[1:]:
+        a.grid(alpha=0.3)
+        a.legend(fontsize=8)
+    return save_figure(fig, path)
+
+
+def run_scenario(arm: Arm, scenario: SlitScenario, out_dir, config: str = "") -> dict:
+    """Simulate the crossing, write series.npz, crossing.png and summary.json; return numbers."""
+    from pathlib import Path
+
+    from sccm_jax import io
+
+    out_dir = Path(out_dir)
+    sim = simulate_crossing(arm, scenario)
+    io.write_npz(
+        out_dir / "series.npz",
+        **{k: sim[k] for k in ("time", "theta", "tool", "tool_plan", "clearances")},
+        body_names=np.asarray(body_names(arm)),
+    )
+    fig = crossing_figure(
+        {"model": sim}, scenario, float(arm.tool_height), out_dir / "crossing.png"
+    )
+    results = crossing_numbers(sim) | {"files": ["series.npz", Path(fig).name]}
+    inputs = {
+        "scenario_file": scenario.source,
+        "scenario": dataclasses.asdict(scenario),
+        "config": config,
+        "arm": arm.name,
+    }
+    io.write_summary(out_dir, "slit", inputs, results)
+    return results
+
+
+def reproduce(arm: Arm, out_dir, quick: bool) -> dict:
+    """`sccm reproduce` study slit_crossing (Sec. 5.5, Fig. 22-23), with and without friction."""
+    from pathlib import Path
+
+    from sccm_jax import io
+    from sccm_jax.studies import paper
+
+    out_dir = Path(out_dir)
+    scenario = load_scenario("configs/scenarios/slit_crossing.toml", quick=quick)
+    crossing = prepare_crossing(arm, scenario)
+    sims = {
+        f"mu = {float(arm.hole_mu):.3f}": simulate_crossing(arm, scenario, crossing),
+        "mu = 0": simulate_crossing(arm.replace(hole_mu=jnp.zeros(())), scenario, crossing),
+    }
+    fig = crossing_figure(sims, scenario, float(arm.tool_height), out_dir / "crossing.png")
+    numbers = {k: crossing_numbers(s) for k, s in sims.items()}
+    io.write_json(
+        out_dir / "slit_crossing.json",
+        {"scenario": dataclasses.asdict(scenario), "results": numbers},
+    )
+    fric, free = (numbers[k] for k in sims)
+    tol = 0.5 * (scenario.gap - float(arm.tool_height))
+    cause_amp = (
+        "the cable friction (Eq. 30, mu = 0.309) makes the response an over-damped lag that "
+        "creeps back after the stop instead of an oscillation; the paper's Adams model, "
+        "approach path and timing are not given (ours are assumed, see the scenario file)"
+    )
+    rows = [
+        {
+            "quantity": "tolerance across the slit (gap - tool height) / 2 [mm]",
+            "paper": paper.SLIT_TOLERANCE_MM,
+            "model": round(1e3 * tol, 2),
+            "difference": round(1e3 * tol - paper.SLIT_TOLERANCE_MM, 2),
+            "cause": "",
+        },
+        {
+            "quantity": "largest oscillation amplitude after entry [mm] (half peak-to-peak)",
+            "paper": paper.SLIT_AMPLITUDE_MM,
+            "model": round(1e3 * fric["amplitude_m"], 2),
+            "difference": round(1e3 * fric["amplitude_m"] - paper.SLIT_AMPLITUDE_MM, 2),
+            "cause": cause_amp,
+        },
+        {
+            "quantity": "same without friction (mu = 0) [mm]",
+            "paper": "",
+            "model": round(1e3 * free["amplitude_m"], 2),
+            "difference": "",
+            "cause": "elastic cable network alone",
+        },
+        {
+            "quantity": "largest deviation from the plan after entry [mm]",
+            "paper": "not reported",
+            "model": round(1e3 * fric["max_deviation_m"], 2),
+            "difference": "",
+            "cause": "",
+        },
+        {
+            "quantity": "smallest clearance [mm] (negative: penetration)",
+            "paper": "not reported",
+            "model": round(1e3 * fric["contact"]["smallest_clearance_m"], 2),
+            "difference": "",
+            "cause": "",
+        },
+    ]
+    notes = [
+        f"Scenario {scenario.source} ({'quick' if quick else 'full'}): approach "
+        f"{scenario.approach_length:.2f} m in {scenario.approach_time:g} s, hold "
+        f"{scenario.settle_time:g} s, h = {scenario.settings.time_step:g} s "
+        f"({scenario.settings.integrator}).",
+    ]
+    for label, n in numbers.items():
+        c = n["contact"]["first_contact"]
+        where = (
+            "no contact"
+            if c is None
+            else f"first contact: {c['body']} with the {c['surface']} surface at "
+            f"t = {c['time_s']:.2f} s"
+        )
+        notes.append(
+            f"{label}: amplitude {1e3 * n['amplitude_m']:.2f} mm, largest deviation "
+            f"{1e3 * n['max_deviation_m']:.2f} mm, {where}; simulation "
+            f"{n['failure']}, {n['steps']} steps in {n['wall_seconds']:.1f} s."
+        )
+    return {"rows": rows, "figures": [fig], "notes": notes}

@@ -1,0 +1,174 @@
+"""Slit geometry, clearances and contact detection (paper Sec. 5.5), and the crossing scenario."""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import sccm_jax as sj
+from sccm_jax.dynamics import initial_carry
+from sccm_jax.errors import ConfigError
+from sccm_jax.studies import slit as S
+
+from conftest import small_dict
+
+
+def _sdf_box(p, lo, hi):
+    """Exact signed distance of points (..., 2) to an axis-aligned rectangle (negative inside)."""
+    c, h = (lo + hi) / 2, (hi - lo) / 2
+    q = np.abs(p - c) - h
+    return np.linalg.norm(np.maximum(q, 0), axis=-1) + np.minimum(q.max(axis=-1), 0)
+
+
+def test_segment_box_distance_against_dense_sampling(rng):
+    f = jax.jit(S.segment_box_distance)
+    t = np.linspace(0, 1, 20001)[:, None]
+    for i in range(300):
+        lo = rng.uniform(-1, 0, 2)
+        hi = lo + rng.uniform(0.1, 1, 2)
+        a = rng.uniform(-2, 2, 2)
+        b = a + rng.uniform(-1, 1, 2) * (i % 4 != 0)  # every 4th segment is a point
+        d = float(f(*map(jnp.asarray, (a, b, lo, hi))))
+        dense = _sdf_box(a + t * (b - a), lo, hi).min()
+        if dense > 0:  # apart: the exact distance (dense sampling is within 1e-7 of it)
+            assert d == pytest.approx(dense, abs=2e-7)
+        else:  # overlapping: minus the penetration depth, at least the deepest point's depth
+            assert d < 0 and -d >= -dense - 1e-12
+            if i % 4 == 0:
+                assert d == pytest.approx(dense, abs=1e-12)  # a point: its own depth
+
+
+def _straight_arm_slit(arm, mouth_z):
+    """Slit along +z (the straight arm's axis), normal +x, centred on the axis."""
+    return S.make_slit([-0.0235, 0.0, mouth_z], [0, 0, 1], [1, 0, 0], 0.047, 0.3, 0.005)
+
+
+@pytest.mark.parametrize("case", ["tool", "link"])
+def test_hand_built_trajectory_touches_at_the_right_time(small_arm, case):
+    """The straight arm turns about the base y axis at -0.03 rad/s towards the lower plate.
+
+    Tool case: mouth 12.5 mm beyond P_N, only the tool sphere (radius 17.5 mm, centre
+    L + 17.5 mm out) is over the plate: it touches when (L + 0.0175) sin(phi) - 0.0175 = -0.0235.
+    Link case: mouth 40 mm before P_N: the last link (radius 20 mm) touches first, when
+    L sin(phi) - 0.020 = -0.0235.
+    """
+    arm = small_arm
+    length = float(jnp.sum(arm.link_length))
+    if case == "tool":
+        slit = _straight_arm_slit(arm, length + 0.0125)
+        sin_c, body = (-0.0235 + 0.0175) / (length + 0.0175), "tool"
+    else:
+        slit = _straight_arm_slit(arm, length - 0.04)
+        sin_c, body = (-0.0235 + 0.020) / length, f"link {arm.n_joints - 1} (segment 1)"
+    t_contact = -math.asin(sin_c) / 0.03
+    time = np.linspace(0.0, 1.0, 1001)
+    theta = np.zeros((time.size, 2 * arm.n_joints))
+    theta[:, 0] = -0.03 * time
+    theta = jnp.asarray(theta)
+    clear = np.asarray(S.trajectory_clearances(arm, slit, theta))
+    assert clear[0].min() > 0
+    rep = S.contact_report(time, clear, S.body_names(arm))
+    first = rep["first_contact"]
+    assert rep["contact"] and first is not None
+    assert first["body"] == body and first["surface"] == "lower"
+    assert t_contact <= first["time_s"] < t_contact + 1e-3
+    # the jnp metrics of a simulated crossing flag the same instant and body
+    crossing = S.Crossing(
+        slit, jnp.asarray(time), jnp.zeros((time.size, arm.n_cables)), theta,
+        S.tool_track(arm, slit, theta),
+    )
+    m = S.crossing_metrics(arm, crossing, theta, initial_carry(theta[0], None), 0.0)
+    assert bool(m.contact)
+    assert float(m.first_contact_time) == pytest.approx(first["time_s"])
+    assert S.body_names(arm)[int(m.first_contact_body)] == body
+    assert float(m.amplitude) == 0.0  # the plan is the trajectory itself
+
+
+def test_clearance_of_the_centred_straight_arm(small_arm):
+    """Centred in a 47 mm slit: the 35 mm tool has 6 mm each side, the 40 mm links 3.5 mm."""
+    arm = small_arm
+    length = float(jnp.sum(arm.link_length))
+    slit = _straight_arm_slit(arm, length - 0.05)
+    c = np.asarray(S.body_clearances(arm, slit, jnp.zeros(2 * arm.n_joints)))
+    assert c[-1] == pytest.approx([0.006, 0.006], abs=1e-12)  # tool
+    assert c[-2] == pytest.approx([0.0035, 0.0035], abs=1e-12)  # last link
+    assert np.all(c[:-3] > 0.0035)  # links before the mouth: farther (only corners count)
+
+
+def _scenario_dict(**approach):
+    d = {
+        "name": "small_slit",
+        "slit": {
+            "gap_m": 0.047,
+            "depth_m": 0.3,
+            "plate_thickness_m": 0.005,
+            "insertion_m": 0.03,
+            "normal": [0.0, 0.0, 1.0],
+        },
+        "approach": {
+            "start_segment_angles_deg": [[30.0, 0.0], [60.0, 0.0], [0.0, 0.0]],
+            "direction": [1.0, 0.0, 0.0],
+            "length_m": 0.05,
+            "duration_s": 0.6,
+            "settle_s": 0.2,
+        },
+        "simulation": {
+            "integrator": "linear_implicit_euler",
+            "time_step_s": 0.002,
+            "output_every": 5,
+        },
+    }
+    d["approach"].update(approach)
+    return d
+
+
+def test_scenario_errors_name_the_key():
+    with pytest.raises(ConfigError, match=r"slit\.gap_m.*> 0"):
+        d = _scenario_dict()
+        d["slit"]["gap_m"] = -1.0
+        S.scenario_from_dict(d)
+    with pytest.raises(ConfigError, match=r"approach\.speed.*unknown key"):
+        S.scenario_from_dict(_scenario_dict(speed=1.0))
+    with pytest.raises(ConfigError, match="not a multiple of the output step"):
+        arm = sj.arm_from_dict(small_dict(3, 2))
+        S.prepare_crossing(arm, S.scenario_from_dict(_scenario_dict(duration_s=0.613)))
+    with pytest.raises(ConfigError, match="has 3 segments, the arm has 2"):
+        S.prepare_crossing(sj.arm_from_dict(small_dict()), S.scenario_from_dict(_scenario_dict()))
+
+
+def test_shipped_scenario_loads_and_quick_overrides():
+    full = S.load_scenario("configs/scenarios/slit_crossing.toml")
+    quick = S.load_scenario("configs/scenarios/slit_crossing.toml", quick=True)
+    assert full.gap == pytest.approx(0.047)
+    assert quick.horizon < full.horizon and quick.settings.time_step >= full.settings.time_step
+
+
+@pytest.fixture(scope="module")
+def small_crossing():
+    arm = sj.arm_from_dict(small_dict(3, 2), source="small3x2")
+    sc = S.scenario_from_dict(_scenario_dict())
+    return arm, sc, S.prepare_crossing(arm, sc)
+
+
+def test_planned_crossing_is_aligned_and_clear(small_crossing):
+    arm, sc, cr = small_crossing
+    tool = np.asarray(cr.tool_plan)
+    assert tool[0, 0] == pytest.approx(sc.insertion - sc.approach_length, abs=1e-3)
+    assert tool[-1] == pytest.approx([sc.insertion, 0.5 * sc.gap], abs=1e-9)
+    _, rot = sj.end_pose(arm, cr.theta_plan[-1])
+    assert np.asarray(rot[:, 2]) == pytest.approx([1.0, 0.0, 0.0], abs=1e-6)
+    clear = np.asarray(S.trajectory_clearances(arm, cr.slit, cr.theta_plan))
+    assert clear.min() > 0
+
+
+def test_simulated_crossing_is_physical(small_crossing):
+    arm, sc, cr = small_crossing
+    m = jax.jit(S.crossing_sample, static_argnames="settings")(arm, cr, sc.settings)
+    assert int(m.failure) == 0
+    assert float(m.equilibrium_residual) < 1e-8
+    assert bool(m.entered)
+    # the tool lags and oscillates, but stays within millimetres of the plan on this short arm
+    assert 0 < float(m.amplitude) <= float(m.max_deviation) < 0.01
+    assert float(m.min_clearance) < 0.0035 + 1e-3  # the last link starts with 3.5 mm at most
