@@ -165,6 +165,10 @@ def _check_inputs(arm: Arm, theta, theta_dot, motor, sliding):
         raise InputError("theta_dot", f"must have shape ({n2},), got {theta_dot.shape}")
     if sliding is not None:
         sliding = sliding_array(arm, sliding)
+    for name, value in (("theta", theta), ("theta_dot", theta_dot), ("motor", motor)):
+        concrete = not isinstance(value, jax.core.Tracer)
+        if concrete and not np.all(np.isfinite(np.asarray(value))):
+            raise InputError(name, "must be finite (got NaN or inf)")
     return theta, theta_dot, motor, sliding
 
 

@@ -15,6 +15,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from sccm_jax.errors import InputError
 
@@ -135,9 +136,13 @@ def random_search(
     `batch_size` bounds memory: points are evaluated `batch_size` at a time (`lax.map`).
     Non-finite values count as infeasible.
     """
-    lo, hi = jnp.asarray(lower, jnp.float64), jnp.asarray(upper, jnp.float64)
-    if not bool(jnp.all(jnp.isfinite(hi - lo))):
+    try:  # checked when the bounds are concrete (they usually are)
+        finite = bool(np.all(np.isfinite(np.asarray(upper) - np.asarray(lower))))
+    except jax.errors.TracerArrayConversionError:
+        finite = True
+    if not finite:
         raise InputError("bounds", "random search needs finite lower and upper bounds")
+    lo, hi = jnp.asarray(lower, jnp.float64), jnp.asarray(upper, jnp.float64)
     points = lo + (hi - lo) * jax.random.uniform(key, (evaluations, lo.size), jnp.float64)
     values = jax.lax.map(fun, points, batch_size=batch_size)
     values = jnp.where(jnp.isfinite(values), values, jnp.inf)

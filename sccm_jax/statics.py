@@ -60,6 +60,8 @@ def _vector(x, shape, name):
     x = jnp.asarray(x, dtype=jnp.float64)
     if x.shape != shape:
         raise InputError(name, f"must have shape {shape}, got {x.shape}")
+    if not isinstance(x, jax.core.Tracer) and not np.all(np.isfinite(np.asarray(x))):
+        raise InputError(name, "must be finite (got NaN or inf)")
     return x
 
 

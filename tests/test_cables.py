@@ -161,8 +161,10 @@ def test_slack_driving_cable_gives_zero_force_and_finite_gradients(small_arm):
     jac = jax.jit(jax.jacfwd(sj.cable_forces, argnums=(1, 2, 3)))(arm, theta, theta, motor)
     assert all(np.all(np.isfinite(np.asarray(j))) for j in jac)
     assert np.all(np.asarray(jac[2])[:, 1] == 0)  # the slack cable's motor has no effect
-    grad_sharp = jax.grad(
-        lambda s: jnp.sum(cable_forces(arm.replace(slack_sharpness=s), theta, theta, motor))
+    grad_sharp = jax.jit(
+        jax.grad(
+            lambda s: jnp.sum(cable_forces(arm.replace(slack_sharpness=s), theta, theta, motor))
+        )
     )
     assert np.isfinite(float(grad_sharp(arm.slack_sharpness)))
 
@@ -212,11 +214,13 @@ def test_jit_and_vmap_agree_with_single_calls(small_arm, rng):
         ({"theta": np.zeros(5)}, "theta"),
         ({"theta_dot": np.zeros(3)}, "theta_dot"),
         ({"motor": np.zeros(2)}, "motor"),
+        ({"motor": np.full(6, np.nan)}, "motor"),
+        ({"theta_dot": np.full(8, np.inf)}, "theta_dot"),
     ],
 )
-def test_bad_shapes_name_the_argument(small_arm, kwargs, field):
+def test_bad_inputs_name_the_argument(small_arm, kwargs, field):
     arm = small_arm
     args = {"theta": np.zeros(2 * arm.n_joints), "theta_dot": None, "motor": np.zeros(6)}
     args.update(kwargs)
-    with pytest.raises(InputError, match=field):
-        cable_forces(arm, args["theta"], args["theta_dot"], args["motor"])
+    with pytest.raises(InputError, match=field):  # eager call: values are checked too
+        sj.cable_forces(arm, args["theta"], args["theta_dot"], args["motor"])

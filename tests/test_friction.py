@@ -70,8 +70,10 @@ def _angle(u, v):
     return np.arccos(np.clip(c, -1.0, 1.0))
 
 
-def test_wrap_angles_match_world_geometry(small_arm, rng):
-    arm = small_arm
+def test_wrap_angles_match_world_geometry(rng):
+    # four segments of two joints: includes the 21 -> 16 mm hole-radius change after segment 2
+    arm = sj.arm_from_dict(small_dict(segments=4, joints=2), source="four-segment")
+    assert np.ptp(np.asarray(arm.hole_radius)) > 0
     theta = jnp.asarray(rng.normal(0.0, 0.15, 2 * arm.n_joints))
     holes = _hole_world_positions(arm, theta)
     wrap = np.asarray(friction.hole_wrap_angles(arm, theta))

@@ -4,14 +4,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import small_dict
 
 import sccm_jax as sj
 from sccm_jax import planning as pl
 from sccm_jax.dynamics import load_scenario, plan_scenario
 from sccm_jax.errors import InputError, PhysicalFailure
 from sccm_jax.studies.paper import CONFIGURATION_EQ33_DEG
-
-from conftest import small_dict
 
 
 @pytest.fixture(scope="module")
@@ -99,10 +98,15 @@ def test_unreachable_targets_are_reported(arm3):
         ([pl.Waypoint(0.5, np.zeros((3, 2))), pl.Waypoint(1.0, np.zeros((3, 2)))], "t = 0"),
         ([pl.Waypoint(0.0, np.zeros((3, 2))), pl.Waypoint(0.0, np.zeros((3, 2)))], "not after"),
         ([pl.Waypoint(0.0, np.zeros((2, 2))), pl.Waypoint(1.0, np.zeros((3, 2)))], r"\(3, 2\)"),
-        ([pl.Waypoint(0.0, end_position=np.ones(3) * 0.1), pl.Waypoint(1.0, np.zeros((3, 2)))], "start"),
         (
-            [pl.Waypoint(0.0, np.zeros((3, 2))), pl.Waypoint(1.0, end_position=np.ones(3) * 0.1,
-                                                             leg="joint")],
+            [pl.Waypoint(0.0, end_position=np.ones(3) * 0.1), pl.Waypoint(1.0, np.zeros((3, 2)))],
+            "start",
+        ),
+        (
+            [
+                pl.Waypoint(0.0, np.zeros((3, 2))),
+                pl.Waypoint(1.0, end_position=np.ones(3) * 0.1, leg="joint"),
+            ],
             "joint-space leg",
         ),
         ([pl.Waypoint(0.0, np.zeros((3, 2))), pl.Waypoint(1.0, np.zeros((3, 2)), leg="x")], "leg"),

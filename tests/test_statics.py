@@ -7,7 +7,7 @@ import pytest
 
 import sccm_jax as sj
 from sccm_jax import statics
-from sccm_jax.errors import PhysicalFailure
+from sccm_jax.errors import InputError, PhysicalFailure
 from sccm_jax.studies import hysteresis
 from sccm_jax.studies.paper import CONFIGURATION_EQ33_DEG
 
@@ -63,9 +63,10 @@ def test_end_deflection_matches_cartesian_stiffness(held_paper):
     from sccm_jax.stiffness import cartesian_stiffness, joint_stiffness
 
     arm, theta, held = held_paper
-    k_e = np.asarray(cartesian_stiffness(arm, theta, held.tension))
+    k_e = np.asarray(jax.jit(cartesian_stiffness)(arm, theta, held.tension))
+    assert np.all(np.isfinite(k_e))  # (NaN under jit if K_theta were not positive definite)
     # the autodiff stiffness of our statics is the paper's K_theta = sum F H + G^T K G + K_c
-    k_theta = np.asarray(joint_stiffness(arm, theta, held.tension))
+    k_theta = np.asarray(jax.jit(joint_stiffness)(arm, theta, held.tension))
     tangent = jax.jit(statics.tangent_stiffness)(arm, theta, held.motor)
     np.testing.assert_allclose(tangent, k_theta, atol=1e-12 * np.abs(k_theta).max())
     wrench = np.array([0.05, -0.03, 0.02, 1e-3, 2e-3, -1e-3])
@@ -98,6 +99,16 @@ def test_nonconvergence_is_reported(held_paper):
     assert not bool(eq.converged)
     with pytest.raises(PhysicalFailure, match="no static equilibrium"):
         eq.raise_if_failed("test load")
+
+
+def test_bad_inputs_name_the_argument(small_arm):
+    arm = small_arm
+    with pytest.raises(InputError, match="external_wrench"):
+        statics.equilibrium(arm, jnp.zeros(arm.n_cables), jnp.zeros(5))
+    with pytest.raises(InputError, match="motor"):
+        statics.equilibrium(arm, jnp.full(arm.n_cables, jnp.nan))
+    with pytest.raises(InputError, match="t_min"):
+        statics.holding_tensions(arm, jnp.zeros(2 * arm.n_joints), 30.0, t_min=40.0, t_max=30.0)
 
 
 def test_tension_bounds(small_arm):
@@ -148,6 +159,7 @@ def test_hysteresis_loop_with_and_without_friction(paper_arm):
     np.testing.assert_allclose(out[0.0]["tension_ratio_at_top"], 1.0, rtol=1e-14)
 
 
+@pytest.mark.slow
 def test_equilibrium_vmaps_over_motor_commands(small_arm):
     arm = small_arm
     motors = jnp.stack([jnp.zeros(arm.n_cables), jnp.zeros(arm.n_cables).at[0].set(-2e-4)])

@@ -1,0 +1,757 @@
+"""Parameter identification (`sccm identify`): fit arm values the paper does not state to targets.
+
+Given parameters p_k (arm leaves such as the disc offset d, the driving-cable area and free
+length, the pretensions, the linkage damping) with bounds ``lower_k <= p_k <= upper_k``, fit them
+in log coordinates ``x_k = ln p_k`` by projected Adam (`sccm_jax.optim.adam`) on
+
+    J(x) = 1/2 sum_t w_t mean_i r_ti(x)^2
+
+over the targets t of a TOML file (`load_problem`), with dimensionless residuals:
+
+* ``end_stiffness`` (K_e of Eq. 26 at a configuration and a tension):
+  ``r_ij = (K_ij - T_ij) / sqrt(T_ii T_jj)`` over the chosen entries (relative error on the
+  diagonal; off the diagonal normalised like a correlation, so mixed units do not matter);
+* ``stiffness_factor_ratio`` (Sec. 5.2, Table 3): ``r = ln(sigma(F) / sigma(F_ref)) - ln T``,
+  sigma = det K_e;
+* ``frequency`` (Eq. 36, Fig. 9): ``r = ln f_n(F) - ln T`` for mode order n.
+
+A parameter set is *physically admissible* when it lies inside the bounds and K_theta is positive
+definite at every target (the arm has not buckled under its cable tension, so K_e and the
+frequencies exist); elsewhere J = +inf and Adam rejects the step. The fit starts from the
+config's values (or ``initial``), or from the best point of a random search over the box
+(`optim.random_search`) when that is better or the start is not admissible.
+
+Trend check: for every per-tension target, the growth of the model quantity from the lowest to the
+highest target tension, ``g = ln q(F_max) - ln q(F_min)``, is maximised over the admissible box
+(Adam again, from the fit) and compared to the target's growth: this says whether ANY admissible
+parameter set reproduces the trend (e.g. the paper's stiffening with tension), not only the best
+least-squares compromise. Identifiability: the singular values of dr/dx at the fit; a parameter
+whose column is zero does not affect the targets at all.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from sccm_jax import io, plots
+from sccm_jax.arm import Arm, resolve_path
+from sccm_jax.chain import mass_matrix
+from sccm_jax.errors import ConfigError
+from sccm_jax.kinematics import end_jacobian, joint_angles
+from sccm_jax.modal import generalized_eigh
+from sccm_jax.optim import adam, random_search
+from sccm_jax.stiffness import end_stiffness_matrix, joint_stiffness_parts
+from sccm_jax.studies import paper
+
+PAPER_TARGETS = "configs/studies/identify_paper.toml"
+
+# Arm leaves that can be identified: name -> (unit, meaning). A fitted value sets every entry.
+PARAMETERS: dict[str, tuple[str, str]] = {
+    "disc_offset": ("m", "disc-to-joint-centre distance d"),
+    "cable_area": ("m^2", "driving-cable cross-section A"),
+    "cable_free_length": ("m", "free driving cable from the motor to the base L_drive"),
+    "cable_modulus": ("Pa", "driving-cable Young's modulus E"),
+    "cable_pretension": ("N", "driving-cable tension at theta = 0"),
+    "linkage_area": ("m^2", "linkage-cable cross-section"),
+    "linkage_modulus": ("Pa", "linkage-cable Young's modulus"),
+    "linkage_pretension": ("N", "linkage-cable pretension"),
+    "linkage_damping": ("N m s/rad", "linkage damping C_c of Eq. 29"),
+    "hole_mu": ("-", "hole friction coefficient of Eq. 30"),
+    "tool_mass": ("kg", "end tool mass"),
+}
+KINDS = ("end_stiffness", "stiffness_factor_ratio", "frequency")
+ENTRY_SETS = ("upper", "diagonal")
+PRETENSION = "pretension"
+
+
+@dataclasses.dataclass(frozen=True)
+class Parameter:
+    """One identified value: an `Arm` leaf (set uniformly), its bounds and its start [SI]."""
+
+    name: str
+    lower: float
+    upper: float
+    initial: float
+
+    @property
+    def unit(self) -> str:
+        return PARAMETERS[self.name][0]
+
+
+@dataclasses.dataclass(frozen=True)
+class Target:
+    """One target quantity of the model (see the module docstring for the residuals).
+
+    tensions: uniform driving tension per cable [N] of each value (None: the arm's pretension);
+    values: (T,) targets, or (6, 6) for ``end_stiffness``; entries: (E, 2) 0-based K_e indices.
+    """
+
+    name: str
+    kind: str
+    configuration_deg: np.ndarray  # (S, 2) segment angles [deg]
+    tensions: tuple[float | None, ...]
+    values: np.ndarray
+    reference_tension: float = 0.0
+    order: int = 1
+    tool: bool = False
+    entries: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 2), int))
+    weight: float = 1.0
+    source: str = ""
+
+    @property
+    def trend(self) -> bool:
+        """Whether the target states a change with tension (two tension levels or more)."""
+        levels = set(self.tensions) | ({self.reference_tension} if self.is_ratio else set())
+        return self.kind != "end_stiffness" and len(levels) >= 2
+
+    @property
+    def is_ratio(self) -> bool:
+        return self.kind == "stiffness_factor_ratio"
+
+    def target_growth(self) -> float:
+        """ln q(F_max) - ln q(F_min) of the targets (a ratio's reference counts as q = 1)."""
+        f, v = self.trend_levels(np.asarray(self.values, float))
+        return float(np.log(v[np.argmax(f)]) - np.log(v[np.argmin(f)]))
+
+    def trend_levels(self, values):
+        """(tensions, values) including the reference level of a ratio (value 1)."""
+        f = np.asarray(self.tensions, float)
+        if self.is_ratio:
+            return np.append(f, self.reference_tension), jnp.append(values, 1.0)
+        return f, values
+
+
+@dataclasses.dataclass(frozen=True)
+class Problem:
+    """An identification: parameters, targets and the optimizer settings."""
+
+    name: str
+    description: str
+    parameters: tuple[Parameter, ...]
+    targets: tuple[Target, ...]
+    steps: int
+    learning_rate: float
+    random_samples: int
+    seed: int
+    source: str
+
+    @property
+    def lower(self) -> np.ndarray:
+        return np.log([p.lower for p in self.parameters])
+
+    @property
+    def upper(self) -> np.ndarray:
+        return np.log([p.upper for p in self.parameters])
+
+    @property
+    def initial(self) -> np.ndarray:
+        return np.log([p.initial for p in self.parameters])
+
+
+# ------------------------------------------------------------------------------------------
+# Loading
+# ------------------------------------------------------------------------------------------
+
+_TOP_KEYS = {"name", "description", "steps", "learning_rate", "random_samples", "seed"}
+_TARGET_KEYS = {
+    "name",
+    "kind",
+    "configuration_deg",
+    "tension_n",
+    "values",
+    "matrix",
+    "entries",
+    "reference_tension_n",
+    "order",
+    "tool",
+    "weight",
+}
+
+
+def load_problem(
+    path, arm: Arm, quick: bool = False, steps: int | None = None, pad_configurations=False
+) -> Problem:
+    """Read and validate an identification TOML (see configs/studies/identify_paper.toml).
+
+    ConfigError names the file, the key and the reason. quick: use the ``[quick]`` settings;
+    steps: override the Adam steps; pad_configurations: cut or zero-pad configurations to the
+    arm's segments (the report's reduced-arm runs) instead of rejecting a mismatch.
+    """
+    p = resolve_path(path)
+    src = str(path)
+    if not p.exists():
+        raise ConfigError(src, "<file>", "file not found")
+    try:
+        data = tomllib.loads(p.read_text())
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(src, "<file>", f"not valid TOML: {e}") from None
+    return problem_from_dict(data, arm, src, quick, steps, pad_configurations)
+
+
+def _number(x: Any, src: str, key: str, positive=False, integer=False) -> float:
+    ok = isinstance(x, int) if integer else isinstance(x, int | float)
+    if isinstance(x, bool) or not ok or not math.isfinite(x):
+        raise ConfigError(src, key, f"must be a finite {'integer' if integer else 'number'}")
+    if positive and x <= 0:
+        raise ConfigError(src, key, f"must be positive, got {x}")
+    return x
+
+
+def _paper_value(x: Any, src: str, key: str):
+    """'paper:NAME' -> sccm_jax.studies.paper.NAME (the paper's numbers, never copied)."""
+    if isinstance(x, str):
+        if not x.startswith("paper:") or not hasattr(paper, x[6:]):
+            known = [n for n in dir(paper) if n.isupper()]
+            raise ConfigError(src, key, f"{x!r} is not 'paper:NAME' with NAME one of {known}")
+        return getattr(paper, x[6:])
+    return x
+
+
+def _array(x: Any, src: str, key: str, shape=None) -> np.ndarray:
+    try:
+        a = np.asarray(_paper_value(x, src, key), dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError(src, key, "must be a list of numbers") from None
+    if not np.all(np.isfinite(a)) or a.size == 0:
+        raise ConfigError(src, key, "must be a non-empty list of finite numbers")
+    if shape is not None and a.shape != shape:
+        raise ConfigError(src, key, f"must have shape {shape}, got {a.shape}")
+    return a
+
+
+def _configuration(t: dict, arm: Arm, src: str, key: str, pad: bool) -> np.ndarray:
+    c = _array(t.get("configuration_deg", [[0.0, 0.0]] * arm.n_segments), src, key)
+    s = arm.n_segments
+    if c.ndim != 2 or c.shape[1] != 2:
+        raise ConfigError(src, key, f"must be a list of [alpha, beta] pairs [deg], got {c.shape}")
+    if c.shape[0] != s:
+        if not pad:
+            raise ConfigError(src, key, f"has {c.shape[0]} segments, the arm has {s}")
+        c = np.concatenate([c[:s], np.zeros((max(s - c.shape[0], 0), 2))])
+    return c
+
+
+def _tension(x: Any, src: str, key: str, pretension_ok: bool = False) -> float | None:
+    """A uniform driving tension [N]; "pretension" (None) where allowed."""
+    if pretension_ok and x == PRETENSION:
+        return None
+    f = float(_number(x, src, key))
+    if f < 0:
+        raise ConfigError(src, key, f"a driving tension must not be negative, got {f:g}")
+    return f
+
+
+def _target(t: Any, i: int, arm: Arm, src: str, pad: bool) -> Target:
+    where = f"targets[{i}]"
+    if not isinstance(t, dict):
+        raise ConfigError(src, where, "must be a table")
+    for k in t:
+        if k not in _TARGET_KEYS:
+            raise ConfigError(src, f"{where}.{k}", "unknown key")
+    kind = t.get("kind")
+    if kind not in KINDS:
+        raise ConfigError(src, f"{where}.kind", f"must be one of {KINDS}, got {kind!r}")
+    name = t.get("name", f"{kind}_{i}")
+    if not isinstance(name, str) or not name:
+        raise ConfigError(src, f"{where}.name", "must be a non-empty string")
+    common = {
+        "name": name,
+        "kind": kind,
+        "configuration_deg": _configuration(t, arm, src, f"{where}.configuration_deg", pad),
+        "weight": float(_number(t.get("weight", 1.0), src, f"{where}.weight", positive=True)),
+    }
+    if kind == "end_stiffness":
+        for k in ("values", "reference_tension_n", "order", "tool"):
+            if k in t:
+                raise ConfigError(src, f"{where}.{k}", "not used by kind end_stiffness")
+        if "matrix" not in t:
+            raise ConfigError(src, f"{where}.matrix", "missing required key")
+        m = _array(t["matrix"], src, f"{where}.matrix", (6, 6))
+        if np.any(np.diagonal(m) <= 0):
+            raise ConfigError(src, f"{where}.matrix", "diagonal entries must be positive")
+        entries = t.get("entries", "upper")
+        if entries == "upper":
+            idx = np.stack(np.triu_indices(6), axis=1)
+        elif entries == "diagonal":
+            idx = np.stack([np.arange(6)] * 2, axis=1)
+        else:
+            idx = _array(entries, src, f"{where}.entries")
+            if idx.ndim != 2 or idx.shape[1] != 2 or np.any(idx % 1) or np.any(idx < 1):
+                raise ConfigError(
+                    src, f"{where}.entries", f"{ENTRY_SETS} or a list of 1-based [row, column]"
+                )
+            if np.any(idx > 6):
+                raise ConfigError(src, f"{where}.entries", "K_e indices run from 1 to 6")
+            idx = idx.astype(int) - 1
+        tension = _tension(t.get("tension_n", PRETENSION), src, f"{where}.tension_n", True)
+        source = t["matrix"] if isinstance(t["matrix"], str) else "given matrix"
+        return Target(**common, tensions=(tension,), values=m, entries=idx, source=source)
+    if "matrix" in t or "entries" in t:
+        raise ConfigError(src, where, f"matrix/entries are not used by kind {kind}")
+    raw = _paper_value(t.get("values"), src, f"{where}.values")
+    if isinstance(raw, dict):  # the paper's {tension [N]: value}
+        if "tension_n" in t:
+            raise ConfigError(src, f"{where}.tension_n", f"{t['values']} already gives tensions")
+        tensions, values = list(raw), list(raw.values())
+    else:
+        if "tension_n" not in t or "values" not in t:
+            raise ConfigError(src, where, "needs tension_n = [...] and values = [...]")
+        tensions, values = t["tension_n"], raw
+        if not isinstance(tensions, list):
+            raise ConfigError(src, f"{where}.tension_n", "must be a list")
+    tensions = tuple(_tension(f, src, f"{where}.tension_n") for f in tensions)
+    values = _array(values, src, f"{where}.values")
+    if values.shape != (len(tensions),):
+        raise ConfigError(src, f"{where}.values", f"needs one value per tension ({len(tensions)})")
+    if np.any(values <= 0):
+        raise ConfigError(src, f"{where}.values", "ratios and frequencies must be positive")
+    extra: dict[str, Any] = {}
+    if kind == "stiffness_factor_ratio":
+        for k in ("order", "tool"):
+            if k in t:
+                raise ConfigError(src, f"{where}.{k}", f"not used by kind {kind}")
+        ref = t.get("reference_tension_n", 0.0)
+        extra["reference_tension"] = _tension(ref, src, f"{where}.reference_tension_n")
+    else:
+        if "reference_tension_n" in t:
+            raise ConfigError(src, f"{where}.reference_tension_n", "only for ratio targets")
+        order = int(_number(t.get("order", 1), src, f"{where}.order", positive=True, integer=True))
+        if order > 2 * arm.n_joints:
+            raise ConfigError(src, f"{where}.order", f"the arm has {2 * arm.n_joints} modes")
+        tool = t.get("tool", False)
+        if not isinstance(tool, bool):
+            raise ConfigError(src, f"{where}.tool", "must be true or false")
+        extra |= {"order": order, "tool": tool}
+    source = t["values"] if isinstance(t["values"], str) else "given values"
+    return Target(**common, tensions=tensions, values=values, source=source, **extra)
+
+
+def _parameter(name: str, spec: Any, arm: Arm, src: str) -> Parameter:
+    where = f"parameters.{name}"
+    if name not in PARAMETERS:
+        raise ConfigError(src, where, f"unknown parameter (known: {', '.join(PARAMETERS)})")
+    if not isinstance(spec, dict) or set(spec) - {"lower", "upper", "initial"}:
+        raise ConfigError(src, where, "must be a table of lower, upper and optional initial")
+    for k in ("lower", "upper"):
+        if k not in spec:
+            raise ConfigError(src, f"{where}.{k}", "missing required key")
+    lo = float(_number(spec["lower"], src, f"{where}.lower", positive=True))
+    hi = float(_number(spec["upper"], src, f"{where}.upper", positive=True))
+    if hi <= lo:
+        raise ConfigError(src, f"{where}.upper", f"must exceed lower ({lo:g}), got {hi:g}")
+    start = spec.get("initial", float(np.mean(np.asarray(getattr(arm, name)))))
+    start = float(_number(start, src, f"{where}.initial"))
+    if not lo <= start <= hi:
+        what = "initial" if "initial" in spec else "the config's value"
+        raise ConfigError(src, f"{where}.initial", f"{what} {start:g} lies outside [{lo:g}, {hi:g}]")
+    return Parameter(name, lo, hi, start)
+
+
+def problem_from_dict(
+    data: dict,
+    arm: Arm,
+    source: str = "<dict>",
+    quick: bool = False,
+    steps: int | None = None,
+    pad_configurations: bool = False,
+) -> Problem:
+    """Validate a parsed identification mapping (see `load_problem`)."""
+    for k in data:
+        if k not in _TOP_KEYS | {"quick", "parameters", "targets"}:
+            raise ConfigError(source, k, "unknown key")
+    settings = dict(data)
+    if quick:
+        q = data.get("quick", {})
+        if not isinstance(q, dict) or set(q) - {"steps", "random_samples"}:
+            raise ConfigError(source, "quick", "may set steps and random_samples only")
+        settings |= q
+    if steps is not None:
+        settings["steps"] = steps
+    params = data.get("parameters")
+    if not isinstance(params, dict) or not params:
+        raise ConfigError(source, "parameters", "needs at least one [parameters.<name>] table")
+    targets = data.get("targets")
+    if not isinstance(targets, list) or not targets:
+        raise ConfigError(source, "targets", "needs at least one [[targets]] table")
+    parsed = tuple(_target(t, i, arm, source, pad_configurations) for i, t in enumerate(targets))
+    names = [t.name for t in parsed]
+    if len(set(names)) != len(names):
+        raise ConfigError(source, "targets", f"target names must be unique, got {names}")
+    name = data.get("name", Path(source).stem)
+    desc = data.get("description", "")
+    if not isinstance(name, str) or not isinstance(desc, str):
+        raise ConfigError(source, "name", "name and description must be strings")
+    return Problem(
+        name=name,
+        description=desc,
+        parameters=tuple(_parameter(n, s, arm, source) for n, s in params.items()),
+        targets=parsed,
+        steps=int(_number(settings.get("steps", 300), source, "steps", True, True)),
+        learning_rate=float(
+            _number(settings.get("learning_rate", 0.05), source, "learning_rate", True)
+        ),
+        random_samples=int(
+            _number(settings.get("random_samples", 256), source, "random_samples", True, True)
+        ),
+        seed=int(_number(settings.get("seed", 0), source, "seed", integer=True)),
+        source=source,
+    )
+
+
+# ------------------------------------------------------------------------------------------
+# The model of the targets
+# ------------------------------------------------------------------------------------------
+
+
+def with_parameters(arm: Arm, problem: Problem, values: jax.Array) -> Arm:
+    """The arm with each identified leaf set (every entry) to its value in `values` (K,) [SI]."""
+    changes = {
+        p.name: jnp.broadcast_to(values[k], jnp.shape(getattr(arm, p.name))).astype(jnp.float64)
+        for k, p in enumerate(problem.parameters)
+    }
+    return arm.replace(**changes)
+
+
+def target_model(arm: Arm, target: Target) -> tuple[jax.Array, jax.Array]:
+    """(model quantity, admissible) of one target: K_e (6, 6) [N/m | N/rad | N m/rad], the
+    ratios sigma(F) / sigma(F_ref) (T,) or the frequencies f_n (T,) [Hz]; admissible is False
+    where K_theta is not positive definite at one of the target's tensions (buckled arm).
+    """
+    theta = joint_angles(arm, jnp.deg2rad(target.configuration_deg))
+    jac = end_jacobian(arm, theta)
+
+    def k_theta(f):
+        return joint_stiffness_parts(arm, theta, arm.cable_pretension if f is None else f).total
+
+    if target.kind == "end_stiffness":
+        k_e, _, comp = end_stiffness_matrix(jac, k_theta(target.tensions[0]))
+        return k_e, comp.positive_definite
+    if target.is_ratio:
+        levels = (target.reference_tension, *target.tensions)
+        out = [end_stiffness_matrix(jac, k_theta(f)) for f in levels]
+        log_sigma = jnp.stack([o[1] for o in out])
+        ok = jnp.all(jnp.stack([o[2].positive_definite for o in out]))
+        return jnp.exp(log_sigma[1:] - log_sigma[0]), ok
+    m = mass_matrix(arm, theta, tool=target.tool)
+    lam = jnp.stack([generalized_eigh(k_theta(f), m)[0] for f in target.tensions])
+    ok = jnp.all(lam[:, 0] > 0)
+    safe = jnp.where(ok, lam[:, target.order - 1], 1.0)
+    return jnp.sqrt(safe) / (2 * jnp.pi), ok
+
+
+def target_residuals(target: Target, model: jax.Array) -> jax.Array:
+    """Dimensionless residuals of one target (module docstring)."""
+    if target.kind == "end_stiffness":
+        t = jnp.asarray(target.values)
+        i, j = target.entries[:, 0], target.entries[:, 1]
+        return (model[i, j] - t[i, j]) / jnp.sqrt(t[i, i] * t[j, j])
+    return jnp.log(model) - jnp.log(jnp.asarray(target.values))
+
+
+def model_growth(target: Target, model: jax.Array) -> jax.Array:
+    """ln q(F_max) - ln q(F_min) of the model quantities of a trend target."""
+    f, v = target.trend_levels(model)
+    return jnp.log(v[int(np.argmax(f))]) - jnp.log(v[int(np.argmin(f))])
+
+
+def evaluate(arm: Arm, problem: Problem, x: jax.Array) -> dict:
+    """Everything at log-parameters x (K,): models, residuals, growths, admissible, objective."""
+    fitted = with_parameters(arm, problem, jnp.exp(x))
+    models, oks = zip(*(target_model(fitted, t) for t in problem.targets), strict=True)
+    res = [target_residuals(t, m) for t, m in zip(problem.targets, models, strict=True)]
+    growth = [model_growth(t, m) for t, m in zip(problem.targets, models, strict=True) if t.trend]
+    growth = jnp.stack(growth) if growth else jnp.zeros(0)
+    inside = jnp.all((x >= problem.lower - 1e-12) & (x <= problem.upper + 1e-12))
+    admissible = jnp.all(jnp.stack(oks)) & inside
+    weights = jnp.asarray([t.weight for t in problem.targets])
+    misfit = 0.5 * jnp.sum(weights * jnp.stack([jnp.mean(r**2) for r in res]))
+    return {
+        "models": list(models),
+        "residuals": list(res),
+        "growth": growth,
+        "admissible": admissible,
+        "misfit": misfit,
+    }
+
+
+def objective(arm: Arm, problem: Problem, x, misfit_weight, growth_weights) -> jax.Array:
+    """``misfit_weight * J(x) - growth_weights . g(x)``; +inf where not admissible."""
+    e = evaluate(arm, problem, x)
+    value = misfit_weight * e["misfit"] - jnp.sum(growth_weights * e["growth"])
+    ok = e["admissible"] & jnp.isfinite(value)
+    return jnp.where(ok, value, jnp.inf)
+
+
+# ------------------------------------------------------------------------------------------
+# Identification
+# ------------------------------------------------------------------------------------------
+
+
+def identify(arm: Arm, problem: Problem) -> dict:
+    """Fit the problem's parameters; return the numbers (see `run_identification` for files)."""
+    t0 = time.perf_counter()
+    n_trend = sum(t.trend for t in problem.targets)
+    lo, hi = jnp.asarray(problem.lower), jnp.asarray(problem.upper)
+    x_init = jnp.asarray(problem.initial)
+    no_growth = jnp.zeros(n_trend)
+
+    @jax.jit
+    def run(x0, misfit_weight, growth_weights):
+        return adam(
+            lambda x: objective(arm, problem, x, misfit_weight, growth_weights),
+            x0,
+            steps=problem.steps,
+            learning_rate=problem.learning_rate,
+            lower=lo,
+            upper=hi,
+        )
+
+    search = random_search(
+        lambda x: objective(arm, problem, x, 1.0, no_growth),
+        lo,
+        hi,
+        problem.random_samples,
+        jax.random.PRNGKey(problem.seed),
+        batch_size=min(problem.random_samples, 64),
+    )
+    f_init = float(objective(arm, problem, x_init, 1.0, no_growth))
+    start, start_from = x_init, "initial values"
+    if float(search.value) < f_init:
+        start, start_from = search.x, "best random-search sample"
+    if not np.isfinite(min(f_init, float(search.value))):
+        raise ConfigError(
+            problem.source,
+            "parameters",
+            f"no admissible parameter set among the start and {problem.random_samples} random "
+            "samples (K_theta not positive definite at some target): widen the bounds",
+        )
+    fit = run(start, 1.0, no_growth)
+    trends = {}
+    for k, t in enumerate(x for x in problem.targets if x.trend):
+        best = run(fit.x, 0.0, jnp.zeros(n_trend).at[k].set(1.0))
+        trends[t.name] = {"x": best.x, "growth": -float(best.value)}
+    jac = jax.jacfwd(
+        lambda x: jnp.concatenate(
+            [
+                jnp.sqrt(t.weight / r.size) * r
+                for t, r in zip(problem.targets, evaluate(arm, problem, x)["residuals"], strict=True)
+            ]
+        )
+    )(fit.x)
+    return {
+        "x_initial": x_init,
+        "x_fitted": fit.x,
+        "start_from": start_from,
+        "initial": jax.tree.map(np.asarray, evaluate(arm, problem, x_init)),
+        "fitted": jax.tree.map(np.asarray, evaluate(arm, problem, fit.x)),
+        "history": fit,
+        "random_search": search,
+        "trends": trends,
+        "jacobian": np.asarray(jac),
+        "seconds": time.perf_counter() - t0,
+    }
+
+
+def _at_bound(x: float, p: Parameter) -> str:
+    width = math.log(p.upper / p.lower)
+    if x <= math.log(p.lower) + 1e-3 * width:
+        return "lower"
+    if x >= math.log(p.upper) - 1e-3 * width:
+        return "upper"
+    return ""
+
+
+def summarize(problem: Problem, out: dict) -> dict:
+    """JSON-ready results: fitted values with bounds, residual per target, trends, sensitivity."""
+    jac = out["jacobian"]
+    col = np.linalg.norm(jac, axis=0)
+    sv = np.linalg.svd(jac, compute_uv=False) if jac.size else np.zeros(0)
+    params = {}
+    for k, p in enumerate(problem.parameters):
+        x = float(out["x_fitted"][k])
+        params[p.name] = {
+            "unit": p.unit,
+            "meaning": PARAMETERS[p.name][1],
+            "initial": p.initial,
+            "fitted": math.exp(x),
+            "lower": p.lower,
+            "upper": p.upper,
+            "at_bound": _at_bound(x, p),
+            "sensitivity": float(col[k]),
+            "affects_targets": bool(col[k] > 1e-9 * max(col.max(), 1e-300)),
+        }
+    targets = {}
+    trend_list = [t for t in problem.targets if t.trend]
+    for i, t in enumerate(problem.targets):
+        row = {
+            "kind": t.kind,
+            "source": t.source,
+            "tension_n": [PRETENSION if f is None else f for f in t.tensions],
+            "target": t.values,
+            "initial_model": out["initial"]["models"][i],
+            "fitted_model": out["fitted"]["models"][i],
+            "initial_residual": out["initial"]["residuals"][i],
+            "fitted_residual": out["fitted"]["residuals"][i],
+            "fitted_rms_residual": float(np.sqrt(np.mean(out["fitted"]["residuals"][i] ** 2))),
+        }
+        if t.kind == "end_stiffness":
+            row["entries_1based"] = t.entries + 1
+        if t.trend:
+            k = trend_list.index(t)
+            g_max = out["trends"][t.name]["growth"]
+            g_t = t.target_growth()
+            row["trend"] = {
+                "target_growth_ln": g_t,
+                "fitted_growth_ln": float(out["fitted"]["growth"][k]),
+                "largest_admissible_growth_ln": g_max,
+                "largest_growth_parameters": dict(
+                    zip(
+                        [p.name for p in problem.parameters],
+                        np.exp(np.asarray(out["trends"][t.name]["x"])),
+                        strict=True,
+                    )
+                ),
+                "direction_reproduced": bool(np.sign(g_max) == np.sign(g_t) and g_max != 0),
+                "reproduced": bool(g_max >= g_t) if g_t > 0 else bool(g_max <= g_t),
+            }
+        targets[t.name] = row
+    hist = out["history"]
+    search = out["random_search"]
+    return {
+        "parameters": params,
+        "targets": targets,
+        "objective_initial": float(out["initial"]["misfit"]),
+        "objective_fitted": float(out["fitted"]["misfit"]),
+        "initial_admissible": bool(out["initial"]["admissible"]),
+        "start_from": out["start_from"],
+        "adam_steps": problem.steps,
+        "accepted_steps": int(np.sum(np.asarray(hist.history_accepted))),
+        "random_search": {
+            "samples": problem.random_samples,
+            "admissible": int(np.sum(np.isfinite(np.asarray(search.values)))),
+            "best_objective": float(search.value),
+        },
+        "singular_values": sv,
+        "seconds": out["seconds"],
+        "conclusions": conclusions(problem, targets),
+    }
+
+
+def conclusions(problem: Problem, targets: dict) -> list[str]:
+    """One sentence per trend target: can any admissible parameter set reproduce it?"""
+    lines = []
+    for name, row in targets.items():
+        tr = row.get("trend")
+        if tr is None:
+            continue
+        g_t, g_max = tr["target_growth_ln"], tr["largest_admissible_growth_ln"]
+        if tr["reproduced"]:
+            verdict = "an admissible parameter set reproduces it"
+        elif tr["direction_reproduced"]:
+            verdict = "admissible sets give the direction but at most part of the size"
+        else:
+            verdict = "NO admissible parameter set gives even its direction"
+        lines.append(
+            f"{name} ({row['kind']}): target change x{math.exp(g_t):.3g} from the lowest to the "
+            f"highest tension; the largest any admissible parameter set found gives is "
+            f"x{math.exp(g_max):.3g}: {verdict}."
+        )
+    return lines
+
+
+def figures(problem: Problem, out: dict, out_dir: Path) -> list[Path]:
+    """Fit history (objective, parameters in their log box) and residuals before / after."""
+    hist = out["history"]
+    steps = np.arange(hist.history_value.shape[0])
+    value = np.where(np.isfinite(hist.history_value), hist.history_value, np.nan)
+    lo, hi = problem.lower, problem.upper
+    pos = (np.asarray(hist.history_x) - lo) / (hi - lo)
+    names = [p.name for p in problem.parameters]
+    paths = [
+        plots.lines(
+            steps,
+            {"objective J (evaluated point)": value},
+            out_dir / "fit_objective.png",
+            f"{problem.name}: Adam on J = 1/2 sum w mean r^2 (rejected steps are gaps)",
+            "model evaluation",
+            "J",
+            logy=bool(np.nanmin(value) > 0),
+        ),
+        plots.lines(
+            steps,
+            {n: pos[:, k] for k, n in enumerate(names)},
+            out_dir / "fit_parameters.png",
+            f"{problem.name}: parameters in their bounds, (ln p - ln lower) / ln(upper / lower)",
+            "model evaluation",
+            "position in the log box [0, 1]",
+        ),
+    ]
+    r0 = np.concatenate([np.ravel(r) for r in out["initial"]["residuals"]])
+    r1 = np.concatenate([np.ravel(r) for r in out["fitted"]["residuals"]])
+    paths.append(
+        plots.grouped_bars(
+            {"initial": r0, "fitted": r1},
+            out_dir / "residuals.png",
+            f"{problem.name}: residuals in target order ("
+            + ", ".join(f"{t.name}: {np.size(r)}" for t, r in zip(
+                problem.targets, out["fitted"]["residuals"], strict=True))
+            + ")",
+            "residual index",
+            "dimensionless residual",
+        )
+    )
+    return paths
+
+
+def problem_inputs(problem: Problem) -> dict:
+    """The problem as JSON-ready inputs (for summary.json)."""
+    return {
+        "source": problem.source,
+        "name": problem.name,
+        "description": problem.description,
+        "steps": problem.steps,
+        "learning_rate": problem.learning_rate,
+        "random_samples": problem.random_samples,
+        "seed": problem.seed,
+        "parameters": [dataclasses.asdict(p) for p in problem.parameters],
+        "targets": [
+            dataclasses.asdict(t) | {"tensions": [PRETENSION if f is None else f for f in t.tensions]}
+            for t in problem.targets
+        ],
+    }
+
+
+def run_identification(arm: Arm, problem: Problem, out_dir, config: str = "") -> dict:
+    """Identify and write summary.json (inputs, results, versions), history.csv and figures."""
+    out_dir = Path(out_dir)
+    out = identify(arm, problem)
+    results = summarize(problem, out)
+    hist = out["history"]
+    io.write_csv(
+        out_dir / "history.csv",
+        ["evaluation", "objective", "accepted"] + [p.name for p in problem.parameters],
+        np.column_stack(
+            [
+                np.arange(hist.history_value.shape[0]),
+                np.asarray(hist.history_value),
+                np.asarray(hist.history_accepted),
+                np.exp(np.asarray(hist.history_x)),
+            ]
+        ),
+    )
+    results["files"] = [str(p) for p in figures(problem, out, out_dir)] + [
+        str(out_dir / "history.csv")
+    ]
+    io.write_summary(
+        out_dir, "identify", {"config": config, "arm": arm.name, **problem_inputs(problem)}, results
+    )
+    return results

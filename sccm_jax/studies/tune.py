@@ -1,0 +1,537 @@
+"""Gradient-based tension tuning (`sccm tune --study configs/studies/tune_*.toml`).
+
+Three objectives, each minimized by projected Adam (`sccm_jax.optim.adam`, gradients by
+autodiff through the model) and, side by side, by a `vmap` random search with the same number
+of model evaluations (`optim.random_search`):
+
+* ``stiffness`` (a): the driving tensions F [N] (uniform, per segment or per cable) at a fixed
+  configuration, for a target or maximal directional end stiffness ``k_u = 1 / (u^T C_tt u)``
+  [N/m] or stiffness factor log sigma (Eq. 26, Sec. 5.2);
+* ``frequency`` (b): the tensions for a fundamental frequency f1 (Eq. 36) inside or outside a
+  band [Hz];
+* ``slit`` (c): the driving pretension [N] and two motor-profile parameters (a two-impulse input
+  shaper, `slit.shaped_motor`: fraction [-] and delay [s]) for the smallest oscillation of the
+  slit crossing, through the full dynamics (`slit.crossing_sample`).
+
+Constraints: box bounds on every variable (projection); for (a) and (b) a buckling margin m:
+the tensions scaled by (1 + m) must keep K_theta positive definite, i.e. the critical scale
+s(F) of `stiffness.critical_tension` (direction F) satisfies ``g = 1 - (1 + m) / s >= 0``,
+enforced by a log barrier ``-w log g``. For (a) and (b) a tension cost ``c * mean(F) / F_max``
+picks the least tension among equally good solutions (set c = 0 to drop it). The penalties of
+(b) are ``((distance of f1 outside the band) / band width)^2`` ("inside") or ``((depth of f1
+inside the band) / band width)^2`` ("outside").
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from sccm_jax.arm import Arm
+from sccm_jax.kinematics import joint_angles
+from sccm_jax.modal import natural_frequencies
+from sccm_jax.optim import adam, log_barrier, random_search
+from sccm_jax.stiffness import critical_tension, directional_stiffness, end_stiffness
+from sccm_jax.studies.slit import (
+    Crossing,
+    Fields,
+    crossing_sample,
+    load_scenario,
+    prepare_crossing,
+    read_toml,
+    shaped_motor,
+)
+
+OBJECTIVES = ("stiffness", "frequency", "slit")
+PATTERNS = ("uniform", "per_segment", "per_cable")
+SLIT_MEASURES = ("rms_oscillation", "amplitude", "max_deviation")
+SLIT_VARIABLES = ("pretension_n", "shaper_fraction", "shaper_delay_s")
+
+
+@dataclasses.dataclass(frozen=True)
+class TuneStudy:
+    """A tuning study file, validated. Lower/upper/initial are per variable."""
+
+    name: str
+    description: str
+    objective: str
+    steps: int
+    learning_rate: float
+    seed: int
+    variable_names: tuple[str, ...]
+    lower: tuple[float, ...]
+    upper: tuple[float, ...]
+    initial: tuple[float, ...]
+    options: tuple[tuple[str, object], ...]  # objective-specific settings
+    source: str
+
+    def option(self, key: str):
+        return dict(self.options)[key]
+
+
+def _configuration(t: Fields, arm: Arm) -> np.ndarray:
+    """(S, 2) segment angles [rad]: "eq33" (the paper's Eq. 33) or a list of [alpha, beta] deg."""
+    seg = t.data.get("segment_angles_deg", "eq33")
+    if seg == "eq33":
+        from sccm_jax.studies.paper import CONFIGURATION_EQ33_DEG
+
+        if arm.n_segments != CONFIGURATION_EQ33_DEG.shape[0]:
+            raise t.error(
+                "segment_angles_deg", f"eq33 needs 5 segments, the arm has {arm.n_segments}"
+            )
+        return np.deg2rad(CONFIGURATION_EQ33_DEG)
+    return np.deg2rad(t.array("segment_angles_deg", (arm.n_segments, 2)))
+
+
+def _tension_variables(t: Fields, arm: Arm):
+    pattern = t.string("pattern", "per_segment", PATTERNS)
+    n = {"uniform": 1, "per_segment": arm.n_segments, "per_cable": arm.n_cables}[pattern]
+    lo = t.number("lower_n", lo=0.0)
+    hi = t.number("upper_n", above=lo)
+    x0 = t.number("initial_n")
+    if not lo <= x0 <= hi:
+        raise t.error("initial_n", f"must lie in [lower_n, upper_n] = [{lo}, {hi}]")
+    names = {
+        "uniform": ["tension_n"],
+        "per_segment": [f"tension_segment{s}_n" for s in range(arm.n_segments)],
+        "per_cable": [f"tension_cable{y}_n" for y in range(arm.n_cables)],
+    }[pattern]
+    opts = {
+        "pattern": pattern,
+        "buckling_margin": t.number("buckling_margin", 0.5, lo=0.0),
+        "barrier_weight": t.number("barrier_weight", 1e-3, above=0.0),
+        "tension_cost": t.number("tension_cost", 1e-2, lo=0.0),
+    }
+    return names, [lo] * n, [hi] * n, [x0] * n, opts
+
+
+def study_from_dict(
+    data: dict, arm: Arm, source: str = "<dict>", steps=None, seed=None, quick=False
+) -> TuneStudy:
+    """Validate a parsed tuning study (overrides: steps, seed; quick for the slit scenario)."""
+    top = Fields(
+        data,
+        source,
+        "",
+        {
+            "name",
+            "description",
+            "objective",
+            "steps",
+            "learning_rate",
+            "seed",
+            "configuration",
+            "tension",
+            "stiffness",
+            "frequency",
+            "slit",
+        },
+    )
+    name = top.string("name")
+    objective = top.string("objective", choices=OBJECTIVES)
+    opts: dict = {}
+    if objective in ("stiffness", "frequency"):
+        opts["segment_angles"] = _configuration(
+            top.table("configuration", {"segment_angles_deg"}), arm
+        )
+        names, lo, hi, x0, tension_opts = _tension_variables(
+            top.table(
+                "tension",
+                {
+                    "pattern",
+                    "lower_n",
+                    "upper_n",
+                    "initial_n",
+                    "buckling_margin",
+                    "barrier_weight",
+                    "tension_cost",
+                },
+                required=True,
+            ),
+            arm,
+        )
+        opts |= tension_opts
+    if objective == "stiffness":
+        t = top.table(
+            "stiffness",
+            {"measure", "direction", "goal", "target_n_per_m", "target_log_sigma"},
+            required=True,
+        )
+        opts["measure"] = t.string("measure", "directional", ("directional", "log_sigma"))
+        opts["goal"] = t.string("goal", "target", ("target", "maximize"))
+        if opts["measure"] == "directional":
+            u = t.array("direction", (3,))
+            if np.linalg.norm(u) == 0:
+                raise t.error("direction", "must be a non-zero vector")
+            opts["direction"] = u / np.linalg.norm(u)
+            if opts["goal"] == "target":
+                opts["target"] = t.number("target_n_per_m", above=0.0)
+        elif opts["goal"] == "target":
+            opts["target"] = t.number("target_log_sigma")
+    elif objective == "frequency":
+        t = top.table("frequency", {"band_hz", "mode", "tool"}, required=True)
+        band = t.array("band_hz", (2,))
+        if not 0 <= band[0] < band[1]:
+            raise t.error("band_hz", f"must be [low, high] with 0 <= low < high, got {band}")
+        opts["band"] = band
+        opts["mode"] = t.string("mode", "inside", ("inside", "outside"))
+        opts["tool"] = t.boolean("tool", False)
+    elif objective == "slit":
+        t = top.table(
+            "slit",
+            {
+                "scenario",
+                "quick",
+                "measure",
+                *SLIT_VARIABLES,
+                *(f"initial_{v}" for v in SLIT_VARIABLES),
+            },
+            required=True,
+        )
+        opts["scenario"] = t.string("scenario")
+        opts["quick"] = quick or t.boolean("quick", False)
+        opts["measure"] = t.string("measure", "rms_oscillation", SLIT_MEASURES)
+        names, lo, hi, x0 = list(SLIT_VARIABLES), [], [], []
+        for v in SLIT_VARIABLES:
+            b = t.array(v, (2,))
+            if not (b[0] < b[1] and b[0] >= 0):
+                raise t.error(v, f"must be bounds [low, high] with 0 <= low < high, got {b}")
+            start = t.number(f"initial_{v}")
+            if not b[0] <= start <= b[1]:
+                raise t.error(f"initial_{v}", f"must lie in {b.tolist()}")
+            lo.append(float(b[0]))
+            hi.append(float(b[1]))
+            x0.append(start)
+        if hi[1] > 1.0:
+            raise t.error("shaper_fraction", "the shaper fraction cannot exceed 1")
+    steps = top.number("steps", 100, lo=1, integer=True) if steps is None else steps
+    if steps < 1:
+        raise top.error("steps", f"must be at least 1, got {steps}")
+    seed = top.number("seed", 0, lo=0, integer=True) if seed is None else seed
+    return TuneStudy(
+        name=name,
+        description=top.string("description", ""),
+        objective=objective,
+        steps=int(steps),
+        learning_rate=top.number("learning_rate", 0.05, above=0.0),
+        seed=int(seed),
+        variable_names=tuple(names),
+        lower=tuple(lo),
+        upper=tuple(hi),
+        initial=tuple(x0),
+        options=tuple(opts.items()),
+        source=source,
+    )
+
+
+def load_study(path, arm: Arm, steps=None, seed=None, quick=False) -> TuneStudy:
+    """Read and validate a tuning study TOML (ConfigError names file, key and reason)."""
+    data, src = read_toml(path)
+    return study_from_dict(data, arm, src, steps=steps, seed=seed, quick=quick)
+
+
+# ------------------------------------------------------------------------------------------
+# Objectives: x (variables) -> scalar, pure jnp
+# ------------------------------------------------------------------------------------------
+
+
+def cable_tensions(arm: Arm, pattern: str, x: jax.Array) -> jax.Array:
+    """(W,) driving tensions [N] from the variables: one value, one per segment or per cable."""
+    if pattern == "uniform":
+        return jnp.broadcast_to(x[0], (arm.n_cables,))
+    if pattern == "per_segment":
+        return x[jnp.asarray(arm.cable_segment)]
+    return x
+
+
+def buckling_margin(arm: Arm, theta: jax.Array, tension: jax.Array, margin) -> jax.Array:
+    """``g = 1 - (1 + margin) / s`` with s the critical scale of the tension pattern
+    (`stiffness.critical_tension`): g > 0 iff K_theta stays positive definite up to
+    (1 + margin) F; g = 1 when tension never buckles the arm in this pattern."""
+    return 1.0 - (1.0 + margin) / critical_tension(arm, theta, tension)
+
+
+def static_terms(study: TuneStudy, arm: Arm, x: jax.Array) -> dict:
+    """The quantities of objectives (a) and (b) at variables x (pure)."""
+    opt = dict(study.options)
+    theta = joint_angles(arm, jnp.asarray(opt["segment_angles"]))
+    tension = cable_tensions(arm, opt["pattern"], x)
+    out = {
+        "tension": tension,
+        "buckling_margin": buckling_margin(arm, theta, tension, opt["buckling_margin"]),
+    }
+    if study.objective == "stiffness":
+        es = end_stiffness(arm, theta, tension)
+        if opt["measure"] == "directional":
+            out["stiffness"] = directional_stiffness(es.compliance, jnp.asarray(opt["direction"]))
+        else:
+            out["stiffness"] = es.log_sigma
+    else:
+        out["fundamental_hz"] = natural_frequencies(arm, theta, tension, tool=opt["tool"])[0]
+    return out
+
+
+def static_objective(study: TuneStudy, arm: Arm, x: jax.Array) -> jax.Array:
+    """Objective (a) or (b) plus the tension cost and the buckling barrier (module docstring)."""
+    opt = dict(study.options)
+    terms = static_terms(study, arm, x)
+    if study.objective == "stiffness":
+        value = terms["stiffness"]
+        log_value = jnp.log(value) if opt["measure"] == "directional" else value
+        if opt["goal"] == "maximize":
+            main = -log_value
+        else:
+            target = opt["target"]
+            main = (
+                log_value - (np.log(target) if opt["measure"] == "directional" else target)
+            ) ** 2
+    else:
+        lo, hi = opt["band"]
+        f1 = terms["fundamental_hz"]
+        if opt["mode"] == "inside":
+            miss = jnp.maximum(lo - f1, 0.0) + jnp.maximum(f1 - hi, 0.0)
+        else:
+            miss = jnp.maximum(jnp.minimum(f1 - lo, hi - f1), 0.0)
+        main = (miss / (hi - lo)) ** 2
+    cost = opt["tension_cost"] * jnp.mean(terms["tension"]) / max(study.upper)
+    barrier = log_barrier(terms["buckling_margin"][None], opt["barrier_weight"])
+    return main + cost + barrier
+
+
+@dataclasses.dataclass(frozen=True)
+class SlitProblem:
+    """Objective (c): the crossing planned on the nominal arm and the rollout settings."""
+
+    crossing: Crossing
+    settings: object
+    measure: str
+
+
+def slit_problem(study: TuneStudy, arm: Arm) -> SlitProblem:
+    opt = dict(study.options)
+    scenario = load_scenario(opt["scenario"], quick=opt["quick"])
+    return SlitProblem(prepare_crossing(arm, scenario), scenario.settings, opt["measure"])
+
+
+def slit_metrics(problem: SlitProblem, arm: Arm, x: jax.Array):
+    """`slit.CrossingMetrics` with pretension x[0] [N] and the input shaper (x[1], x[2] [s])."""
+    arm = arm.replace(cable_pretension=jnp.broadcast_to(x[0], arm.cable_pretension.shape))
+    motor = shaped_motor(problem.crossing, x[1], x[2])
+    return crossing_sample(arm, problem.crossing, problem.settings, motor)
+
+
+def slit_objective(problem: SlitProblem, arm: Arm, x: jax.Array) -> jax.Array:
+    """Objective (c): the chosen oscillation measure [m]; inf if the rollout diverged."""
+    m = slit_metrics(problem, arm, x)
+    return jnp.where(m.failure == 0, getattr(m, problem.measure), jnp.inf)
+
+
+# ------------------------------------------------------------------------------------------
+# Running a study
+# ------------------------------------------------------------------------------------------
+
+
+def _timed(fn, *args):
+    t0 = time.perf_counter()
+    out = jax.block_until_ready(fn(*args))
+    return out, time.perf_counter() - t0
+
+
+def optimize(study: TuneStudy, arm: Arm, objective) -> dict:
+    """Adam and the random search on `objective(x)`, each with steps + 1 model evaluations.
+
+    Wall times include compilation; ``seconds_warm`` reruns the compiled program (static
+    objectives only: a rollout objective is timed once).
+    """
+    lower, upper = np.asarray(study.lower), np.asarray(study.upper)
+    x0 = jnp.asarray(study.initial)
+    evaluations = study.steps + 1
+
+    def run_adam(x_start):
+        return adam(
+            objective,
+            x_start,
+            steps=study.steps,
+            learning_rate=study.learning_rate,
+            lower=lower,
+            upper=upper,
+        )
+
+    def run_search(key):
+        return random_search(objective, lower, upper, evaluations, key)
+
+    adam_jit, search_jit = jax.jit(run_adam), jax.jit(run_search)
+    key = jax.random.PRNGKey(study.seed)
+    res_a, t_a = _timed(adam_jit, x0)
+    res_s, t_s = _timed(search_jit, key)
+    out = {"adam": res_a, "search": res_s, "seconds": (t_a, t_s), "evaluations": evaluations}
+    if study.objective != "slit":
+        _, w_a = _timed(adam_jit, x0)
+        _, w_s = _timed(search_jit, key)
+        out["seconds_warm"] = (w_a, w_s)
+    return out
+
+
+def _static_constraints(study: TuneStudy, arm: Arm, x: np.ndarray) -> dict:
+    terms = jax.tree.map(np.asarray, static_terms(study, arm, jnp.asarray(x)))
+    opt = dict(study.options)
+    lo, hi = np.asarray(study.lower), np.asarray(study.upper)
+    tol = 1e-6 * (hi - lo)
+    out = {
+        "tension_bounds_n": [float(lo.min()), float(hi.max())],
+        "at_lower_bound": [
+            n for n, v, b in zip(study.variable_names, x, lo, strict=True) if v <= b + tol[0]
+        ],
+        "at_upper_bound": [
+            n for n, v, b in zip(study.variable_names, x, hi, strict=True) if v >= b - tol[0]
+        ],
+        "buckling_margin_required": opt["buckling_margin"],
+        "buckling_g": float(terms["buckling_margin"]),
+        "buckling_ok": bool(terms["buckling_margin"] > 0),
+    }
+    if study.objective == "stiffness":
+        out["stiffness"] = float(terms["stiffness"])
+        out["stiffness_unit"] = "N/m" if opt["measure"] == "directional" else "log sigma"
+        if opt["goal"] == "target":
+            out["target"] = opt["target"]
+    else:
+        f1 = float(terms["fundamental_hz"])
+        lo_b, hi_b = opt["band"]
+        inside = lo_b <= f1 <= hi_b
+        out |= {
+            "fundamental_hz": f1,
+            "band_hz": [lo_b, hi_b],
+            "mode": opt["mode"],
+            "band_ok": inside if opt["mode"] == "inside" else not inside,
+        }
+    return out
+
+
+def _slit_constraints(problem: SlitProblem, arm: Arm, study: TuneStudy, x: np.ndarray) -> dict:
+    m = jax.tree.map(np.asarray, jax.jit(lambda v: slit_metrics(problem, arm, v))(jnp.asarray(x)))
+    lo, hi = np.asarray(study.lower), np.asarray(study.upper)
+    return {
+        "bounds": {
+            n: [float(a), float(b)] for n, a, b in zip(study.variable_names, lo, hi, strict=True)
+        },
+        "amplitude_m": float(m.amplitude),
+        "max_deviation_m": float(m.max_deviation),
+        "rms_oscillation_m": float(m.rms_oscillation),
+        "min_clearance_m": float(m.min_clearance),
+        "contact": bool(m.contact),
+        "simulation_ok": bool(m.failure == 0),
+    }
+
+
+def history_figure(study: TuneStudy, res: dict, out_dir: Path) -> Path:
+    """Objective history of Adam against the running best of the random search."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from sccm_jax.io import save_figure
+
+    ha = np.asarray(res["adam"].history_value)
+    hs = np.minimum.accumulate(np.asarray(res["search"].values))
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.plot(np.where(np.isfinite(ha), ha, np.nan), label="Adam (evaluated point)")
+    ax.plot(
+        np.minimum.accumulate(np.where(np.isfinite(ha), ha, np.inf)),
+        "--",
+        label="Adam (best so far)",
+    )
+    ax.plot(np.where(np.isfinite(hs), hs, np.nan), label="random search (best so far)")
+    ax.set_xlabel("model evaluation")
+    ax.set_ylabel("objective")
+    ax.set_title(f"{study.name}: {study.objective}")
+    if np.all(ha[np.isfinite(ha)] > 0) and np.all(hs[np.isfinite(hs)] > 0):
+        ax.set_yscale("log")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    return save_figure(fig, Path(out_dir) / "history.png")
+
+
+def run_study(study: TuneStudy, arm: Arm, out_dir: Path, config: str = "") -> dict:
+    """Run the study; write history.npz, history.png and summary.json; return the results."""
+    from sccm_jax import io
+    from sccm_jax.errors import InputError
+
+    out_dir = Path(out_dir)
+    if study.objective == "slit":
+        problem = slit_problem(study, arm)
+
+        def objective(x):
+            return slit_objective(problem, arm, x)
+    else:
+        problem = None
+
+        def objective(x):
+            return static_objective(study, arm, x)
+
+    f0 = float(jax.jit(objective)(jnp.asarray(study.initial)))
+    if not np.isfinite(f0):
+        raise InputError(
+            "initial",
+            f"the objective is not finite at the initial point {study.initial} "
+            "(buckled or diverged): start from a feasible point",
+        )
+    res = optimize(study, arm, objective)
+    x_a, x_s = np.asarray(res["adam"].x), np.asarray(res["search"].x)
+    if problem is None:
+        cons = {
+            "adam": _static_constraints(study, arm, x_a),
+            "random_search": _static_constraints(study, arm, x_s),
+        }
+    else:
+        cons = {
+            "adam": _slit_constraints(problem, arm, study, x_a),
+            "random_search": _slit_constraints(problem, arm, study, x_s),
+        }
+    io.write_npz(
+        out_dir / "history.npz",
+        variable_names=np.asarray(study.variable_names),
+        adam_x=res["adam"].history_x,
+        adam_value=res["adam"].history_value,
+        adam_accepted=res["adam"].history_accepted,
+        adam_grad_norm=res["adam"].history_grad_norm,
+        search_x=res["search"].points,
+        search_value=res["search"].values,
+    )
+    fig = history_figure(study, res, out_dir)
+    warm = res.get("seconds_warm", (None, None))
+    results = {
+        "objective_name": study.objective,
+        "evaluations": res["evaluations"],
+        "initial_objective": f0,
+        "adam": {
+            "x": dict(zip(study.variable_names, x_a.tolist(), strict=True)),
+            "objective": float(res["adam"].value),
+            "seconds": res["seconds"][0],
+            "seconds_warm": warm[0],
+            "rejected_steps": int(np.sum(~np.asarray(res["adam"].history_accepted))),
+        },
+        "random_search": {
+            "x": dict(zip(study.variable_names, x_s.tolist(), strict=True)),
+            "objective": float(res["search"].value),
+            "seconds": res["seconds"][1],
+            "seconds_warm": warm[1],
+            "infeasible_points": int(np.sum(~np.isfinite(np.asarray(res["search"].values)))),
+        },
+        "constraints": cons,
+        "files": ["history.npz", Path(fig).name],
+    }
+    inputs = {
+        "study_file": study.source,
+        "study": dataclasses.asdict(study),
+        "config": config,
+        "arm": arm.name,
+        "seed": study.seed,
+    }
+    io.write_summary(out_dir, "tune", inputs, results)
+    return results

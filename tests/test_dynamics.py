@@ -1,0 +1,346 @@
+"""Dynamics rollout (Eq. 28-32): MuJoCo C references, energy, convergence, divergence, gradients."""
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+from conftest import small_dict
+
+import sccm_jax as sj
+from sccm_jax import cables, chain, mjcf
+from sccm_jax import dynamics as dy
+from sccm_jax.errors import ConfigError, InputError, PhysicalFailure
+from sccm_jax.planning import motor_at
+
+SMALL_SCENARIO = "configs/scenarios/small_trajectory.toml"
+
+
+@pytest.fixture(scope="module")
+def arm2():
+    return sj.arm_from_dict(small_dict(2, 2), source="small")
+
+
+def frictionless(arm):
+    return arm.replace(hole_mu=jnp.zeros(()), linkage_damping=jnp.zeros(()))
+
+
+def holding(arm, motor):
+    """Plan knots of motors holding `motor` (W,) for ever."""
+    return jnp.array([0.0, 1.0]), jnp.stack([motor, motor])
+
+
+def rollout(arm, theta0, settings, n, motor=None, force_fn=None):
+    """Stored samples (theta, theta_dot) of a rollout from rest-or-not at theta0."""
+    if force_fn is None:
+        motor = jnp.zeros(arm.n_cables) if motor is None else motor
+        force_fn = dy.cable_force_fn(arm, *holding(arm, motor))
+    carry = dy.initial_carry(jnp.asarray(theta0), None)
+    carry, (theta, theta_dot) = jax.jit(lambda c: dy.advance(arm, force_fn, c, n, settings))(carry)
+    assert int(carry.failure) == 0
+    return np.asarray(theta), np.asarray(theta_dot)
+
+
+def mujoco_rollout(arm, theta0, h, steps, every, integrator, springs, tau=None):
+    rest = mjcf.pretensioned_rest_lengths(arm) if springs else None
+    model, data = mjcf.load_mujoco(arm, tool=True, springs=springs, tendon_rest=rest, timestep=h)
+    model.opt.integrator = integrator
+    data.qpos[:] = mjcf.theta_to_qpos(arm, theta0)
+    out = []
+    for k in range(steps):
+        if tau is not None:
+            data.qfrc_applied[:] = mjcf.theta_to_qpos(arm, tau(k * h))
+        mujoco.mj_step(model, data)
+        if (k + 1) % every == 0:
+            out.append(mjcf.qpos_to_theta(arm, data.qpos.copy()))
+    return np.array(out)
+
+
+# ------------------------------------------------------------------------------------------
+# Against MuJoCo C
+# ------------------------------------------------------------------------------------------
+
+
+def test_rigid_chain_matches_mujoco_under_the_same_generalized_forces(arm2, rng):
+    """Rigid-body part: same prescribed joint torques, same scheme (MuJoCo's Euler is the
+    semi-implicit Euler), same step: the trajectories agree to round-off."""
+    n2 = 2 * arm2.n_joints
+    theta0 = rng.uniform(-0.1, 0.1, n2)
+    amp, freq = rng.uniform(-0.05, 0.05, n2), rng.uniform(2.0, 20.0, n2)
+    h, every, samples = 1e-4, 10, 100
+    ref = mujoco_rollout(
+        arm2,
+        theta0,
+        h,
+        samples * every,
+        every,
+        mujoco.mjtIntegrator.mjINT_EULER,
+        False,
+        tau=lambda t: amp * np.sin(2 * np.pi * freq * t),
+    )
+
+    def torque(theta, theta_dot, t):
+        return jnp.asarray(amp) * jnp.sin(2 * jnp.pi * jnp.asarray(freq) * t)
+
+    settings = dy.Settings(integrator="semi_implicit_euler", time_step=h, output_every=every)
+    theta, _ = rollout(arm2, theta0, settings, samples, force_fn=torque)
+    assert np.abs(ref - theta0).max() > 0.1  # it moved
+    np.testing.assert_allclose(theta, ref, rtol=0, atol=1e-12)
+
+
+def test_frictionless_cable_network_matches_mujoco_tendon_springs(arm2, rng):
+    """Driving cables as spatial-tendon springs at the pretensioned rest length, linkage cables
+    as fixed-tendon springs; a perturbation small enough that no cable goes slack (MuJoCo's
+    springs would push). Same scheme and step: agreement to round-off; our linearly implicit
+    midpoint converges to MuJoCo's RK4 as the step shrinks."""
+    arm = frictionless(arm2)
+    theta0 = rng.uniform(-1e-3, 1e-3, 2 * arm.n_joints)
+    h, every, samples = 1e-4, 10, 100
+    ref = mujoco_rollout(
+        arm, theta0, h, samples * every, every, mujoco.mjtIntegrator.mjINT_EULER, True
+    )
+    settings = dy.Settings(integrator="semi_implicit_euler", time_step=h, output_every=every)
+    theta, _ = rollout(arm, theta0, settings, samples)
+    motion = np.abs(ref - theta0).max()
+    assert motion > 1e-3
+    np.testing.assert_allclose(theta, ref, rtol=0, atol=1e-7 * motion)  # stiff springs: ~1e-11
+    state = cables.cable_state(arm, jnp.asarray(theta[-1]), None, jnp.zeros(arm.n_cables))
+    assert not bool(jnp.any(state.driving_slack)) and not bool(jnp.any(state.linkage_slack))
+
+    rk4 = mujoco_rollout(arm, theta0, 1e-5, 5000, 100, mujoco.mjtIntegrator.mjINT_RK4, True)
+    errors = []
+    for step in (2e-4, 1e-4):
+        mid = dy.Settings(time_step=step, output_every=int(round(1e-3 / step)))
+        errors.append(np.abs(rollout(arm, theta0, mid, 50)[0] - rk4).max())
+    assert errors[1] < 0.05 * motion and errors[1] < 0.5 * errors[0]
+
+
+# ------------------------------------------------------------------------------------------
+# Energy
+# ------------------------------------------------------------------------------------------
+
+
+def released_arm(arm, rng, scale_deg=10.0, kick_deg=0.3):
+    """Motors holding a random bent configuration; the arm released at rest from a perturbed
+    posture. Returns (theta0, motor, E_min): E_min is the elastic energy at the equilibrium."""
+    s = arm.n_segments
+    seg = np.deg2rad(rng.uniform(-scale_deg, scale_deg, (s, 2)))
+    bent = sj.joint_angles(arm, jnp.asarray(seg))
+    motor = sj.cable_lengths(arm, bent) - sj.cable_lengths(arm, jnp.zeros_like(bent))
+
+    def force(theta):
+        return cables.cable_forces(arm, theta, None, motor)
+
+    eq = bent
+    for _ in range(8):  # Newton on the frictionless static equilibrium
+        eq = eq + jnp.linalg.solve(-jax.jacfwd(force)(eq), force(eq))
+    kick = sj.joint_angles(arm, jnp.asarray(np.deg2rad(rng.uniform(-kick_deg, kick_deg, (s, 2)))))
+    theta0 = eq + kick + rng.uniform(-1e-4, 1e-4, eq.shape)
+    return theta0, motor, float(cables.cable_energy(arm, eq, motor))
+
+
+def energies(arm, theta, theta_dot, motor):
+    kinetic = jax.vmap(lambda q, v: chain.kinetic_energy(arm, q, v, tool=True))(theta, theta_dot)
+    elastic = jax.vmap(lambda q: cables.cable_energy(arm, q, motor))(theta)
+    return np.asarray(kinetic + elastic)
+
+
+def conserved_energy_check(arm, rng, seconds, settings):
+    arm = frictionless(arm)
+    theta0, motor, e_min = released_arm(arm, rng)
+    n = int(round(seconds / settings.output_dt))
+    theta, theta_dot = rollout(arm, theta0, settings, n, motor=motor)
+    energy = energies(arm, theta, theta_dot, motor)
+    e0 = float(cables.cable_energy(arm, jnp.asarray(theta0), motor))
+    vibration = e0 - e_min
+    assert vibration > 1e-4  # a real vibration, not a resting arm
+    return np.abs(energy - e0).max() / e0, np.abs(energy - e0).max() / vibration
+
+
+def test_frictionless_energy_is_conserved_on_the_reference_arm(paper_arm, rng):
+    """Frictionless, undamped, motors holding, 700 g tool, 2 s at the default step (2 ms).
+
+    Total energy (kinetic + cable elastic, pretension included) within 0.5%; the stricter
+    measure, relative to the vibration energy above the static equilibrium, within 0.5% too
+    (measured 0.23%; it grows to 0.72% over 20 s at 2 ms and 0.38% at 1 ms, see the slow test).
+    """
+    total, vibration = conserved_energy_check(paper_arm, rng, 2.0, dy.Settings(jacobian_every=5))
+    assert total < 5e-3 and vibration < 5e-3
+
+
+@pytest.mark.slow
+def test_frictionless_energy_is_conserved_over_20_s(paper_arm, rng):
+    settings = dy.Settings(time_step=1e-3, output_every=10, jacobian_every=5)
+    total, vibration = conserved_energy_check(paper_arm, rng, 20.0, settings)
+    assert total < 5e-3 and vibration < 5e-3
+
+
+@pytest.mark.parametrize(
+    "dissipation, integrator, step",
+    [
+        ("friction", "linear_implicit_euler", 5e-4),
+        ("friction", "semi_implicit_euler", 5e-5),
+        ("damping", "linear_implicit_midpoint", 5e-4),
+        ("damping", "linear_implicit_euler", 5e-4),
+    ],
+)
+def test_energy_never_increases_with_friction_or_damping(arm2, rng, dissipation, integrator, step):
+    """Motors holding: capstan friction (undamped linkage) or linkage damping (no friction) only
+    take energy out. (The midpoint rule is not monotone under the stiff smoothed friction:
+    it is A- but not L-stable; docs/dynamics.md.)"""
+    if dissipation == "friction":
+        arm = arm2.replace(linkage_damping=jnp.zeros(()))
+    else:
+        arm = arm2.replace(hole_mu=jnp.zeros(()))
+    theta0, motor, _ = released_arm(arm, rng, scale_deg=6.0, kick_deg=0.05)
+    settings = dy.Settings(integrator, step, output_every=int(round(1e-3 / step)))
+    theta, theta_dot = rollout(arm, theta0, settings, 300, motor=motor)
+    energy = energies(arm, theta, theta_dot, motor)
+    e0 = float(cables.cable_energy(arm, jnp.asarray(theta0), motor))
+    energy = np.concatenate([[e0], energy])
+    drop = energy[0] - energy[-1]
+    assert drop > 1e-5  # it dissipated
+    assert np.diff(energy).max() <= 1e-6 * drop
+
+
+# ------------------------------------------------------------------------------------------
+# Simulation of a scenario: convergence, divergence, outputs
+# ------------------------------------------------------------------------------------------
+
+
+def test_halving_the_step_converges(arm2):
+    """Small scenario (friction, damping, tool): the joint trajectory at h and h/2 differs by
+    less than 2e-4 rad (0.6% of the motion) at 1 ms, and the differences shrink with h."""
+    scenario = dy.load_scenario(SMALL_SCENARIO)
+    plan = dy.plan_scenario(arm2, scenario)
+    runs = {}
+    for h in (2e-3, 1e-3, 5e-4):
+        settings = dy.Settings(time_step=h, output_every=int(round(0.01 / h)))
+        runs[h] = dy.simulate_plan(arm2, plan, settings).theta
+    coarse = np.abs(runs[2e-3] - runs[1e-3]).max()
+    fine = np.abs(runs[1e-3] - runs[5e-4]).max()
+    motion = np.abs(runs[5e-4]).max()
+    assert fine < 2e-4 and fine < 0.01 * motion
+    assert fine < coarse
+
+
+def test_divergence_is_reported_with_its_time(arm2):
+    scenario = dy.load_scenario(SMALL_SCENARIO)
+    plan = dy.plan_scenario(arm2, scenario)
+    unstable = dy.Settings(integrator="semi_implicit_euler", time_step=5e-3, output_every=2)
+    with pytest.raises(PhysicalFailure, match=r"diverged at t = \d+\.\d+ s"):
+        dy.simulate_plan(arm2, plan, unstable)
+    sim = dy.simulate_plan(arm2, plan, unstable, raise_on_failure=False)
+    assert sim.failure != "none" and np.isfinite(sim.failure_time)
+    assert np.all(np.isfinite(sim.theta)) and sim.time[-1] < sim.failure_time
+
+
+def test_simulate_small_scenario_outputs(arm2):
+    lines = []
+    plan, sim = sj.simulate(arm2, SMALL_SCENARIO, progress=lines.append)
+    t = len(sim.time)
+    assert sim.time[-1] == pytest.approx(0.6) and len(lines) == 1
+    assert sim.theta.shape == sim.theta_plan.shape == (t, 2 * arm2.n_joints)
+    assert sim.motor_tension.shape == (t, arm2.n_cables)
+    assert sim.linkage_tension.shape == (t, len(arm2.linkage_pairs), 2, 2)
+    assert sim.failure == "none"
+    # it follows the plan (within 10% of the motion) and keeps the cables taut
+    motion = np.abs(sim.theta_plan).max()
+    assert np.abs(sim.theta - sim.theta_plan).max() < 0.1 * motion
+    assert sim.motor_tension.min() > 0 and sim.linkage_tension.min() > 0
+    np.testing.assert_allclose(
+        sim.motor[:, 0], np.interp(sim.time, plan.time, plan.motor[:, 0]), atol=1e-12
+    )
+
+
+def test_mjx_backend_gives_the_same_rollout(rng):
+    """The MJX chain backend (short chain: MJX compile time grows with depth) gives the same
+    trajectory as the recursive one."""
+    arm = sj.arm_from_dict(small_dict(1, 2), source="tiny")
+    theta0 = jnp.asarray(rng.uniform(-1e-3, 1e-3, 2 * arm.n_joints))
+    runs = {}
+    for backend in ("recursive", "mjx"):
+        settings = dy.Settings(time_step=1e-3, output_every=5, backend=backend)
+        force_fn = dy.cable_force_fn(arm, *holding(arm, jnp.zeros(arm.n_cables)))
+        carry = dy.initial_carry(theta0, None)
+        _, (theta, _) = jax.jit(lambda c, s=settings, f=force_fn: dy.advance(arm, f, c, 20, s))(
+            carry
+        )
+        runs[backend] = np.asarray(theta)
+    assert np.abs(runs["recursive"] - theta0[None]).max() > 1e-4
+    np.testing.assert_allclose(runs["mjx"], runs["recursive"], atol=1e-10)
+
+
+# ------------------------------------------------------------------------------------------
+# Gradients through the rollout
+# ------------------------------------------------------------------------------------------
+
+
+def test_gradients_match_finite_differences(arm2):
+    """d(tracking loss)/d(pretension, friction, motor profile) through 40 ms of rollout
+    (checkpointed steps) against central differences."""
+    scenario = dy.load_scenario(SMALL_SCENARIO)
+    plan = dy.plan_scenario(arm2, scenario)
+    settings = dy.Settings(time_step=1e-3, output_every=5)
+    n = 8
+    bump = jnp.zeros_like(plan.motor).at[2:5, 1].set(1.0)  # a motor-profile direction [m]
+
+    def loss(params):
+        pretension, mu, motor_shift = params
+        arm = arm2.replace(cable_pretension=jnp.full(arm2.n_cables, pretension), hole_mu=mu)
+        motor = plan.motor + motor_shift * bump
+        _, (theta, _) = dy.motor_rollout(
+            arm, plan.time, motor, plan.joint_angles[0] + 1e-3, None, n, settings
+        )
+        return jnp.sum((theta - target) ** 2) * 1e6
+
+    times = settings.output_dt * jnp.arange(1, n + 1)
+    target = jax.vmap(lambda t: motor_at(plan.time, plan.joint_angles, t))(times)
+
+    x = jnp.array([30.0, 0.309, 2e-4])
+    grad = np.asarray(jax.jit(jax.grad(loss))(x))
+    f = jax.jit(loss)
+    steps = np.array([1e-3, 1e-4, 1e-6])
+    fd = []
+    for i, e in enumerate(steps):
+        d = np.zeros(3)
+        d[i] = e
+        fd.append((float(f(x + d)) - float(f(x - d))) / (2 * e))
+    assert np.all(np.abs(grad) > 1e-6)
+    np.testing.assert_allclose(grad, fd, rtol=1e-4)
+
+
+# ------------------------------------------------------------------------------------------
+# Inputs
+# ------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "change, key",
+    [
+        ({"simulation": {"integrator": "rk4"}}, "simulation.integrator"),
+        ({"simulation": {"time_step_s": 0.003}}, "simulation.output_dt_s"),
+        ({"simulation": {"jacobian_every": 3}}, "simulation.jacobian_every"),
+        ({"simulation": {"wobble": 1}}, "simulation.wobble"),
+        ({"simulation": {"gravity_m_s2": [0, 0]}}, "simulation.gravity_m_s2"),
+        ({"plan": {"sample_dt_s": -1}}, "plan.sample_dt_s"),
+    ],
+)
+def test_scenario_errors_name_the_key(change, key):
+    import tomllib
+    from pathlib import Path
+
+    data = tomllib.loads(Path(SMALL_SCENARIO).read_text())
+    for table, values in change.items():
+        data[table].update(values)
+    with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
+        dy.scenario_from_dict(data, "test")
+
+
+def test_settings_validation():
+    with pytest.raises(InputError, match="integrator"):
+        dy.Settings(integrator="leapfrog")
+    with pytest.raises(InputError, match="time_step"):
+        dy.Settings(time_step=0.0)
+    with pytest.raises(InputError, match="jacobian_every"):
+        dy.Settings(output_every=5, jacobian_every=2)
