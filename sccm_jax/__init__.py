@@ -10,6 +10,7 @@ jax.config.update("jax_enable_x64", True)
 from sccm_jax.arm import Arm, ConfigError, arm_from_dict, load_arm  # noqa: E402
 from sccm_jax.cables import CableState, cable_energy, cable_forces, cable_state  # noqa: E402
 from sccm_jax.chain import mass_matrix  # noqa: E402
+from sccm_jax.dynamics import Scenario, Settings, load_scenario, simulate, simulate_plan  # noqa: E402
 from sccm_jax.kinematics import (  # noqa: E402
     cable_jacobian,
     cable_lengths,
@@ -21,6 +22,7 @@ from sccm_jax.kinematics import (  # noqa: E402
     segment_angles,
 )
 from sccm_jax.modal import modes, natural_frequencies  # noqa: E402
+from sccm_jax.planning import Waypoint, plan_trajectory  # noqa: E402
 from sccm_jax.statics import equilibrium, holding_tensions, tangent_stiffness  # noqa: E402
 from sccm_jax.stiffness import (  # noqa: E402
     cartesian_stiffness,
@@ -35,6 +37,9 @@ __version__ = "0.1.0"
 __all__ = [
     "Arm",
     "CableState",
+    "Scenario",
+    "Settings",
+    "Waypoint",
     "ConfigError",
     "arm_from_dict",
     "cable_energy",
@@ -55,9 +60,13 @@ __all__ = [
     "joint_stiffness_parts",
     "link_frames",
     "load_arm",
+    "load_scenario",
     "mass_matrix",
     "modes",
     "natural_frequencies",
+    "plan_trajectory",
     "segment_angles",
+    "simulate",
+    "simulate_plan",
     "tangent_stiffness",
 ]

@@ -47,6 +47,17 @@ def _is_traced(x) -> bool:
     return isinstance(x, jax.core.Tracer)
 
 
+def after(value, *dependencies):
+    """`value`, made to wait for `dependencies` (an identity for values and derivatives).
+
+    Sequences independent LAPACK calls: under `vmap` on the CPU, jaxlib 0.10.2's batched LAPACK
+    kernels split their batch over XLA's intra-op thread pool and block until it is done, so as
+    many of them running at once as the pool has threads (2 on a 2-core machine) deadlock the
+    process. Chaining each factorization after the previous one keeps one in flight at a time.
+    """
+    return jax.lax.optimization_barrier((value, dependencies))[0]
+
+
 def check_theta(arm: Arm, theta) -> jax.Array:
     """theta as a float array of shape (2N,); InputError naming `theta` otherwise."""
     theta = jnp.asarray(theta)
@@ -206,7 +217,8 @@ class EndStiffness(NamedTuple):
     (zero tension); ``active = total - passive`` is the change the tensions make. (K_e is not
     linear in K_theta, so this is the split the compliance form allows; the paper's
     ``J^-T H F J^-1`` of Eq. 27 needs a square J.) compliance: ``J K_theta^-1 J^T``.
-    log_sigma: log of the stiffness factor sigma = det K_e (Sec. 5.2; units mixed as K_e's).
+    log_sigma, passive_log_sigma: log of the stiffness factor sigma = det K_e (Sec. 5.2; units
+    mixed as K_e's) of the total and of the passive K_e.
     positive_definite / passive_positive_definite: whether the K_theta used is positive
     definite; where not, the arm has buckled and the matching entries are NaN.
     """
@@ -215,6 +227,7 @@ class EndStiffness(NamedTuple):
     passive: jax.Array
     compliance: jax.Array
     log_sigma: jax.Array
+    passive_log_sigma: jax.Array
     positive_definite: jax.Array
     passive_positive_definite: jax.Array
 
@@ -249,9 +262,15 @@ def end_stiffness(arm: Arm, theta, tension) -> EndStiffness:
     parts = joint_stiffness_parts(arm, theta, tension)
     jac = end_jacobian(arm, check_theta(arm, theta))
     k_e, log_sigma, comp = end_stiffness_matrix(jac, parts.total)
-    k_p, _, comp_p = end_stiffness_matrix(jac, parts.passive)
+    k_p, log_sigma_p, comp_p = end_stiffness_matrix(jac, after(parts.passive, k_e))
     return EndStiffness(
-        k_e, k_p, comp.compliance, log_sigma, comp.positive_definite, comp_p.positive_definite
+        k_e,
+        k_p,
+        comp.compliance,
+        log_sigma,
+        log_sigma_p,
+        comp.positive_definite,
+        comp_p.positive_definite,
     )
 
 

@@ -6,13 +6,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import small_dict
 
 import sccm_jax as sj
 from sccm_jax.dynamics import initial_carry
 from sccm_jax.errors import ConfigError
 from sccm_jax.studies import slit as S
-
-from conftest import small_dict
 
 
 def _sdf_box(p, lo, hi):
@@ -38,6 +37,10 @@ def test_segment_box_distance_against_dense_sampling(rng):
             assert d < 0 and -d >= -dense - 1e-12
             if i % 4 == 0:
                 assert d == pytest.approx(dense, abs=1e-12)  # a point: its own depth
+
+
+_clearances = jax.jit(S.trajectory_clearances)
+_metrics = jax.jit(S.crossing_metrics)
 
 
 def _straight_arm_slit(arm, mouth_z):
@@ -67,7 +70,7 @@ def test_hand_built_trajectory_touches_at_the_right_time(small_arm, case):
     theta = np.zeros((time.size, 2 * arm.n_joints))
     theta[:, 0] = -0.03 * time
     theta = jnp.asarray(theta)
-    clear = np.asarray(S.trajectory_clearances(arm, slit, theta))
+    clear = np.asarray(_clearances(arm, slit, theta))
     assert clear[0].min() > 0
     rep = S.contact_report(time, clear, S.body_names(arm))
     first = rep["first_contact"]
@@ -76,14 +79,17 @@ def test_hand_built_trajectory_touches_at_the_right_time(small_arm, case):
     assert t_contact <= first["time_s"] < t_contact + 1e-3
     # the jnp metrics of a simulated crossing flag the same instant and body
     crossing = S.Crossing(
-        slit, jnp.asarray(time), jnp.zeros((time.size, arm.n_cables)), theta,
+        slit,
+        jnp.asarray(time),
+        jnp.zeros((time.size, arm.n_cables)),
+        theta,
         S.tool_track(arm, slit, theta),
     )
-    m = S.crossing_metrics(arm, crossing, theta, initial_carry(theta[0], None), 0.0)
+    m = _metrics(arm, crossing, theta, initial_carry(theta[0], None), 0.0)
     assert bool(m.contact)
     assert float(m.first_contact_time) == pytest.approx(first["time_s"])
     assert S.body_names(arm)[int(m.first_contact_body)] == body
-    assert float(m.amplitude) == 0.0  # the plan is the trajectory itself
+    assert float(m.amplitude) == pytest.approx(0.0, abs=1e-15)  # the plan is the trajectory
 
 
 def test_clearance_of_the_centred_straight_arm(small_arm):
@@ -111,8 +117,8 @@ def _scenario_dict(**approach):
             "start_segment_angles_deg": [[30.0, 0.0], [60.0, 0.0], [0.0, 0.0]],
             "direction": [1.0, 0.0, 0.0],
             "length_m": 0.05,
-            "duration_s": 0.6,
-            "settle_s": 0.2,
+            "duration_s": 0.4,
+            "settle_s": 0.1,
         },
         "simulation": {
             "integrator": "linear_implicit_euler",
@@ -133,7 +139,7 @@ def test_scenario_errors_name_the_key():
         S.scenario_from_dict(_scenario_dict(speed=1.0))
     with pytest.raises(ConfigError, match="not a multiple of the output step"):
         arm = sj.arm_from_dict(small_dict(3, 2))
-        S.prepare_crossing(arm, S.scenario_from_dict(_scenario_dict(duration_s=0.613)))
+        S.prepare_crossing(arm, S.scenario_from_dict(_scenario_dict(duration_s=0.413)))
     with pytest.raises(ConfigError, match="has 3 segments, the arm has 2"):
         S.prepare_crossing(sj.arm_from_dict(small_dict()), S.scenario_from_dict(_scenario_dict()))
 
@@ -159,16 +165,5 @@ def test_planned_crossing_is_aligned_and_clear(small_crossing):
     assert tool[-1] == pytest.approx([sc.insertion, 0.5 * sc.gap], abs=1e-9)
     _, rot = sj.end_pose(arm, cr.theta_plan[-1])
     assert np.asarray(rot[:, 2]) == pytest.approx([1.0, 0.0, 0.0], abs=1e-6)
-    clear = np.asarray(S.trajectory_clearances(arm, cr.slit, cr.theta_plan))
+    clear = np.asarray(_clearances(arm, cr.slit, cr.theta_plan))
     assert clear.min() > 0
-
-
-def test_simulated_crossing_is_physical(small_crossing):
-    arm, sc, cr = small_crossing
-    m = jax.jit(S.crossing_sample, static_argnames="settings")(arm, cr, sc.settings)
-    assert int(m.failure) == 0
-    assert float(m.equilibrium_residual) < 1e-8
-    assert bool(m.entered)
-    # the tool lags and oscillates, but stays within millimetres of the plan on this short arm
-    assert 0 < float(m.amplitude) <= float(m.max_deviation) < 0.01
-    assert float(m.min_clearance) < 0.0035 + 1e-3  # the last link starts with 3.5 mm at most

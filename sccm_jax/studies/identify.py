@@ -36,7 +36,7 @@ import math
 import time
 import tomllib
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -421,27 +421,46 @@ def with_parameters(arm: Arm, problem: Problem, values: jax.Array) -> Arm:
     return arm.replace(**changes)
 
 
-def target_model(arm: Arm, target: Target) -> tuple[jax.Array, jax.Array]:
+class Pose(NamedTuple):
+    """What the targets at one configuration share: theta (2N,), the end Jacobian (6, 2N), the
+    passive joint stiffness and the active one per newton of uniform tension [N m/rad (/N)]."""
+
+    theta: jax.Array
+    jacobian: jax.Array
+    passive: jax.Array
+    active_per_newton: jax.Array
+
+
+def pose(arm: Arm, configuration_deg: np.ndarray) -> Pose:
+    """`Pose` at segment angles (S, 2) [deg] (the active part is linear in the tensions)."""
+    theta = joint_angles(arm, jnp.deg2rad(configuration_deg))
+    parts = joint_stiffness_parts(arm, theta, 1.0)
+    return Pose(theta, end_jacobian(arm, theta), parts.passive, parts.active)
+
+
+def target_model(arm: Arm, target: Target, at: Pose | None = None) -> tuple[jax.Array, jax.Array]:
     """(model quantity, admissible) of one target: K_e (6, 6) [N/m | N/rad | N m/rad], the
     ratios sigma(F) / sigma(F_ref) (T,) or the frequencies f_n (T,) [Hz]; admissible is False
     where K_theta is not positive definite at one of the target's tensions (buckled arm).
+    `at`: the target's `pose`, when already computed.
     """
-    theta = joint_angles(arm, jnp.deg2rad(target.configuration_deg))
-    jac = end_jacobian(arm, theta)
+    at = pose(arm, target.configuration_deg) if at is None else at
 
     def k_theta(f):
-        return joint_stiffness_parts(arm, theta, arm.cable_pretension if f is None else f).total
+        if f is None:  # the arm's own (possibly per-cable) pretension
+            return at.passive + joint_stiffness_parts(arm, at.theta, arm.cable_pretension).active
+        return at.passive + f * at.active_per_newton
 
     if target.kind == "end_stiffness":
-        k_e, _, comp = end_stiffness_matrix(jac, k_theta(target.tensions[0]))
+        k_e, _, comp = end_stiffness_matrix(at.jacobian, k_theta(target.tensions[0]))
         return k_e, comp.positive_definite
     if target.is_ratio:
         levels = (target.reference_tension, *target.tensions)
-        out = [end_stiffness_matrix(jac, k_theta(f)) for f in levels]
+        out = [end_stiffness_matrix(at.jacobian, k_theta(f)) for f in levels]
         log_sigma = jnp.stack([o[1] for o in out])
         ok = jnp.all(jnp.stack([o[2].positive_definite for o in out]))
         return jnp.exp(log_sigma[1:] - log_sigma[0]), ok
-    m = mass_matrix(arm, theta, tool=target.tool)
+    m = mass_matrix(arm, at.theta, tool=target.tool)
     lam = jnp.stack([generalized_eigh(k_theta(f), m)[0] for f in target.tensions])
     ok = jnp.all(lam[:, 0] > 0)
     safe = jnp.where(ok, lam[:, target.order - 1], 1.0)
@@ -466,7 +485,15 @@ def model_growth(target: Target, model: jax.Array) -> jax.Array:
 def evaluate(arm: Arm, problem: Problem, x: jax.Array) -> dict:
     """Everything at log-parameters x (K,): models, residuals, growths, admissible, objective."""
     fitted = with_parameters(arm, problem, jnp.exp(x))
-    models, oks = zip(*(target_model(fitted, t) for t in problem.targets), strict=True)
+    poses: dict[bytes, Pose] = {}
+    for t in problem.targets:  # one pose per distinct configuration
+        key = t.configuration_deg.tobytes()
+        if key not in poses:
+            poses[key] = pose(fitted, t.configuration_deg)
+    models, oks = zip(
+        *(target_model(fitted, t, poses[t.configuration_deg.tobytes()]) for t in problem.targets),
+        strict=True,
+    )
     res = [target_residuals(t, m) for t, m in zip(problem.targets, models, strict=True)]
     growth = [model_growth(t, m) for t, m in zip(problem.targets, models, strict=True) if t.trend]
     growth = jnp.stack(growth) if growth else jnp.zeros(0)

@@ -25,8 +25,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from sccm_jax.arm import Arm
-from sccm_jax.cables import cable_forces
-from sccm_jax.chain import bias_forces
 from sccm_jax.dynamics import (
     FAILURES,
     INTEGRATORS,
@@ -36,6 +34,7 @@ from sccm_jax.dynamics import (
 from sccm_jax.errors import ConfigError, InputError, PhysicalFailure
 from sccm_jax.kinematics import end_pose, joint_angles, link_frames
 from sccm_jax.planning import Waypoint, motor_at, plan_trajectory
+from sccm_jax.statics import equilibrium, static_residual
 
 
 @dataclasses.dataclass(frozen=True)
@@ -459,7 +458,13 @@ def aligned_posture(
     checks it).
     """
     q0 = jnp.asarray(seg_start, dtype=jnp.float64).reshape(-1)
-    target, direction = jnp.asarray(target), jnp.asarray(direction)
+    q, miss = _aligned_jit(
+        arm, q0, jnp.asarray(target), jnp.asarray(direction), damping, iterations
+    )
+    return np.asarray(q).reshape(-1, 2), float(miss)
+
+
+def _aligned(arm: Arm, q0, target, direction, damping, iterations: int):
     lam2 = damping**2
 
     def residual(q):
@@ -472,7 +477,21 @@ def aligned_posture(
         return q - jnp.linalg.solve(lhs, jac.T @ residual(q))
 
     q = jax.lax.fori_loop(0, iterations, iterate, q0)
-    return np.asarray(q).reshape(-1, 2), float(jnp.linalg.norm(residual(q)))
+    return q, jnp.linalg.norm(residual(q))
+
+
+_aligned_jit = jax.jit(_aligned, static_argnames="iterations")
+
+
+@jax.jit
+def _held_plan(arm: Arm, plan_time, plan_motor, plan_theta, time):
+    """Motor take-up, joint angles and tool centre (world) of the plan on `time`, held after
+    the plan's end."""
+    motor = jax.vmap(lambda t: motor_at(plan_time, plan_motor, t))(time)
+    k = jnp.minimum(jnp.arange(time.shape[0]), plan_theta.shape[0] - 1)
+    theta = plan_theta[k]
+    tool = jax.vmap(lambda th: tool_centre(arm, *end_pose(arm, th)))(theta)
+    return motor, theta, tool
 
 
 def prepare_crossing(arm: Arm, scenario: SlitScenario, tolerance: float = 1e-4) -> Crossing:
@@ -489,6 +508,12 @@ def prepare_crossing(arm: Arm, scenario: SlitScenario, tolerance: float = 1e-4) 
             scenario.source,
             "approach.start_segment_angles_deg",
             f"has {seg0.shape[0]} segments, the arm has {arm.n_segments}",
+        )
+    if np.any(np.asarray(arm.gravity) != 0):
+        raise InputError(
+            "environment.gravity_m_s2",
+            "the slit crossing starts from the static equilibrium of statics.equilibrium, "
+            "which has no gravity: use a zero-gravity arm (space)",
         )
     n_out = _check_output_grid(scenario)
     dt = scenario.settings.output_dt
@@ -512,12 +537,7 @@ def prepare_crossing(arm: Arm, scenario: SlitScenario, tolerance: float = 1e-4) 
         sample_dt=dt,
     )
     time = jnp.arange(n_out) * dt
-    motor = jax.vmap(lambda t: motor_at(plan.time, plan.motor, t))(time)
-    held = n_out - plan.joint_angles.shape[0]
-    theta_plan = jnp.concatenate(
-        [plan.joint_angles, jnp.repeat(plan.joint_angles[-1:], held, axis=0)]
-    )
-    tool_world = jax.vmap(lambda th: tool_centre(arm, *end_pose(arm, th)))(theta_plan)
+    motor, theta_plan, tool_world = _held_plan(arm, plan.time, plan.motor, plan.joint_angles, time)
     normal = np.asarray(scenario.normal_hint, dtype=float)
     normal = normal - (normal @ direction) * direction
     if np.linalg.norm(normal) < 1e-9:
@@ -537,25 +557,22 @@ def prepare_crossing(arm: Arm, scenario: SlitScenario, tolerance: float = 1e-4) 
 # ------------------------------------------------------------------------------------------
 
 
-def static_equilibrium(arm: Arm, theta: jax.Array, motor: jax.Array, iterations: int = 8):
-    """Joint angles at rest under the motor take-up `motor` (W,): Newton on Eq. 28 at rest.
+def start_equilibrium(arm: Arm, theta: jax.Array, motor: jax.Array):
+    """Rest posture under the motor take-up `motor` (W,), near `theta`, differentiable.
 
-    Solves ``f(theta) - bias(theta, 0) = 0`` (cable network force `cables.cable_forces` at zero
-    rate, so no friction; bias = gravity) from `theta`, with the Jacobian by forward-mode
-    autodiff. Returns theta (2N,) [rad] and the residual force norm [N m].
+    `statics.equilibrium` (damped Newton, frictionless at rest) finds it; one more Newton step
+    from that solution, ``theta* - (dr/dtheta)^-1 r(theta*)``, carries the derivatives
+    (implicit function theorem: exact first order, as r(theta*) = 0). Returns theta (2N,) [rad]
+    and the force imbalance left, max |r| [N m].
     """
-    tool = True
+    eq = equilibrium(arm, motor, theta0=theta)
+    theta0 = jax.lax.stop_gradient(eq.theta)
 
     def residual(th):
-        return cable_forces(arm, th, None, motor) - bias_forces(
-            arm, th, jnp.zeros_like(th), tool=tool
-        )
+        return static_residual(arm, th, motor)
 
-    def newton(_, th):
-        return th - jnp.linalg.solve(jax.jacfwd(residual)(th), residual(th))
-
-    theta = jax.lax.fori_loop(0, iterations, newton, theta)
-    return theta, jnp.linalg.norm(residual(theta))
+    theta = theta0 - jnp.linalg.solve(jax.jacfwd(residual)(theta0), residual(theta0))
+    return theta, eq.residual_norm
 
 
 class CrossingMetrics(NamedTuple):
@@ -601,14 +618,15 @@ def shaped_motor(crossing: Crossing, fraction, delay) -> jax.Array:
 def crossing_rollout(
     arm: Arm, crossing: Crossing, settings: Settings, motor: jax.Array | None = None
 ):
-    """Simulate the crossing from rest at the static equilibrium of the first motor knots.
+    """Simulate the crossing from rest at the static equilibrium of the first motor knots
+    (`start_equilibrium`; zero gravity assumed there, as `statics.equilibrium` has none).
 
     Returns theta (K, 2N) on `crossing.time` [rad], the final `dynamics.Carry` (failure code and
     time) and the equilibrium residual [N m]. motor: (K, W) take-up (default the plan's).
     Pure; jit with `settings` static.
     """
     motor = crossing.motor if motor is None else motor
-    theta0, res = static_equilibrium(arm, crossing.theta_plan[0], motor[0])
+    theta0, res = start_equilibrium(arm, crossing.theta_plan[0], motor[0])
     n = crossing.time.shape[0] - 1
     carry, (theta, _) = motor_rollout(arm, crossing.time, motor, theta0, None, n, settings)
     return jnp.concatenate([theta0[None], theta]), carry, res

@@ -29,7 +29,7 @@ from sccm_jax.arm import Arm, resolve_path
 from sccm_jax.errors import ConfigError
 from sccm_jax.kinematics import joint_angles
 from sccm_jax.modal import modes
-from sccm_jax.stiffness import critical_tension, directional_stiffness, end_stiffness
+from sccm_jax.stiffness import after, critical_tension, directional_stiffness, end_stiffness
 
 TENSION_ASSUMPTION = "the same tension in all driving cables (assumed reading of the paper)"
 
@@ -84,16 +84,12 @@ def stiffness_sample(arm: Arm, theta: jax.Array, tension: jax.Array) -> dict:
     return {
         "positive_definite": es.positive_definite,
         "log_sigma": es.log_sigma,
-        "passive_log_sigma": _passive_log_sigma(es),
+        "passive_log_sigma": es.passive_log_sigma,
         "end_stiffness": es.total,
-        "principal_stiffness": jnp.linalg.eigvalsh(jnp.nan_to_num(es.total)),
+        # eigh after the factorizations of end_stiffness (see stiffness.after)
+        "principal_stiffness": jnp.linalg.eigvalsh(jnp.nan_to_num(after(es.total, es.passive))),
         "axis_stiffness": jax.vmap(lambda u: directional_stiffness(es.compliance, u))(axes),
     }
-
-
-def _passive_log_sigma(es) -> jax.Array:
-    sign, logdet = jnp.linalg.slogdet(jnp.nan_to_num(es.passive))
-    return jnp.where(es.passive_positive_definite & (sign > 0), logdet, jnp.nan)
 
 
 def modal_sample(arm: Arm, theta: jax.Array, tension: jax.Array, tool: bool) -> dict:

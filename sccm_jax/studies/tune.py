@@ -342,11 +342,11 @@ def _timed(fn, *args):
     return out, time.perf_counter() - t0
 
 
-def optimize(study: TuneStudy, arm: Arm, objective) -> dict:
+def optimize(study: TuneStudy, arm: Arm, objective, warm: bool | None = None) -> dict:
     """Adam and the random search on `objective(x)`, each with steps + 1 model evaluations.
 
-    Wall times include compilation; ``seconds_warm`` reruns the compiled program (static
-    objectives only: a rollout objective is timed once).
+    Wall times include compilation; with `warm` (default: static objectives only, a rollout
+    objective is timed once) ``seconds_warm`` reruns the compiled programs.
     """
     lower, upper = np.asarray(study.lower), np.asarray(study.upper)
     x0 = jnp.asarray(study.initial)
@@ -370,7 +370,7 @@ def optimize(study: TuneStudy, arm: Arm, objective) -> dict:
     res_a, t_a = _timed(adam_jit, x0)
     res_s, t_s = _timed(search_jit, key)
     out = {"adam": res_a, "search": res_s, "seconds": (t_a, t_s), "evaluations": evaluations}
-    if study.objective != "slit":
+    if study.objective != "slit" if warm is None else warm:
         _, w_a = _timed(adam_jit, x0)
         _, w_s = _timed(search_jit, key)
         out["seconds_warm"] = (w_a, w_s)

@@ -1,0 +1,110 @@
+"""Monte-Carlo throughput of the slit-crossing study: samples per second.
+
+Runs the study of configs/studies/slit_mc.toml (its distributions) on the scenario's full
+crossing, first one chunk to compile, then `--samples` timed. Prints one line per run and a
+JSON record (also written with --json). Examples::
+
+    python benchmarks/montecarlo.py --samples 32 --batch 8 --chunk 32            # CPU
+    python benchmarks/montecarlo.py --platform cuda --samples 1024 --batch 256 --chunk 1024
+    python benchmarks/montecarlo.py --platform cuda --devices 2 --samples 2048 --batch 256
+
+--devices N shards over the first N devices (default all); --quick uses the scenario's [quick]
+horizon and time step.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--samples", type=int, default=32)
+    p.add_argument("--chunk", type=int, default=None, help="samples per call (default: samples)")
+    p.add_argument("--batch", type=int, default=8, help="samples vmap-ed per device")
+    p.add_argument("--platform", default=None, help="cpu or cuda (sets JAX_PLATFORMS)")
+    p.add_argument("--devices", type=int, default=None, help="use the first N devices")
+    p.add_argument("--config", default="configs/paper.toml")
+    p.add_argument("--study", default="configs/studies/slit_mc.toml")
+    p.add_argument("--quick", action="store_true")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", default=None, help="also write the record to this file")
+    args = p.parse_args()
+    if args.platform:
+        os.environ["JAX_PLATFORMS"] = args.platform
+
+    import dataclasses
+
+    import jax
+    import numpy as np
+
+    import sccm_jax as sj
+    from sccm_jax.io import versions
+    from sccm_jax.sharding import device_summary, sample_mesh
+    from sccm_jax.studies import montecarlo as mc
+
+    arm = sj.load_arm(args.config)
+    study = mc.load_study(args.study, arm)
+    chunk = args.chunk or args.samples
+    study = dataclasses.replace(
+        study,
+        samples=args.samples,
+        chunk=chunk,
+        batch=args.batch,
+        seed=args.seed,
+        quick=args.quick,
+    )
+    devices = jax.devices()[: args.devices] if args.devices else jax.devices()
+    mesh = sample_mesh(devices)
+    t0 = time.perf_counter()
+    setup = mc.prepare(study, arm)
+    t_plan = time.perf_counter() - t0
+    steps = (setup.crossing.time.shape[0] - 1) * setup.settings.output_every
+    warm_n = min(chunk, args.samples)
+    t0 = time.perf_counter()
+    mc.run_samples(study, setup, warm_n, chunk, mesh)
+    t_first = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    res = mc.run_samples(study, setup, args.samples, chunk, mesh)
+    t_run = time.perf_counter() - t0
+    ok = res["failure"] == 0
+    record = {
+        "samples": args.samples,
+        "chunk": chunk,
+        "batch": args.batch,
+        "quick": args.quick,
+        "steps_per_sample": int(steps),
+        "time_step_s": setup.settings.time_step,
+        "integrator": setup.settings.integrator,
+        "plan_seconds": t_plan,
+        "first_chunk_seconds_with_compile": t_first,
+        "seconds": t_run,
+        "samples_per_second": args.samples / t_run,
+        "sample_steps_per_second": args.samples * steps / t_run,
+        "simulated": int(ok.sum()),
+        "contacts": int((res["contact"].astype(bool) & ok).sum()),
+        "mean_min_clearance_m": float(np.mean(res["min_clearance"][ok])) if ok.any() else None,
+        "devices": device_summary(mesh),
+        "versions": versions(),
+    }
+    print(
+        f"{record['devices']['platform']} x{record['devices']['device_count']}: "
+        f"{args.samples} samples x {steps} steps in {t_run:.2f} s = "
+        f"{record['samples_per_second']:.2f} samples/s "
+        f"({record['sample_steps_per_second']:.3g} sample-steps/s; first chunk incl. compile "
+        f"{t_first:.1f} s; batch {args.batch}, chunk {chunk})"
+    )
+    print(json.dumps(record))
+    if args.json:
+        Path(args.json).write_text(json.dumps(record, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+    sys.exit(main())

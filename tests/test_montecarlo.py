@@ -1,0 +1,228 @@
+"""Monte-Carlo robustness of the slit crossing: sampling, chunking, sharding, statistics, CLI.
+
+The crossing runs on a 3-segment x 2-joint arm with a short horizon. Its friction smoothing
+``v_s`` is raised from the config's 1e-4 to 1e-3 m/s: at h = 2 ms the config's value makes a
+sample's result sensitive to the last bit of its arithmetic (a different vmap width changes the
+smallest clearance by ~1e-5 m), which would hide what these tests check (the machinery).
+"""
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import tomli_w
+from conftest import small_dict
+from test_slit import _scenario_dict
+
+import sccm_jax as sj
+from sccm_jax.cli import main
+from sccm_jax.errors import ConfigError
+from sccm_jax.studies import montecarlo as MC
+from sccm_jax.studies import slit as S
+
+ROOT = Path(__file__).resolve().parent.parent
+N_SAMPLES = 4
+
+
+def _arm_dict():
+    d = small_dict(3, 2)
+    d["friction"]["sliding_velocity_scale_m_s"] = 1e-3
+    return d
+
+
+def _study_dict(**changes):
+    data, _ = S.read_toml("configs/studies/slit_mc.toml")
+    data |= {"samples": N_SAMPLES, "chunk": 2, "batch": 2, "sensitivity_samples": 2}
+    data |= changes
+    return data
+
+
+@pytest.fixture(scope="module")
+def case():
+    arm = sj.arm_from_dict(_arm_dict(), source="small3x2")
+    scenario = S.scenario_from_dict(_scenario_dict())
+    study = MC.study_from_dict(_study_dict(), arm)
+    return arm, scenario, study, MC.prepare(study, arm, scenario)
+
+
+@pytest.fixture(scope="module")
+def chunked(case):
+    arm, _, study, setup = case
+    return MC.run_samples(study, setup, N_SAMPLES, chunk=2)
+
+
+def test_wilson_interval_known_values():
+    assert MC.wilson_interval(0, 10) == pytest.approx((0.0, 0.27753), abs=1e-5)
+    assert MC.wilson_interval(5, 10) == pytest.approx((0.23659, 0.76341), abs=1e-5)
+    assert MC.wilson_interval(10, 10) == pytest.approx((0.72247, 1.0), abs=1e-5)
+
+
+def test_draws_depend_on_seed_and_index_only(case):
+    arm, _, study, _ = case
+    dist = MC.distributions(study)
+    idx = jnp.arange(4000)
+    draws = jax.vmap(lambda i: MC.draw(dist, arm, i))(idx)
+    again = jax.vmap(lambda i: MC.draw(dist, arm, i))(idx[::-1])
+    assert np.array_equal(np.asarray(draws.values), np.asarray(again.values)[::-1])
+    other = MC.distributions(MC.study_from_dict(_study_dict(seed=1), arm))
+    assert not np.allclose(np.asarray(MC.draw(other, arm, 0).values), draws.values[0])
+    v = np.asarray(draws.values)
+    mu = v[:, MC.PARAMETERS.index("hole_mu")]
+    assert mu.min() >= 0.25 and mu.max() <= 0.37
+    assert mu.mean() == pytest.approx(0.31, abs=5 * 0.12 / np.sqrt(12 * 4000))
+    e = v[:, MC.PARAMETERS.index("cable_modulus")] / 206e9
+    assert e.mean() == pytest.approx(1.0, abs=5 * 0.05 / np.sqrt(4000))
+    assert e.std() == pytest.approx(0.05, rel=0.05)
+    radial = np.asarray(draws.hole_radial)
+    assert radial.shape == (4000, arm.n_cables, arm.n_joints)
+    assert radial.std() == pytest.approx(5e-5, rel=0.01)
+
+
+def test_nominal_values_reproduce_the_arm(case):
+    arm = case[0]
+    zero = MC.Draw(
+        jnp.concatenate([MC.nominal_values(arm), jnp.ones(2)]),
+        jnp.zeros_like(arm.hole_radius),
+        jnp.zeros_like(arm.hole_radius),
+        jnp.zeros(arm.n_joints),
+    )
+    same = MC.perturbed_arm(arm, zero.values, zero)
+    for a, b in zip(jax.tree.leaves(arm), jax.tree.leaves(same), strict=True):
+        assert np.allclose(np.asarray(a), np.asarray(b), rtol=1e-15, atol=0)
+
+
+def test_bad_study_names_the_key(case):
+    arm = case[0]
+    with pytest.raises(ConfigError, match=r"parameters\.speed.*unknown key"):
+        MC.study_from_dict(_study_dict(parameters={"speed": {}}), arm)
+    bad = {"tool_mass": {"distribution": "normal", "std": 0.5}}
+    with pytest.raises(ConfigError, match=r"parameters\.tool_mass\.std.*positive"):
+        MC.study_from_dict(_study_dict(parameters=bad), arm)
+    with pytest.raises(ConfigError, match=r"link_mass\.low.*factor"):
+        bad = {"link_mass": {"distribution": "uniform", "low": 0.9, "high": 1.1}}
+        MC.study_from_dict(_study_dict(parameters=bad), arm)
+
+
+def test_chunked_equals_unchunked(case, chunked):
+    """Chunks of 2 and one call of 4: every sample goes through the same vmap-of-2 program."""
+    arm, _, study, setup = case
+    whole = MC.run_samples(study, setup, N_SAMPLES, chunk=N_SAMPLES)
+    for key, value in chunked.items():
+        assert np.array_equal(value, whole[key]), key
+    assert np.unique(chunked["min_clearance"]).size == N_SAMPLES  # the samples differ
+
+
+def test_crossing_samples_are_physical(chunked):
+    """Every sample simulates, starts at rest in equilibrium, enters the slit and stays within
+    millimetres of the plan on this short arm (the tool lags and oscillates a little)."""
+    assert np.all(chunked["failure"] == 0) and np.all(chunked["entered"])
+    assert np.all(chunked["equilibrium_residual"] < 1e-8)
+    assert np.all(chunked["amplitude"] > 0)
+    assert np.all(chunked["amplitude"] <= chunked["max_deviation"])
+    assert np.all(chunked["max_deviation"] < 0.01)
+    assert np.all(chunked["min_clearance"] < 0.0035 + 1e-3)  # the links start with 3.5 mm
+
+
+def test_sharded_over_four_host_devices_equals_one_device(case, chunked, tmp_path):
+    script = textwrap.dedent(
+        f"""
+        import sys
+        sys.path.insert(0, {str(ROOT / "tests")!r})
+        import jax, numpy as np
+        import sccm_jax as sj
+        from test_montecarlo import _arm_dict, _study_dict, N_SAMPLES
+        from test_slit import _scenario_dict
+        from sccm_jax.studies import montecarlo as MC, slit as S
+        assert len(jax.devices()) == 4, jax.devices()
+        arm = sj.arm_from_dict(_arm_dict(), source="small3x2")
+        sc = S.scenario_from_dict(_scenario_dict())
+        study = MC.study_from_dict(_study_dict(), arm)
+        res = MC.run_samples(study, MC.prepare(study, arm, sc), N_SAMPLES, chunk=8)
+        np.savez({str(tmp_path / "sharded.npz")!r}, **res)
+        """
+    )
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4")
+    run = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr[-3000:]
+    sharded = np.load(tmp_path / "sharded.npz")
+    for key, value in chunked.items():
+        # the equilibrium residual is round-off itself (~1e-13 N m): compared absolutely
+        atol = 1e-12 if key == "equilibrium_residual" else 1e-15
+        assert np.allclose(sharded[key], value, rtol=1e-12, atol=atol), key
+
+
+def test_summary_statistics_and_failed_samples(case):
+    arm, _, study, _ = case
+    n = 5
+    res = {k: np.zeros(n) for k in S.CrossingMetrics._fields}
+    res["values"] = np.tile(np.concatenate([np.asarray(MC.nominal_values(arm)), [1, 1]]), (n, 1))
+    res["failure"] = np.array([0, 0, 0, 0, 1])
+    res["failure_time"] = np.array([np.inf] * 4 + [0.2])
+    res["contact"] = np.array([1, 0, 0, 1, 0])
+    res["first_contact_body"] = np.array([arm.n_joints, -1, -1, 2, -1])
+    res["first_contact_time"] = np.array([0.31, np.inf, np.inf, 0.4, np.inf])
+    res["min_clearance"] = np.array([-1e-3, 2e-3, 1e-3, -2e-4, 0.0])
+    res["entered"] = np.ones(n)
+    grads = np.zeros((2, len(MC.PARAMETERS)))
+    grads[:, MC.PARAMETERS.index("pretension")] = [1e-5, 3e-5]
+    grads[:, MC.PARAMETERS.index("joint_offset")] = [3e-4, -4e-4]
+    out = MC.summarize(study, arm, res, grads)
+    assert out["simulated"] == 4 and out["diverged"] == 1 and out["contacts"] == 2
+    assert out["p_contact"] == 0.5
+    assert out["p_contact_wilson95"] == pytest.approx(list(MC.wilson_interval(2, 4)))
+    assert [f["index"] for f in out["failed_samples"]] == [0, 3, 4]
+    assert "tool" in out["failed_samples"][0]["failure"]
+    assert "non-finite" in out["failed_samples"][2]["failure"]
+    assert out["min_clearance_m"]["min"] == -1e-3  # diverged sample left out
+    s = out["sensitivities"]
+    sigma = (35.0 - 25.0) / np.sqrt(12)  # uniform pretension [25, 35] N
+    assert s["pretension"]["one_sigma_effect_m"] == pytest.approx(2e-5 * sigma)
+    assert s["joint_offset"]["one_sigma_effect_m"] == pytest.approx(np.sqrt((9 + 16) / 2) * 1e-4)
+
+
+@pytest.mark.slow
+def test_clearance_sensitivities_match_finite_differences(case):
+    """Reverse-mode d(min clearance)/d(pretension, mu, joint-offset scale) through the rollout."""
+    arm, _, study, setup = case
+    grads = MC.run_sensitivities(study, setup, 1, 1)[0]
+    dist = MC.distributions(study)
+    d = MC.draw(dist, arm, 0)
+
+    @jax.jit
+    def clearance(values):
+        arm_i = MC.perturbed_arm(arm, values, d)
+        return S.crossing_sample(arm_i, setup.crossing, setup.settings).min_clearance
+
+    for name, h in (("pretension", 1e-3), ("hole_mu", 1e-5), ("joint_offset", 1e-4)):
+        q = MC.PARAMETERS.index(name)
+        e = jnp.zeros(len(MC.PARAMETERS)).at[q].set(h)
+        fd = (float(clearance(d.values + e)) - float(clearance(d.values - e))) / (2 * h)
+        assert grads[q] == pytest.approx(fd, rel=1e-4), name
+
+
+def test_cli_montecarlo_end_to_end(tmp_path, case):
+    cfg, scen, study = tmp_path / "arm.toml", tmp_path / "scenario.toml", tmp_path / "mc.toml"
+    cfg.write_text(tomli_w.dumps(_arm_dict()))
+    scen.write_text(tomli_w.dumps(_scenario_dict()))
+    study.write_text(tomli_w.dumps(_study_dict(scenario=str(scen), sensitivity_samples=0)))
+    out = tmp_path / "out"
+    argv = ["montecarlo", "--config", str(cfg), "--study", str(study), "--out", str(out)]
+    assert main([*argv, "--samples", "2", "--seed", "1"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["inputs"]["seed"] == 1 and summary["inputs"]["samples"] == 2
+    assert summary["results"]["samples"] == 2 and "jax" in summary["versions"]
+    assert summary["inputs"]["devices"]["device_count"] == len(jax.devices())
+    first = np.load(out / "samples.npz")
+    assert first["values"].shape == (2, len(MC.PARAMETERS))
+    assert (out / "histograms.png").exists()
+    assert main([*argv, "--samples", "2", "--seed", "1"]) == 0  # same seed, same result
+    again = np.load(out / "samples.npz")
+    for key in first.files:
+        assert np.array_equal(first[key], again[key]), key
