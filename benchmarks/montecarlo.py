@@ -9,7 +9,9 @@ JSON record (also written with --json). Examples::
     python benchmarks/montecarlo.py --platform cuda --devices 2 --samples 2048 --batch 256
 
 --devices N shards over the first N devices (default all); --quick uses the scenario's [quick]
-horizon and time step.
+horizon and time step; --time-step, --output-every, --integrator and --velocity-scale override
+the scenario's integration and the arm's friction smoothing (time-step convergence checks; with
+--json and at most 64 samples the per-sample metrics are written too).
 """
 
 from __future__ import annotations
@@ -33,7 +35,16 @@ def main() -> int:
     p.add_argument("--study", default="configs/studies/slit_mc.toml")
     p.add_argument("--quick", action="store_true")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--time-step", type=float, default=None, help="override h [s]")
+    p.add_argument("--output-every", type=int, default=None, help="override steps per sample")
+    p.add_argument("--integrator", default=None, help="override the scenario's integrator")
+    p.add_argument(
+        "--velocity-scale", type=float, default=None, help="override the friction smoothing v_s"
+    )
     p.add_argument("--json", default=None, help="also write the record to this file")
+    p.add_argument(
+        "--no-warmup", action="store_true", help="skip the compile run (timing includes it)"
+    )
     args = p.parse_args()
     if args.platform:
         os.environ["JAX_PLATFORMS"] = args.platform
@@ -47,9 +58,22 @@ def main() -> int:
     from sccm_jax.io import versions
     from sccm_jax.sharding import device_summary, sample_mesh
     from sccm_jax.studies import montecarlo as mc
+    from sccm_jax.studies.slit import load_scenario
 
     arm = sj.load_arm(args.config)
+    if args.velocity_scale is not None:
+        arm = arm.replace(sliding_velocity_scale=jax.numpy.asarray(args.velocity_scale))
     study = mc.load_study(args.study, arm)
+    scenario = load_scenario(study.scenario, quick=args.quick)
+    changes = {
+        "time_step": args.time_step,
+        "output_every": args.output_every,
+        "integrator": args.integrator,
+    }
+    settings = dataclasses.replace(
+        scenario.settings, **{k: v for k, v in changes.items() if v is not None}
+    )
+    scenario = dataclasses.replace(scenario, settings=settings)
     chunk = args.chunk or args.samples
     study = dataclasses.replace(
         study,
@@ -62,13 +86,14 @@ def main() -> int:
     devices = jax.devices()[: args.devices] if args.devices else jax.devices()
     mesh = sample_mesh(devices)
     t0 = time.perf_counter()
-    setup = mc.prepare(study, arm)
+    setup = mc.prepare(study, arm, scenario)
     t_plan = time.perf_counter() - t0
     steps = (setup.crossing.time.shape[0] - 1) * setup.settings.output_every
-    warm_n = min(chunk, args.samples)
-    t0 = time.perf_counter()
-    mc.run_samples(study, setup, warm_n, chunk, mesh)
-    t_first = time.perf_counter() - t0
+    t_first = None
+    if not args.no_warmup:
+        t0 = time.perf_counter()
+        mc.run_samples(study, setup, min(chunk, args.samples), chunk, mesh)
+        t_first = time.perf_counter() - t0
     t0 = time.perf_counter()
     res = mc.run_samples(study, setup, args.samples, chunk, mesh)
     t_run = time.perf_counter() - t0
@@ -89,6 +114,13 @@ def main() -> int:
         "simulated": int(ok.sum()),
         "contacts": int((res["contact"].astype(bool) & ok).sum()),
         "mean_min_clearance_m": float(np.mean(res["min_clearance"][ok])) if ok.any() else None,
+        "velocity_scale_m_s": float(arm.sliding_velocity_scale),
+        "per_sample": {
+            k: np.asarray(res[k]).tolist()
+            for k in ("min_clearance", "amplitude", "max_deviation", "failure")
+        }
+        if args.samples <= 64
+        else None,
         "devices": device_summary(mesh),
         "versions": versions(),
     }
@@ -96,10 +128,11 @@ def main() -> int:
         f"{record['devices']['platform']} x{record['devices']['device_count']}: "
         f"{args.samples} samples x {steps} steps in {t_run:.2f} s = "
         f"{record['samples_per_second']:.2f} samples/s "
-        f"({record['sample_steps_per_second']:.3g} sample-steps/s; first chunk incl. compile "
-        f"{t_first:.1f} s; batch {args.batch}, chunk {chunk})"
+        f"({record['sample_steps_per_second']:.3g} sample-steps/s; "
+        f"{'compile included' if t_first is None else f'warm-up with compile {t_first:.1f} s'}; "
+        f"batch {args.batch}, chunk {chunk})"
     )
-    print(json.dumps(record))
+    print(json.dumps({k: v for k, v in record.items() if k != "per_sample"}))
     if args.json:
         Path(args.json).write_text(json.dumps(record, indent=2) + "\n")
     return 0

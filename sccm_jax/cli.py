@@ -180,6 +180,55 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 # ------------------------------------------------------------------------------------------
+# sccm simulate (task-trajectory dynamics, Sec. 5.4)
+# ------------------------------------------------------------------------------------------
+
+
+def _simulate_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--scenario",
+        default="configs/scenarios/paper_trajectory.toml",
+        help="trajectory scenario TOML (waypoints, integrator, step; output: out/simulate)",
+    )
+    p.add_argument("--no-figures", action="store_true", help="skip the Fig. 12-21 figures")
+
+
+@command("simulate", "plan and simulate a task trajectory (Sec. 5.4, Fig. 10-21)", _simulate_args)
+def cmd_simulate(args: argparse.Namespace) -> int:
+    import sccm_jax as sj
+    from sccm_jax import dynamics
+    from sccm_jax.io import write_summary
+    from sccm_jax.studies import trajectory
+
+    arm = sj.load_arm(args.config)
+    scenario = dynamics.load_scenario(args.scenario)
+    out = out_dir(args)
+    res = trajectory.run(
+        arm, scenario, out, progress=dynamics.print_progress, figures_on=not args.no_figures
+    )
+    n = res["numbers"]
+    inputs = {"config": args.config, "scenario": args.scenario}
+    write_summary(out, "simulate", inputs, n | {"files": res["files"] + res["figures"]})
+    s = scenario.settings
+    print(
+        f"scenario {scenario.name}: {n['simulated_s']:.2f} s simulated in {n['wall_s']:.1f} s "
+        f"wall ({s.integrator}, h = {1e3 * s.time_step:g} ms), {n['failure']} failure"
+    )
+    print(
+        f"cable length change max {n['cable_length_change_max_mm']:.1f} mm; driving tension "
+        f"{n['driving_tension_min_n']:.1f}..{n['driving_tension_max_n']:.1f} N (peak at "
+        f"{n['driving_tension_max_time_s']:.1f} s); linkage tension max "
+        f"{n['linkage_tension_max_n']:.1f} N"
+    )
+    print(
+        f"joint deviation from the plan max {n['joint_deviation_max_deg']:.3f} deg; end point "
+        f"deviation max {n['end_deviation_max_mm']:.2f} mm"
+    )
+    print(f"wrote {', '.join(str(f) for f in res['files'])} and summary.json to {out}")
+    return 0
+
+
+# ------------------------------------------------------------------------------------------
 # sccm slit, sccm montecarlo, sccm tune (studies of issue 6)
 # ------------------------------------------------------------------------------------------
 
@@ -236,6 +285,15 @@ def _montecarlo_args(p: argparse.ArgumentParser) -> None:
         "--sensitivity-samples", type=int, default=None, help="override sensitivity_samples"
     )
     p.add_argument("--quick", action="store_true", help="use the scenario's [quick] settings")
+    p.add_argument(
+        "--distributed",
+        action="store_true",
+        help="multi-host: call jax.distributed.initialize() first (cluster auto-detection, or "
+        "--coordinator/--num-processes/--process-id); results are gathered, process 0 writes",
+    )
+    p.add_argument("--coordinator", default=None, help="host:port of process 0 (--distributed)")
+    p.add_argument("--num-processes", type=int, default=None, help="processes (--distributed)")
+    p.add_argument("--process-id", type=int, default=None, help="this process (--distributed)")
 
 
 @command(
@@ -249,6 +307,14 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     import sccm_jax as sj
     from sccm_jax.studies.montecarlo import load_study, run_study
 
+    if args.distributed:
+        import jax
+
+        jax.distributed.initialize(
+            coordinator_address=args.coordinator,
+            num_processes=args.num_processes,
+            process_id=args.process_id,
+        )
     arm = sj.load_arm(args.config)
     study = load_study(args.study, arm)
     changes = {
@@ -314,6 +380,52 @@ def cmd_tune(args: argparse.Namespace) -> int:
     for name, c in res["constraints"].items():
         print(f"  constraint {name}: {c}")
     print(f"wrote {', '.join(res['files'])} and summary.json to {out}")
+    return 0
+
+
+# ------------------------------------------------------------------------------------------
+# sccm identify
+# ------------------------------------------------------------------------------------------
+
+
+def _identify_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--targets",
+        default="configs/studies/identify_paper.toml",
+        help="parameters (bounds) and target numbers TOML (default: the paper's Eq. 35, "
+        "Table 3, Fig. 9 in configs/studies/identify_paper.toml)",
+    )
+    p.add_argument("--steps", type=int, default=None, help="override the Adam steps")
+    p.add_argument("--quick", action="store_true", help="use the file's [quick] settings")
+
+
+@command(
+    "identify",
+    "fit unstated arm values (disc offset, cable area, ...) to target stiffness / frequencies",
+    _identify_args,
+)
+def cmd_identify(args: argparse.Namespace) -> int:
+    import sccm_jax as sj
+    from sccm_jax.studies.identify import load_problem, run_identification
+
+    if args.steps is not None and args.steps < 1:
+        raise InputError("--steps", f"must be at least 1, got {args.steps}")
+    arm = sj.load_arm(args.config)
+    problem = load_problem(args.targets, arm, quick=args.quick, steps=args.steps)
+    res = run_identification(arm, problem, out_dir(args), config=args.config)
+    print(
+        f"{problem.name}: objective {res['objective_initial']:.4g} -> "
+        f"{res['objective_fitted']:.4g} in {res['seconds']:.1f} s ({res['start_from']})"
+    )
+    for name, p in res["parameters"].items():
+        value = "no effect on the targets" if p["fitted"] is None else f"{p['fitted']:.4g}"
+        bound = f" (at the {p['at_bound']} bound)" if p["at_bound"] else ""
+        print(f"  {name} [{p['unit']}]: {value}{bound}, bounds [{p['lower']:g}, {p['upper']:g}]")
+    for name, t in res["targets"].items():
+        print(f"  target {name}: rms residual {t['fitted_rms_residual']:.3g}")
+    for line in res["conclusions"]:
+        print(f"  {line}")
+    print(f"wrote {', '.join(res['files'])} and summary.json to {out_dir(args)}")
     return 0
 
 

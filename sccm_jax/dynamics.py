@@ -20,10 +20,14 @@ Integrators (one step of size h from (theta, v) = (theta_n, theta_dot_n); ``g = 
       (M + gamma h D + gamma^2 h^2 K) dv = h (g - gamma h K v),
       v' = v + dv,   theta' = theta + h (v + gamma dv).
 
-  gamma = 1 is the scheme ``(M + h D + h^2 K) dv = h (f - h K v)`` (L-stable, first order,
-  damps fast modes numerically); gamma = 1/2 is A-stable, second order and free of numerical
-  damping for a linear system (energy-conserving), the default. M and bias are taken at the
-  start of the step.
+  gamma = 1 is the scheme ``(M + h D + h^2 K) dv = h (f - h K v)``: L-stable, first order,
+  damps fast modes numerically; it also damps the stiff regularized friction (kappa =
+  tanh(v / v_s)), so it is the default. gamma = 1/2 is A-stable, second order and free of
+  numerical damping for a linear system (energy-conserving: use it without friction); under
+  friction its stiff sliding mode is not damped and chatters (docs/dynamics.md). M and the
+  bias are evaluated at the rule's predicted point ``theta + gamma h v`` with velocity v. The
+  Jacobians may be reused for `Settings.jacobian_every` steps (a W-method: still consistent
+  and stable while K and D change slowly; they cost most of a step).
 
 Divergence is detected, not hidden: after every step the state must be finite, every joint
 angle within `Settings.angle_limit` and the kinetic energy ``0.5 v'^T M v'`` within
@@ -56,7 +60,7 @@ INTEGRATORS: dict[str, float | None] = {
     "linear_implicit_euler": 1.0,
     "linear_implicit_midpoint": 0.5,
 }
-DEFAULT_INTEGRATOR = "linear_implicit_midpoint"
+DEFAULT_INTEGRATOR = "linear_implicit_euler"  # measured choice, docs/dynamics.md
 
 # failure codes of `Rollout.failure`
 FAILURES = {0: "none", 1: "non-finite state", 2: "joint angle limit", 3: "kinetic energy limit"}

@@ -5,6 +5,7 @@ Plot helpers take plain arrays and return the written paths; they compute nothin
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import matplotlib
@@ -101,15 +102,23 @@ def lines(
 
 
 def grouped_bars(
-    groups: dict[str, np.ndarray], path: Path, title: str, xlabel: str, ylabel: str
+    groups: dict[str, np.ndarray],
+    path: Path,
+    title: str,
+    xlabel: str,
+    ylabel: str,
+    markers: dict[str, tuple[np.ndarray, np.ndarray]] | None = None,
 ) -> Path:
-    """Bars of several equally long series side by side (e.g. mode order x tension)."""
+    """Bars of several equally long series side by side (e.g. mode order x tension), with
+    optional labelled points (x is the 1-based bar position)."""
     fig, ax = plt.subplots(figsize=(8.5, 4.6))
     n = len(groups)
     width = 0.8 / max(n, 1)
     for i, (label, y) in enumerate(groups.items()):
         y = np.asarray(y)
         ax.bar(np.arange(1, y.size + 1) + (i - (n - 1) / 2) * width, y, width, label=label)
+    for label, (mx, my) in (markers or {}).items():
+        ax.plot(mx, my, "k*", ms=9, label=label)
     ax.axhline(0, color="k", lw=0.6)
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
@@ -122,7 +131,9 @@ def grouped_bars(
 def _band_or_lines(res_key: np.ndarray, labels: list[str], max_lines: int = 8) -> dict:
     if res_key.shape[0] <= max_lines:
         return dict(zip(labels, res_key, strict=True))
-    q = np.nanpercentile(res_key, [10, 50, 90], axis=0)
+    with warnings.catch_warnings():  # all-NaN columns (every sample buckled) stay NaN
+        warnings.simplefilter("ignore", RuntimeWarning)
+        q = np.nanpercentile(res_key, [10, 50, 90], axis=0)
     return {"10th percentile": q[0], "median": q[1], "90th percentile": q[2]}
 
 

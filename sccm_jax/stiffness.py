@@ -48,14 +48,17 @@ def _is_traced(x) -> bool:
 
 
 def after(value, *dependencies):
-    """`value`, made to wait for `dependencies` (an identity for values and derivatives).
+    """`value` (an array), made to wait for `dependencies`; numerically the identity.
 
     Sequences independent LAPACK calls: under `vmap` on the CPU, jaxlib 0.10.2's batched LAPACK
     kernels split their batch over XLA's intra-op thread pool and block until it is done, so as
     many of them running at once as the pool has threads (2 on a 2-core machine) deadlock the
-    process. Chaining each factorization after the previous one keeps one in flight at a time.
+    process. XLA drops `lax.optimization_barrier` before scheduling, so the wait is a data
+    dependency: ``value + 0 * sum(nan_to_num(dependency))`` (XLA does not fold a floating-point
+    multiplication by zero; nan_to_num keeps a NaN dependency from leaking in).
     """
-    return jax.lax.optimization_barrier((value, dependencies))[0]
+    zero = sum(jnp.sum(jnp.nan_to_num(d)) for d in jax.tree.leaves(dependencies)) * 0.0
+    return value + zero.astype(value.dtype)
 
 
 def check_theta(arm: Arm, theta) -> jax.Array:

@@ -152,19 +152,21 @@ def conserved_energy_check(arm, rng, seconds, settings):
 
 
 def test_frictionless_energy_is_conserved_on_the_reference_arm(paper_arm, rng):
-    """Frictionless, undamped, motors holding, 700 g tool, 2 s at the default step (2 ms).
+    """Frictionless, undamped, motors holding, 700 g tool, 2 s of the linearly implicit midpoint
+    rule at 2 ms (the implicit Euler damps the vibration numerically, by design).
 
     Total energy (kinetic + cable elastic, pretension included) within 0.5%; the stricter
     measure, relative to the vibration energy above the static equilibrium, within 0.5% too
     (measured 0.23%; it grows to 0.72% over 20 s at 2 ms and 0.38% at 1 ms, see the slow test).
     """
-    total, vibration = conserved_energy_check(paper_arm, rng, 2.0, dy.Settings(jacobian_every=5))
+    settings = dy.Settings("linear_implicit_midpoint", jacobian_every=5)
+    total, vibration = conserved_energy_check(paper_arm, rng, 2.0, settings)
     assert total < 5e-3 and vibration < 5e-3
 
 
 @pytest.mark.slow
 def test_frictionless_energy_is_conserved_over_20_s(paper_arm, rng):
-    settings = dy.Settings(time_step=1e-3, output_every=10, jacobian_every=5)
+    settings = dy.Settings("linear_implicit_midpoint", 1e-3, output_every=10, jacobian_every=5)
     total, vibration = conserved_energy_check(paper_arm, rng, 20.0, settings)
     assert total < 5e-3 and vibration < 5e-3
 
@@ -203,9 +205,10 @@ def test_energy_never_increases_with_friction_or_damping(arm2, rng, dissipation,
 
 
 def test_halving_the_step_converges(arm2):
-    """Small scenario (friction, damping, tool): the joint trajectories at 1 ms and 0.5 ms
-    differ by less than 5e-4 rad (0.6% of the 0.09 rad motion; measured 3.6e-4), and less than
-    at 2 ms and 1 ms (measured 8.0e-4)."""
+    """Small scenario (friction, damping, tool), default integrator (implicit Euler): the joint
+    trajectories at 1 ms and 0.5 ms differ by less than 5e-4 rad (0.6% of the 0.09 rad motion;
+    measured 3.5e-4), and by less than 0.7 times the 2 ms - 1 ms difference (measured 6.8e-4:
+    first order)."""
     scenario = dy.load_scenario(SMALL_SCENARIO)
     plan = dy.plan_scenario(arm2, scenario)
     runs = {}
@@ -255,7 +258,7 @@ def test_mjx_backend_gives_the_same_rollout(rng):
     theta0 = jnp.asarray(rng.uniform(-1e-3, 1e-3, 2 * arm.n_joints))
     runs = {}
     for backend in ("recursive", "mjx"):
-        settings = dy.Settings(time_step=1e-3, output_every=5, backend=backend)
+        settings = dy.Settings(time_step=1e-3, output_every=5, backend=backend)  # implicit Euler
         force_fn = dy.cable_force_fn(arm, *holding(arm, jnp.zeros(arm.n_cables)))
         carry = dy.initial_carry(theta0, None)
         _, (theta, _) = jax.jit(lambda c, s=settings, f=force_fn: dy.advance(arm, f, c, 20, s))(
@@ -273,11 +276,13 @@ def test_mjx_backend_gives_the_same_rollout(rng):
 
 def test_gradients_match_finite_differences(arm2):
     """d(tracking loss)/d(pretension, friction, motor profile) through 40 ms of rollout
-    (checkpointed steps) against central differences."""
+    (checkpointed steps) against central differences, with the L-stable implicit Euler: under
+    the midpoint rule the stiff smoothed friction chatters and the loss is rough at every
+    finite-difference scale (its exact gradient is then of no use; docs/dynamics.md)."""
     bent = np.deg2rad([[8.0, 5.0], [-6.0, 4.0]])  # joints stay clear of 0, where the wrap
     waypoints = [Waypoint(0.0, bent), Waypoint(0.3, 1.5 * bent, leg="joint")]  # angle has a kink
     plan = plan_trajectory(arm2, waypoints)
-    settings = dy.Settings(time_step=1e-3, output_every=5)
+    settings = dy.Settings("linear_implicit_euler", time_step=1e-3, output_every=5)
     n = 8
     bump = jnp.zeros_like(plan.motor).at[2:5, 1].set(1.0)  # a motor-profile direction [m]
 
@@ -296,7 +301,7 @@ def test_gradients_match_finite_differences(arm2):
     x = jnp.array([30.0, 0.309, 2e-4])
     grad = np.asarray(jax.jit(jax.grad(loss))(x))
     f = jax.jit(loss)
-    steps = np.array([1e-3, 1e-4, 1e-6])
+    steps = np.array([1e-4, 1e-5, 1e-7])  # [N, 1, m]
     fd = []
     for i, e in enumerate(steps):
         d = np.zeros(3)

@@ -510,12 +510,10 @@ def evaluate(arm: Arm, problem: Problem, x: jax.Array) -> dict:
     }
 
 
-def objective(arm: Arm, problem: Problem, x, misfit_weight, growth_weights) -> jax.Array:
-    """``misfit_weight * J(x) - growth_weights . g(x)``; +inf where not admissible."""
-    e = evaluate(arm, problem, x)
-    value = misfit_weight * e["misfit"] - jnp.sum(growth_weights * e["growth"])
-    ok = e["admissible"] & jnp.isfinite(value)
-    return jnp.where(ok, value, jnp.inf)
+def objective_of(evaluated: dict, misfit_weight, growth_weights) -> jax.Array:
+    """``misfit_weight * J - growth_weights . g`` of an `evaluate` result; +inf if inadmissible."""
+    value = misfit_weight * evaluated["misfit"] - jnp.sum(growth_weights * evaluated["growth"])
+    return jnp.where(evaluated["admissible"] & jnp.isfinite(value), value, jnp.inf)
 
 
 # ------------------------------------------------------------------------------------------
@@ -524,17 +522,23 @@ def objective(arm: Arm, problem: Problem, x, misfit_weight, growth_weights) -> j
 
 
 def identify(arm: Arm, problem: Problem) -> dict:
-    """Fit the problem's parameters; return the numbers (see `run_identification` for files)."""
+    """Fit the problem's parameters; return the numbers (see `run_identification` for files).
+
+    Raises ConfigError if neither the start nor any random sample is admissible.
+    """
     t0 = time.perf_counter()
     n_trend = sum(t.trend for t in problem.targets)
     lo, hi = jnp.asarray(problem.lower), jnp.asarray(problem.upper)
     x_init = jnp.asarray(problem.initial)
     no_growth = jnp.zeros(n_trend)
 
+    def misfit(x):
+        return objective_of(evaluate(arm, problem, x), 1.0, no_growth)
+
     @jax.jit
-    def run(x0, misfit_weight, growth_weights):
+    def run(x0, misfit_weight, growth_weights):  # one compilation for the fit and the trends
         return adam(
-            lambda x: objective(arm, problem, x, misfit_weight, growth_weights),
+            lambda x: objective_of(evaluate(arm, problem, x), misfit_weight, growth_weights),
             x0,
             steps=problem.steps,
             learning_rate=problem.learning_rate,
@@ -542,15 +546,17 @@ def identify(arm: Arm, problem: Problem) -> dict:
             upper=hi,
         )
 
+    evaluate_jit = jax.jit(lambda x: evaluate(arm, problem, x))
+    misfit_jit = jax.jit(misfit)
     search = random_search(
-        lambda x: objective(arm, problem, x, 1.0, no_growth),
+        misfit,
         lo,
         hi,
         problem.random_samples,
         jax.random.PRNGKey(problem.seed),
         batch_size=min(problem.random_samples, 64),
     )
-    f_init = float(objective(arm, problem, x_init, 1.0, no_growth))
+    f_init = float(misfit_jit(x_init))
     start, start_from = x_init, "initial values"
     if float(search.value) < f_init:
         start, start_from = search.x, "best random-search sample"
@@ -562,30 +568,39 @@ def identify(arm: Arm, problem: Problem) -> dict:
             "samples (K_theta not positive definite at some target): widen the bounds",
         )
     fit = run(start, 1.0, no_growth)
+    jac = np.asarray(jax.jit(jax.jacfwd(lambda x: weighted_residuals(arm, problem, x)))(fit.x))
+    # a parameter without effect on any target keeps its initial value (checked: J unchanged)
+    col = np.linalg.norm(jac, axis=0)
+    idle = col <= 1e-9 * max(col.max(), 1e-300)
+    x_fit = jnp.where(idle, x_init, fit.x)
+    if not float(misfit_jit(x_fit)) <= float(fit.value) * (1 + 1e-12):
+        x_fit, idle = fit.x, np.zeros_like(idle)
     trends = {}
     for k, t in enumerate(x for x in problem.targets if x.trend):
-        best = run(fit.x, 0.0, jnp.zeros(n_trend).at[k].set(1.0))
-        trends[t.name] = {"x": best.x, "growth": -float(best.value)}
-    jac = jax.jacfwd(
-        lambda x: jnp.concatenate(
-            [
-                jnp.sqrt(t.weight / r.size) * r
-                for t, r in zip(problem.targets, evaluate(arm, problem, x)["residuals"], strict=True)
-            ]
-        )
-    )(fit.x)
+        sign = 1.0 if t.target_growth() >= 0 else -1.0  # push the model the target's way
+        best = run(x_fit, 0.0, jnp.zeros(n_trend).at[k].set(sign))
+        trends[t.name] = {"x": np.asarray(best.x), "growth": -sign * float(best.value)}
     return {
-        "x_initial": x_init,
-        "x_fitted": fit.x,
+        "x_initial": np.asarray(x_init),
+        "x_fitted": np.asarray(x_fit),
+        "idle": idle,
         "start_from": start_from,
-        "initial": jax.tree.map(np.asarray, evaluate(arm, problem, x_init)),
-        "fitted": jax.tree.map(np.asarray, evaluate(arm, problem, fit.x)),
-        "history": fit,
-        "random_search": search,
+        "initial": jax.tree.map(np.asarray, evaluate_jit(x_init)),
+        "fitted": jax.tree.map(np.asarray, evaluate_jit(x_fit)),
+        "history": jax.tree.map(np.asarray, fit),
+        "random_search": jax.tree.map(np.asarray, search),
         "trends": trends,
-        "jacobian": np.asarray(jac),
+        "jacobian": jac,
         "seconds": time.perf_counter() - t0,
     }
+
+
+def weighted_residuals(arm: Arm, problem: Problem, x: jax.Array) -> jax.Array:
+    """All residuals, each scaled by sqrt(w_t / n_t), so that J = 1/2 |r|^2."""
+    res = evaluate(arm, problem, x)["residuals"]
+    return jnp.concatenate(
+        [jnp.sqrt(t.weight / r.size) * r for t, r in zip(problem.targets, res, strict=True)]
+    )
 
 
 def _at_bound(x: float, p: Parameter) -> str:
@@ -601,20 +616,22 @@ def summarize(problem: Problem, out: dict) -> dict:
     """JSON-ready results: fitted values with bounds, residual per target, trends, sensitivity."""
     jac = out["jacobian"]
     col = np.linalg.norm(jac, axis=0)
-    sv = np.linalg.svd(jac, compute_uv=False) if jac.size else np.zeros(0)
+    sv = np.linalg.svd(jac, compute_uv=False)
     params = {}
     for k, p in enumerate(problem.parameters):
         x = float(out["x_fitted"][k])
+        idle = bool(out["idle"][k])
         params[p.name] = {
             "unit": p.unit,
             "meaning": PARAMETERS[p.name][1],
             "initial": p.initial,
-            "fitted": math.exp(x),
+            "fitted": None if idle else math.exp(x),  # None: no effect on any target
+            "value_used": math.exp(x),
             "lower": p.lower,
             "upper": p.upper,
-            "at_bound": _at_bound(x, p),
-            "sensitivity": float(col[k]),
-            "affects_targets": bool(col[k] > 1e-9 * max(col.max(), 1e-300)),
+            "at_bound": "" if idle else _at_bound(x, p),
+            "sensitivity": float(col[k]),  # |d r / d ln p| at the fit
+            "affects_targets": not idle,
         }
     targets = {}
     trend_list = [t for t in problem.targets if t.trend]
@@ -636,19 +653,20 @@ def summarize(problem: Problem, out: dict) -> dict:
             k = trend_list.index(t)
             g_max = out["trends"][t.name]["growth"]
             g_t = t.target_growth()
+            sign = 1.0 if g_t >= 0 else -1.0
             row["trend"] = {
                 "target_growth_ln": g_t,
                 "fitted_growth_ln": float(out["fitted"]["growth"][k]),
-                "largest_admissible_growth_ln": g_max,
-                "largest_growth_parameters": dict(
+                "extreme_admissible_growth_ln": g_max,  # furthest the target's way
+                "extreme_growth_parameters": dict(
                     zip(
                         [p.name for p in problem.parameters],
                         np.exp(np.asarray(out["trends"][t.name]["x"])),
                         strict=True,
                     )
                 ),
-                "direction_reproduced": bool(np.sign(g_max) == np.sign(g_t) and g_max != 0),
-                "reproduced": bool(g_max >= g_t) if g_t > 0 else bool(g_max <= g_t),
+                "direction_reproduced": bool(sign * g_max > 0),
+                "reproduced": bool(sign * g_max >= sign * g_t),
             }
         targets[t.name] = row
     hist = out["history"]
@@ -669,18 +687,18 @@ def summarize(problem: Problem, out: dict) -> dict:
         },
         "singular_values": sv,
         "seconds": out["seconds"],
-        "conclusions": conclusions(problem, targets),
+        "conclusions": conclusions(targets),
     }
 
 
-def conclusions(problem: Problem, targets: dict) -> list[str]:
+def conclusions(targets: dict) -> list[str]:
     """One sentence per trend target: can any admissible parameter set reproduce it?"""
     lines = []
     for name, row in targets.items():
         tr = row.get("trend")
         if tr is None:
             continue
-        g_t, g_max = tr["target_growth_ln"], tr["largest_admissible_growth_ln"]
+        g_t, g_max = tr["target_growth_ln"], tr["extreme_admissible_growth_ln"]
         if tr["reproduced"]:
             verdict = "an admissible parameter set reproduces it"
         elif tr["direction_reproduced"]:
@@ -689,8 +707,8 @@ def conclusions(problem: Problem, targets: dict) -> list[str]:
             verdict = "NO admissible parameter set gives even its direction"
         lines.append(
             f"{name} ({row['kind']}): target change x{math.exp(g_t):.3g} from the lowest to the "
-            f"highest tension; the largest any admissible parameter set found gives is "
-            f"x{math.exp(g_max):.3g}: {verdict}."
+            f"highest tension; the furthest in that direction any admissible parameter set "
+            f"reached is x{math.exp(g_max):.3g}: {verdict}."
         )
     return lines
 

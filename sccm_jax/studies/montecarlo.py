@@ -562,17 +562,30 @@ def run_study(
     setup = prepare(study, arm) if setup is None else setup
     t_plan = time.perf_counter() - t0
     t0 = time.perf_counter()
-    res = run_samples(study, setup, study.samples, study.chunk, mesh, progress)
+    stamps = []
+
+    def tick(done: int, n: int) -> None:
+        stamps.append((done, time.perf_counter() - t0))
+        if progress is not None:
+            progress(done, n)
+
+    res = run_samples(study, setup, study.samples, study.chunk, mesh, tick)
     t_samples = time.perf_counter() - t0
     grads = None
     t0 = time.perf_counter()
     n_sens = min(study.sensitivity_samples, study.samples)
     if n_sens:
-        grads = run_sensitivities(study, setup, n_sens, min(study.chunk, n_sens), mesh)
+        small = dataclasses.replace(study, batch=min(study.batch, n_sens))
+        grads = run_sensitivities(small, setup, n_sens, min(study.chunk, n_sens), mesh)
     t_sens = time.perf_counter() - t0
     summary = summarize(study, arm, res, grads)
     summary["seconds"] = {"plan": t_plan, "samples": t_samples, "sensitivities": t_sens}
-    summary["samples_per_second"] = study.samples / t_samples
+    summary["samples_per_second"] = study.samples / t_samples  # compilation included
+    if len(stamps) > 1:  # the chunks after the first (compiled) one
+        (n1, t1), (n2, t2) = stamps[0], stamps[-1]
+        summary["samples_per_second_after_first_chunk"] = (n2 - n1) / (t2 - t1)
+    if jax.process_index() != 0:  # multi-host: every process holds the results, one writes
+        return summary
     out_dir = Path(out_dir)
     io.write_npz(
         out_dir / "samples.npz",

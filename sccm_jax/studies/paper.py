@@ -38,3 +38,13 @@ SLIT_TOOL_HEIGHT_MM = 35.0
 SLIT_LINK_DIAMETER_MM = 35.0
 SLIT_TOLERANCE_MM = 6.0
 SLIT_AMPLITUDE_MM = 3.8
+
+# Sec. 5.4 / Fig. 12-21, task-trajectory dynamics (20 s, 700 g tool): largest driving-cable length
+# change ("less than 100 mm"), driving-tension peak ("about 70 N") and the bound it stays under "in
+# most cases" (50 N), the time of the tension jump and joint jitter ("about 10 s"), and the bound
+# of the linkage tension ("did not exceed 80 N") [mm, N, s].
+TRAJECTORY_CABLE_CHANGE_MAX_MM = 100.0
+TRAJECTORY_DRIVING_PEAK_N = 70.0
+TRAJECTORY_DRIVING_MOSTLY_BELOW_N = 50.0
+TRAJECTORY_JUMP_TIME_S = 10.0
+TRAJECTORY_LINKAGE_MAX_N = 80.0

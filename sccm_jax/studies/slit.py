@@ -845,9 +845,10 @@ def reproduce(arm: Arm, out_dir, quick: bool) -> dict:
     fric, free = (numbers[k] for k in sims)
     tol = 0.5 * (scenario.gap - float(arm.tool_height))
     cause_amp = (
-        "the cable friction (Eq. 30, mu = 0.309) makes the response an over-damped lag that "
-        "creeps back after the stop instead of an oscillation; the paper's Adams model, "
-        "approach path and timing are not given (ours are assumed, see the scenario file)"
+        f"with friction (mu = {float(arm.hole_mu):.3f}) the largest deviation from the plan is "
+        f"{1e3 * fric['max_deviation_m']:.1f} mm; without friction the amplitude is "
+        f"{1e3 * free['amplitude_m']:.2f} mm. The paper's approach path, timing and Adams model "
+        "are not given: this scenario's are assumed (configs/scenarios/slit_crossing.toml)"
     )
     rows = [
         {

@@ -400,6 +400,12 @@ def fig9(arm: Arm, out_dir, quick: bool = False) -> dict:
             "-growth rate / 2 pi)",
             "mode order",
             "signed frequency [Hz]",
+            markers={
+                "paper 1st order (100 / 500 / 1000 N)": (
+                    1 + (np.arange(len(first)) - (len(first) - 1) / 2) * 0.8 / len(first),
+                    np.asarray(list(first.values())),
+                )
+            },
         ),
         plots.grouped_bars(
             {f"{t:.0f} N": res[(FLIPPED, False)][i + 1, :10] for i, t in enumerate(first)},
@@ -486,3 +492,30 @@ def fig9(arm: Arm, out_dir, quick: bool = False) -> dict:
         "buckled mode (K_theta not positive definite), its magnitude the growth rate / (2 pi).",
     ]
     return {"rows": rows, "figures": figures, "notes": notes}
+
+
+# ------------------------------------------------------------------------------------------
+# Command-line entry of the experiments/ scripts
+# ------------------------------------------------------------------------------------------
+
+
+def run_experiment(study, name: str, argv=None) -> dict:
+    """Parse --config/--out/--quick, run one study, print its paper-vs-model table."""
+    import argparse
+
+    from sccm_jax.arm import DEFAULT_CONFIG, load_arm
+
+    ap = argparse.ArgumentParser(description=(study.__doc__ or name).splitlines()[0])
+    ap.add_argument("--config", default=DEFAULT_CONFIG, help="arm config TOML")
+    ap.add_argument("--out", default=f"out/{name}", help=f"output folder (default out/{name})")
+    ap.add_argument("--quick", action="store_true", help="coarser sweep")
+    args = ap.parse_args(argv)
+    res = study(load_arm(args.config), Path(args.out), args.quick)
+    for row in res["rows"]:
+        extra = [row[k] for k in ("difference", "cause") if row[k]]
+        print(f"- {row['quantity']}: paper {row['paper']} | model {row['model']}", end="")
+        print("".join(f" | {e}" for e in extra))
+    for note in res["notes"]:
+        print(note)
+    print("figures: " + ", ".join(str(f) for f in res["figures"]))
+    return res
