@@ -14,7 +14,8 @@ frictionless arm from the same state. Reported as simulated seconds per wall sec
 Batch: vmap over rollouts whose driving pretension is spread over 25-35 N.
 Step study: each integrator over a range of steps on the scenario; "stable" means the rollout
 did not diverge (non-finite, joint angle or kinetic-energy limit); accuracy is the largest joint
-angle difference to a reference run (semi-implicit Euler at the smallest step).
+angle difference to a reference run (the linearly implicit midpoint rule at 0.5 ms, which the
+implicit Euler at 0.5 ms matches to 3e-6 rad). "ms/step" excludes the compile (first quarter).
 """
 
 from __future__ import annotations
@@ -163,7 +164,9 @@ def batch(args) -> None:
     )
 
 
-STUDY = (
+STUDY = (  # the first entry is the reference
+    ("linear_implicit_midpoint", 5e-4, 20),
+    ("semi_implicit_euler", 5e-5, 1),
     ("semi_implicit_euler", 1e-4, 1),
     ("semi_implicit_euler", 2e-4, 1),
     ("semi_implicit_euler", 2.5e-4, 1),
@@ -171,9 +174,14 @@ STUDY = (
     ("linear_implicit_midpoint", 1e-3, 10),
     ("linear_implicit_midpoint", 2e-3, 1),
     ("linear_implicit_midpoint", 2e-3, 5),
+    ("linear_implicit_midpoint", 2.5e-3, 4),
     ("linear_implicit_midpoint", 5e-3, 2),
     ("linear_implicit_midpoint", 1e-2, 1),
+    ("linear_implicit_euler", 5e-4, 20),
+    ("linear_implicit_euler", 1e-3, 10),
+    ("linear_implicit_euler", 2e-3, 1),
     ("linear_implicit_euler", 2e-3, 5),
+    ("linear_implicit_euler", 2.5e-3, 4),
     ("linear_implicit_euler", 5e-3, 2),
     ("linear_implicit_euler", 1e-2, 1),
 )

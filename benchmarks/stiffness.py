@@ -2,14 +2,18 @@
 
 1. First-call compile time of every public stiffness / modal function (jit lower + compile).
 2. Per-sample cost of batched `cartesian_stiffness` (jit + vmap, chunked) for batch 1 ... 65536,
-   next to a plain NumPy implementation of the same equations written the way a Matlab script
+   next to plain NumPy implementations of the same equations written the way a Matlab script
    would be (loops over cables and joints, finite-difference gradients and Hessians of the cable
-   lengths, homogeneous transforms, explicit inverses), run in the same process.
-3. With ``--dtype float32``: the float32 error against float64 on the same samples.
+   lengths, homogeneous transforms, explicit inverses), run in the same process, in two
+   variants: "dense" follows Eq. 21 literally (H = dG^T/dTheta by differences of G over all 2N
+   angles), "block" uses the block-diagonal structure (2 x 2 second differences per crossing).
+3. Per-sample cost of the batched functions built on a 60 x 60 `eigh` (natural_frequencies,
+   critical_tension): the batched-eigh check of jax issue 31368 when run on a GPU.
+4. With ``--dtype float32``: the float32 error against float64 on the same samples.
 
     python benchmarks/stiffness.py                         # CPU, float64, batch 1 ... 65536
     python benchmarks/stiffness.py --dtype float32 --batch 1,1024,65536
-    python benchmarks/stiffness.py --skip-compile --numpy-samples 2
+    python benchmarks/stiffness.py --skip-compile --numpy-samples 2 --eigh-batch ""
 
 Importable: `run(batches, dtype, ...)` returns the measured numbers; the device is printed.
 """
@@ -17,10 +21,14 @@ Importable: `run(batches, dtype, ...)` returns the measured numbers; the device 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
 
+# XLA already parallelizes a batch over the cores; OpenBLAS threads inside each batched LAPACK
+# call (and inside NumPy's) oversubscribe them (a 60 x 60 batched trsm ran 15x slower here).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import jax  # noqa: E402
@@ -73,14 +81,48 @@ def numpy_params(arm) -> dict:
     }
 
 
-def numpy_cartesian_stiffness(p: dict, theta: np.ndarray, tension: np.ndarray) -> np.ndarray:
-    """K_e = (J K^-1 J^T)^-1 with K = sum F H + G^T diag(k) G + K_c, by loops and FD."""
-    n, w = p["n"], p["w"]
-    h1, h2 = 1e-6, 1e-4  # steps of the first and second central differences [rad]
-    g = np.zeros((w, 2 * n))
-    k_active = np.zeros((2 * n, 2 * n))
-    for y in range(w):
-        for j in range(n):
+H1, H2 = 1e-6, 1e-4  # steps of the first and second central differences [rad]
+
+
+def _cable_jacobian_loops(p: dict, theta: np.ndarray) -> np.ndarray:
+    """G (W, 2N) by central differences of every crossing length (Eq. 4-6)."""
+    g = np.zeros((p["w"], 2 * p["n"]))
+    for y in range(p["w"]):
+        for j in range(p["n"]):
+            if not p["mask"][y, j]:
+                continue
+            r, b, d = p["r"][y, j], p["b"][y, j], p["d"][j]
+            t1, t2 = theta[2 * j], theta[2 * j + 1]
+            g[y, 2 * j] = (
+                _crossing_length(t1 + H1, t2, r, b, d) - _crossing_length(t1 - H1, t2, r, b, d)
+            ) / (2 * H1)
+            g[y, 2 * j + 1] = (
+                _crossing_length(t1, t2 + H1, r, b, d) - _crossing_length(t1, t2 - H1, r, b, d)
+            ) / (2 * H1)
+    return g
+
+
+def _active_dense_fd(p: dict, theta: np.ndarray, tension: np.ndarray) -> np.ndarray:
+    """sum_y F_y H_y with H = dG^T / dTheta (paper Eq. 21) by central differences of G over all
+    2N angles: the dense W x 2N x 2N tensor a script following the paper would build."""
+    n2 = 2 * p["n"]
+    k_active = np.zeros((n2, n2))
+    for i in range(n2):
+        step = np.zeros(n2)
+        step[i] = H2
+        dg = (_cable_jacobian_loops(p, theta + step) - _cable_jacobian_loops(p, theta - step)) / (
+            2 * H2
+        )
+        for y in range(p["w"]):
+            k_active[:, i] += tension[y] * dg[y, :]
+    return 0.5 * (k_active + k_active.T)
+
+
+def _active_block_fd(p: dict, theta: np.ndarray, tension: np.ndarray) -> np.ndarray:
+    """sum_y F_y H_y from per-crossing 2 x 2 second differences (uses the block structure)."""
+    k_active = np.zeros((2 * p["n"], 2 * p["n"]))
+    for y in range(p["w"]):
+        for j in range(p["n"]):
             if not p["mask"][y, j]:
                 continue
             r, b, d = p["r"][y, j], p["b"][y, j], p["d"][j]
@@ -89,35 +131,27 @@ def numpy_cartesian_stiffness(p: dict, theta: np.ndarray, tension: np.ndarray) -
             def length(a1, a2, r=r, b=b, d=d):
                 return _crossing_length(a1, a2, r, b, d)
 
-            g[y, 2 * j] = (length(t1 + h1, t2) - length(t1 - h1, t2)) / (2 * h1)
-            g[y, 2 * j + 1] = (length(t1, t2 + h1) - length(t1, t2 - h1)) / (2 * h1)
             l0 = length(t1, t2)
-            h11 = (length(t1 + h2, t2) - 2 * l0 + length(t1 - h2, t2)) / h2**2
-            h22 = (length(t1, t2 + h2) - 2 * l0 + length(t1, t2 - h2)) / h2**2
+            h11 = (length(t1 + H2, t2) - 2 * l0 + length(t1 - H2, t2)) / H2**2
+            h22 = (length(t1, t2 + H2) - 2 * l0 + length(t1, t2 - H2)) / H2**2
             h12 = (
-                length(t1 + h2, t2 + h2)
-                - length(t1 + h2, t2 - h2)
-                - length(t1 - h2, t2 + h2)
-                + length(t1 - h2, t2 - h2)
-            ) / (4 * h2**2)
+                length(t1 + H2, t2 + H2)
+                - length(t1 + H2, t2 - H2)
+                - length(t1 - H2, t2 + H2)
+                + length(t1 - H2, t2 - H2)
+            ) / (4 * H2**2)
             k_active[2 * j, 2 * j] += tension[y] * h11
             k_active[2 * j + 1, 2 * j + 1] += tension[y] * h22
             k_active[2 * j, 2 * j + 1] += tension[y] * h12
             k_active[2 * j + 1, 2 * j] += tension[y] * h12
-    k_passive = g.T @ np.diag(p["k"]) @ g
-    for i, j in p["pairs"]:
-        for c in range(2):
-            kk = p["kc"][i, c]
-            a, bb = 2 * i + c, 2 * j + c
-            k_passive[a, a] += kk
-            k_passive[bb, bb] += kk
-            k_passive[a, bb] -= kk
-            k_passive[bb, a] -= kk
-    k_theta = k_active + k_passive
-    # forward kinematics with homogeneous transforms, then the geometric Jacobian column by column
+    return k_active
+
+
+def _end_jacobian_loops(p: dict, theta: np.ndarray) -> np.ndarray:
+    """Homogeneous transforms link by link, then the geometric Jacobian column by column."""
     t = np.eye(4)
     axes, pivots = [], []
-    for j in range(n):
+    for j in range(p["n"]):
         rot_prev = t[:3, :3].copy()
         axes.append(rot_prev @ _rx(theta[2 * j + 1]) @ np.array([0.0, 1.0, 0.0]))  # t1
         axes.append(rot_prev @ np.array([1.0, 0.0, 0.0]))  # t2
@@ -128,10 +162,33 @@ def numpy_cartesian_stiffness(p: dict, theta: np.ndarray, tension: np.ndarray) -
         link[2, 3] = p["a"][j]
         t = t @ step @ link
     p_end = t[:3, 3]
-    jac = np.zeros((6, 2 * n))
-    for i in range(2 * n):
+    jac = np.zeros((6, 2 * p["n"]))
+    for i in range(2 * p["n"]):
         jac[:3, i] = np.cross(axes[i], p_end - pivots[i])
         jac[3:, i] = axes[i]
+    return jac
+
+
+def numpy_cartesian_stiffness(
+    p: dict, theta: np.ndarray, tension: np.ndarray, hessian: str = "dense"
+) -> np.ndarray:
+    """K_e = (J K^-1 J^T)^-1, K = sum F H + G^T diag(k) G + K_c, by loops and finite differences.
+
+    hessian: "dense" (paper Eq. 21 literally, H = dG^T/dTheta over all angles) or "block"
+    (per-crossing 2 x 2 second differences).
+    """
+    g = _cable_jacobian_loops(p, theta)
+    active = _active_dense_fd if hessian == "dense" else _active_block_fd
+    k_theta = active(p, theta, tension) + g.T @ np.diag(p["k"]) @ g
+    for i, j in p["pairs"]:
+        for c in range(2):
+            kk = p["kc"][i, c]
+            a, bb = 2 * i + c, 2 * j + c
+            k_theta[a, a] += kk
+            k_theta[bb, bb] += kk
+            k_theta[a, bb] -= kk
+            k_theta[bb, a] -= kk
+    jac = _end_jacobian_loops(p, theta)
     return np.linalg.inv(jac @ np.linalg.inv(k_theta) @ jac.T)
 
 
@@ -181,13 +238,13 @@ def compile_times(arm) -> dict[str, float]:
     return out
 
 
-def time_numpy(arm, n_samples: int) -> tuple[float, float]:
-    """(seconds per sample, max relative difference to JAX) of the NumPy reference."""
+def time_numpy(arm, n_samples: int, hessian: str) -> tuple[float, float]:
+    """(seconds per sample, max relative difference to JAX) of a NumPy reference variant."""
     p = numpy_params(arm)
     thetas, tensions = samples(arm, n_samples, seed=1)
     thetas, tensions = np.asarray(thetas), np.asarray(tensions)
     t0 = time.perf_counter()
-    ref = [numpy_cartesian_stiffness(p, thetas[i], tensions[i]) for i in range(n_samples)]
+    ref = [numpy_cartesian_stiffness(p, thetas[i], tensions[i], hessian) for i in range(n_samples)]
     seconds = (time.perf_counter() - t0) / n_samples
     jx = np.asarray(jax.jit(jax.vmap(_cartesian, in_axes=(None, 0, 0)))(arm, thetas, tensions))
     diff = max(np.abs(r - j).max() / np.abs(j).max() for r, j in zip(ref, jx, strict=True))
@@ -255,25 +312,40 @@ def run(
     dev = jax.devices()[0]
     print(f"device: {dev.platform} ({dev.device_kind}), jax {jax.__version__}, dtype {dtype}")
     print(f"arm: {arm.n_joints} joints (2N = {2 * arm.n_joints}), {arm.n_cables} cables")
+    print(f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}, cores {os.cpu_count()}")
     result: dict = {"device": f"{dev.platform} {dev.device_kind}", "dtype": dtype}
     if not skip_compile:
         print("\nfirst-call compile time (jit lower + compile) [s]:")
         result["compile_s"] = compile_times(arm)
         for name, s in result["compile_s"].items():
             print(f"  {name:40s} {s:7.2f}")
-    per_numpy, diff = time_numpy(arm, numpy_samples)
-    result["numpy_s_per_sample"], result["numpy_rel_diff"] = per_numpy, diff
+    refs = {}
+    for hessian, n_samples in (("dense", 1), ("block", numpy_samples)):
+        per, diff = time_numpy(arm, n_samples, hessian)
+        refs[hessian] = per
+        result[f"numpy_{hessian}_s_per_sample"] = per
+        print(
+            f"\nNumPy loop reference, {hessian} FD Hessian: {1e3 * per:.1f} ms per sample "
+            f"({n_samples} samples; max relative difference to JAX {diff:.1e})"
+        )
     print(
-        f"\nNumPy Matlab-style reference: {1e3 * per_numpy:.1f} ms per sample "
-        f"({numpy_samples} samples; max relative difference to JAX {diff:.1e})"
+        "  dense = paper Eq. 21 literally (H = dG^T/dTheta by differences of G over all 2N angles),"
+        "\n  block = per-crossing 2 x 2 second differences (uses the block structure)"
     )
     print(f"\nbatched cartesian_stiffness (jit + vmap, chunks of {chunk}), {dtype}:")
-    print(f"  {'batch':>7s} {'us/sample':>10s} {'samples/s':>11s} {'speedup vs NumPy':>17s}")
+    print(f"  {'batch':>7s} {'us/sample':>10s} {'samples/s':>11s} {'x dense':>9s} {'x block':>9s}")
     result["batched"] = {}
-    for b in batches:
-        per = time_batched(arm, b, chunk, repeats, dt)
-        result["batched"][b] = per
-        print(f"  {b:7d} {1e6 * per:10.1f} {1 / per:11.0f} {per_numpy / per:17.0f}")
+    try:
+        for b in batches:
+            per = time_batched(arm, b, chunk, repeats, dt)
+            result["batched"][b] = per
+            print(
+                f"  {b:7d} {1e6 * per:10.1f} {1 / per:11.0f} {refs['dense'] / per:9.0f}"
+                f" {refs['block'] / per:9.0f}"
+            )
+    except TypeError as e:  # float32 through code that builds float64 tangents
+        print(f"  {dtype} failed: {str(e).splitlines()[0]}")
+        return result
     if eigh_batches:
         print("\nbatched eigh users (60 x 60 eigh per sample), float64 [us/sample]:")
         result["eigh_users"] = {}

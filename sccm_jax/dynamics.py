@@ -74,7 +74,7 @@ class Settings:
 
     integrator: a key of `INTEGRATORS`; time_step: h [s]; output_every: steps per stored
     sample; jacobian_every: steps that share one force Jacobian (K, D) of the implicit schemes
-    (a divisor of output_every); tool: include the tool in M and bias; backend: chain
+    (a divisor or a multiple of output_every); tool: include the tool in M and bias; backend: chain
     backend ("recursive", "mjx");
     angle_limit: largest |theta_i| before the rollout counts as diverged [rad];
     energy_limit: largest kinetic energy before it counts as diverged [J];
@@ -102,10 +102,11 @@ class Settings:
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):
                 raise InputError(name, f"must be an integer >= 1, got {value}")
-        if self.output_every % self.jacobian_every:
+        if self.output_every % self.jacobian_every and self.jacobian_every % self.output_every:
             raise InputError(
                 "jacobian_every",
-                f"{self.jacobian_every} must divide output_every ({self.output_every})",
+                f"{self.jacobian_every} must divide or be a multiple of output_every "
+                f"({self.output_every})",
             )
         for name in ("angle_limit", "energy_limit"):
             value = getattr(self, name)
@@ -194,8 +195,9 @@ def advance(
     Time of step k (counted in `carry.step`) is ``t0 + k h``. Returns the final carry and the
     stored samples (theta, theta_dot), each (n_samples, 2N), taken after every
     `output_every` steps. The implicit schemes refresh the force Jacobians every
-    `jacobian_every` steps. A failed step freezes the state and records `failure` (module
-    docstring); later steps keep it.
+    `jacobian_every` steps (when that is a multiple of `output_every`, `n_samples` must be a
+    multiple of the samples per Jacobian window). A failed step freezes the state and records
+    `failure` (module docstring); later steps keep it.
     """
     h = settings.time_step
     implicit = INTEGRATORS[settings.integrator] is not None
@@ -225,24 +227,52 @@ def advance(
             jnp.where(fresh, t + h, carry.failure_time),
         )
 
-    def window(carry: Carry, _):
-        jacobians = None
-        if implicit:
-            jacobians = force_jacobians(force_fn, carry.theta, carry.theta_dot, t0 + carry.step * h)
-        carry, _ = jax.lax.scan(
-            lambda c, _: (one(c, jacobians), None), carry, None, length=settings.jacobian_every
+    def steps(carry: Carry, jacobians, n: int) -> Carry:
+        return jax.lax.scan(lambda c, _: (one(c, jacobians), None), carry, None, length=n)[0]
+
+    def jacobians_at(carry: Carry):
+        if not implicit:
+            return None
+        return force_jacobians(force_fn, carry.theta, carry.theta_dot, t0 + carry.step * h)
+
+    every, reuse = settings.output_every, settings.jacobian_every
+    if reuse <= every:  # samples of (every / reuse) Jacobian windows
+
+        def window(carry: Carry, _):
+            return steps(carry, jacobians_at(carry), reuse), None
+
+        if settings.checkpoint:
+            window = jax.checkpoint(window)
+
+        def sample(carry: Carry, _):
+            carry, _ = jax.lax.scan(window, carry, None, length=every // reuse)
+            return carry, (carry.theta, carry.theta_dot)
+
+        return jax.lax.scan(sample, carry, None, length=n_samples)
+
+    per_window = reuse // every  # Jacobian windows of (reuse / every) samples
+    if n_samples % per_window:
+        raise InputError(
+            "n_samples",
+            f"{n_samples} is not a multiple of the {per_window} samples per Jacobian window",
         )
-        return carry, None
+
+    def long_window(carry: Carry, _):
+        jacobians = jacobians_at(carry)
+
+        def sample(c: Carry, _):
+            c = steps(c, jacobians, every)
+            return c, (c.theta, c.theta_dot)
+
+        return jax.lax.scan(sample, carry, None, length=per_window)
 
     if settings.checkpoint:
-        window = jax.checkpoint(window)
-
-    def sample(carry: Carry, _):
-        n_windows = settings.output_every // settings.jacobian_every
-        carry, _ = jax.lax.scan(window, carry, None, length=n_windows)
-        return carry, (carry.theta, carry.theta_dot)
-
-    return jax.lax.scan(sample, carry, None, length=n_samples)
+        long_window = jax.checkpoint(long_window)
+    carry, (theta, theta_dot) = jax.lax.scan(
+        long_window, carry, None, length=n_samples // per_window
+    )
+    n2 = theta.shape[-1]
+    return carry, (theta.reshape(n_samples, n2), theta_dot.reshape(n_samples, n2))
 
 
 def cable_force_fn(arm: Arm, plan_time: jax.Array, motor: jax.Array) -> ForceFn:
@@ -363,7 +393,8 @@ def simulate_plan(
     if not (isinstance(chunks, int) and chunks >= 1):
         raise InputError("chunks", f"must be an integer >= 1, got {chunks}")
     n_total = int(np.ceil(t_end / settings.output_dt - 1e-9))
-    per_chunk = int(np.ceil(n_total / chunks))
+    per_window = max(1, settings.jacobian_every // settings.output_every)
+    per_chunk = per_window * int(np.ceil(n_total / (chunks * per_window)))
     carry = initial_carry(plan.joint_angles[0], None)
     motor = jnp.asarray(plan.motor)
     thetas, rates = [], []
@@ -586,8 +617,11 @@ def scenario_from_dict(data: dict, source: str = "<dict>") -> Scenario:
     jac_every = sim.get("jacobian_every", 1)
     if isinstance(jac_every, bool) or not isinstance(jac_every, int) or jac_every < 1:
         fail("simulation.jacobian_every", f"must be an integer >= 1, got {jac_every!r}")
-    if every % jac_every:
-        fail("simulation.jacobian_every", f"must divide the {every} steps per output sample")
+    if every % jac_every and jac_every % every:
+        fail(
+            "simulation.jacobian_every",
+            f"must divide or be a multiple of the {every} steps per output sample",
+        )
     backend = sim.get("chain_backend", "recursive")
     if backend not in ("recursive", "mjx"):
         fail("simulation.chain_backend", f"must be 'recursive' or 'mjx', got {backend!r}")

@@ -39,6 +39,10 @@ STUDIES: dict[str, tuple[str, str]] = {
         "Capstan friction hysteresis of a bend-and-return cycle (Sec. 4.1, Eq. 30)",
         "sccm_jax.studies.hysteresis:reproduce",
     ),
+    "trajectory": (
+        "Task-trajectory dynamics: cable lengths, joint angles, tensions (Sec. 5.4, Fig. 12-21)",
+        "sccm_jax.studies.trajectory:reproduce",
+    ),
     "slit_crossing": (
         "Slit crossing: end trajectory against the safety lines (Sec. 5.5, Fig. 22-23)",
         "sccm_jax.studies.slit:reproduce",

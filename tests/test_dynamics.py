@@ -345,3 +345,35 @@ def test_settings_validation():
         dy.Settings(time_step=0.0)
     with pytest.raises(InputError, match="jacobian_every"):
         dy.Settings(output_every=5, jacobian_every=2)
+
+
+def test_sccm_simulate_writes_series_summary_and_figures(arm2, tmp_path, capsys):
+    import json
+
+    import tomli_w
+
+    from sccm_jax.cli import main
+
+    config = tmp_path / "small.toml"
+    config.write_text(tomli_w.dumps(small_dict(2, 2)))
+    out = tmp_path / "out"
+    args = ["simulate", "--config", str(config), "--scenario", SMALL_SCENARIO, "--out", str(out)]
+    assert main(args) == 0
+    assert "0.60 s simulated" in capsys.readouterr().out
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["inputs"]["scenario"] == SMALL_SCENARIO
+    assert summary["results"]["failure"] == "none"
+    data = np.load(out / "trajectory.npz")
+    inputs = json.loads(str(data["inputs_json"]))
+    assert inputs["scenario"]["settings"]["integrator"] == "linear_implicit_euler"
+    assert "[[plan.waypoints]]" in inputs["scenario_toml"]
+    assert data["theta"].shape == data["theta_plan"].shape and data["plan_motor"].shape[1] == 6
+    for name in (
+        "fig12_cable_length_change",
+        "fig13_15_joint_angles",
+        "fig16_18_driving_tension",
+        "fig19_21_linkage_tension",
+    ):
+        assert (out / f"{name}.png").stat().st_size > 1000
+    bad = ["simulate", "--config", str(config), "--scenario", str(tmp_path / "none.toml")]
+    assert main(bad) == 2 and "file not found" in capsys.readouterr().err

@@ -35,9 +35,9 @@ def test_minimum_jerk_profile():
 def test_joint_leg_interpolates_segment_angles(arm3):
     q1 = np.deg2rad([[5.0, -3.0], [8.0, 2.0], [-4.0, 6.0]])
     plan = pl.plan_trajectory(
-        arm3, [pl.Waypoint(0.0, np.zeros((3, 2))), pl.Waypoint(0.5, q1, leg="joint")]
+        arm3, [pl.Waypoint(0.0, np.zeros((3, 2))), pl.Waypoint(1.0, q1, leg="joint")]
     )
-    s = pl.minimum_jerk(np.asarray(plan.time) / 0.5)
+    s = pl.minimum_jerk(np.asarray(plan.time))
     np.testing.assert_allclose(plan.segment_angles, s[:, None, None] * q1, atol=1e-15)
     theta = jax.vmap(lambda q: sj.joint_angles(arm3, q))(plan.segment_angles)
     np.testing.assert_allclose(plan.joint_angles, theta, atol=0)
@@ -71,7 +71,7 @@ def test_position_waypoint_is_reached_by_damped_least_squares(arm3):
     qa = np.deg2rad([[6.0, 2.0], [-8.0, 0.0], [10.0, -3.0]])
     pa = np.asarray(sj.end_pose(arm3, sj.joint_angles(arm3, qa))[0])
     target = pa + np.array([0.03, -0.02, -0.01])
-    plan = pl.plan_trajectory(arm3, [pl.Waypoint(0.0, qa), pl.Waypoint(0.4, end_position=target)])
+    plan = pl.plan_trajectory(arm3, [pl.Waypoint(0.0, qa), pl.Waypoint(1.0, end_position=target)])
     np.testing.assert_allclose(plan.end_position[-1], target, atol=1e-4)
     assert float(plan.ik_residual.max()) <= 1e-4
 

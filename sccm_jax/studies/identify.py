@@ -554,7 +554,7 @@ def identify(arm: Arm, problem: Problem) -> dict:
         hi,
         problem.random_samples,
         jax.random.PRNGKey(problem.seed),
-        batch_size=min(problem.random_samples, 64),
+        batch_size=None,  # sequential: batched LAPACK (vmap) can deadlock jaxlib on 2 CPUs
     )
     f_init = float(misfit_jit(x_init))
     start, start_from = x_init, "initial values"
@@ -704,7 +704,7 @@ def conclusions(targets: dict) -> list[str]:
         elif tr["direction_reproduced"]:
             verdict = "admissible sets give the direction but at most part of the size"
         else:
-            verdict = "NO admissible parameter set gives even its direction"
+            verdict = "NO admissible parameter set found gives even its direction"
         lines.append(
             f"{name} ({row['kind']}): target change x{math.exp(g_t):.3g} from the lowest to the "
             f"highest tension; the furthest in that direction any admissible parameter set "

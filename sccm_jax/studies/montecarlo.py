@@ -74,8 +74,8 @@ UNITS = {
     "link_mass": "factor",
     "tool_mass": "kg",
     "pretension": "N",
-    "hole_position": "m (std)",
-    "joint_offset": "rad (std)",
+    "hole_position": "unit scale of the sample's hole errors",
+    "joint_offset": "unit scale of the sample's joint offsets",
 }
 Z95 = 1.959963984540054  # two-sided 95 % normal quantile
 

@@ -756,7 +756,7 @@ def crossing_figure(sims: dict[str, dict], scenario: SlitScenario, tool_height: 
 
     from sccm_jax.io import save_figure
 
-    fig, axes = plt.subplots(3, 1, figsize=(10, 11))
+    fig, axes = plt.subplots(3, 1, figsize=(10, 11), constrained_layout=True)
     ax = axes[0]
     half = 0.5e3 * tool_height
     gap = 1e3 * scenario.gap
