@@ -108,8 +108,14 @@ def mujoco_ratio(args) -> None:
             f"  ({wall / steps * 1e6:6.1f} us per step){'' if ok else '  DIVERGED'}"
         )
     ours = {}
-    for integ, h, je in (("linear_implicit_midpoint", 2e-3, 5), ("semi_implicit_euler", 2e-4, 1)):
-        settings = dy.Settings(integrator=integ, time_step=h, output_every=10, jacobian_every=je)
+    runs = (
+        ("linear_implicit_euler", 2e-3, 25),
+        ("linear_implicit_midpoint", 2e-3, 25),
+        ("semi_implicit_euler", 2e-4, 1),
+    )
+    for integ, h, je in runs:  # samples every 50 ms
+        every = int(round(0.05 / h))
+        settings = dy.Settings(integrator=integ, time_step=h, output_every=every, jacobian_every=je)
         n = int(round(seconds / settings.output_dt))
         motor = jnp.zeros((2, arm.n_cables))
         plan_time = jnp.array([0.0, 1.0])
@@ -219,6 +225,7 @@ def step_study(args) -> None:
             k = min(len(sim.time), len(reference.time))
             err = f"{np.abs(sim.theta[:k] - reference.theta[:k]).max():9.2e}"
         result = "stable" if sim.failure == "none" else f"{sim.failure} @ {sim.failure_time:.3f} s"
+        err = err if sim.failure == "none" else "-"
         print(
             f"{integ:26s} {h * 1e3:7.2f} {je:4d} {result:>24s} {err:>9s} {per_step:8.3f}",
             flush=True,

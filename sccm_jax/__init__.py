@@ -3,7 +3,14 @@
 Float64 is the default precision: importing the package enables ``jax_enable_x64``.
 """
 
-import jax
+import os
+
+# jaxlib's CPU LAPACK kernels (Cholesky, trsm, eigh) call OpenBLAS, which loads at the first
+# linear-algebra call; its own threads oversubscribe the cores XLA already uses (on the 2-core
+# machine a 60 x 60 triangular solve ran ~40x slower under load). Set before that first call.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 

@@ -6,9 +6,9 @@ host; `data` is shared by all samples). `map_samples` evaluates it for ``i = 0 .
 by chunk (a Python loop over one compiled program), each chunk split over the devices of a
 one-axis `Mesh` by `shard_map` (no communication: samples are independent) and, on each device,
 `vmap`-ed over `batch` samples at a time (`lax.map`; the batch bounds the memory). Every sample
-goes through the same vmap-of-`batch` program, so its result is bit-identical whatever the chunk
-size and the device count (a vmap of another width may round differently, and the stiff
-friction dynamics can amplify a last-bit difference).
+goes through a vmap of the same width whatever the chunk size and the device count, so results
+agree to round-off (XLA promises no bit-identity between differently shaped programs; a vmap of
+another width rounds differently, and stiff friction dynamics can amplify a last-bit difference).
 
 Multi-host: start every process with ``jax.distributed.initialize()`` (coordinator address,
 process count and id from the arguments or the cluster's environment) before anything else;
@@ -99,9 +99,9 @@ def map_samples(
     trace time (e.g. `dynamics.Settings`); data: a pytree of arrays shared by every sample.
     batch: samples `vmap`-ed together on one device (bounds the memory held at once);
     chunk: samples per compiled call (rounded up to a multiple of batch x devices; the last
-    chunk is padded with extra indices whose results are dropped). Every sample is computed by
-    the same vmap-of-`batch` program whatever the chunk and the device count, so its result is
-    bit-identical across them. mesh: default every device. progress(done, n) after each chunk.
+    chunk is padded with extra indices whose results are dropped). Every sample is computed by a
+    vmap of width `batch` whatever the chunk and the device count (module docstring). mesh:
+    default every device. progress(done, n) after each chunk.
     """
     if n < 1:
         raise InputError("samples", f"must be a positive number, got {n}")

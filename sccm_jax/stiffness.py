@@ -54,11 +54,14 @@ def after(value, *dependencies):
     kernels split their batch over XLA's intra-op thread pool and block until it is done, so as
     many of them running at once as the pool has threads (2 on a 2-core machine) deadlock the
     process. XLA drops `lax.optimization_barrier` before scheduling, so the wait is a data
-    dependency: ``value + 0 * sum(nan_to_num(dependency))`` (XLA does not fold a floating-point
-    multiplication by zero; nan_to_num keeps a NaN dependency from leaking in).
+    dependency on one entry of each dependency: ``value + 0 * (entry if finite else 0)`` (XLA
+    does not fold a floating-point multiplication by zero; the select keeps NaN/inf out).
     """
-    zero = sum(jnp.sum(jnp.nan_to_num(d)) for d in jax.tree.leaves(dependencies)) * 0.0
-    return value + zero.astype(value.dtype)
+    zero = jnp.zeros((), dtype=value.dtype)
+    for dep in jax.tree.leaves(dependencies):
+        entry = jnp.ravel(dep)[0]
+        zero = zero + (jnp.where(jnp.isfinite(entry), entry, 0.0) * 0.0).astype(value.dtype)
+    return value + zero
 
 
 def check_theta(arm: Arm, theta) -> jax.Array:

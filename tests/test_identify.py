@@ -16,11 +16,11 @@ from sccm_jax.errors import ConfigError
 from sccm_jax.studies import identify as idf
 
 CONFIG_DEG = [[12.0, -6.0], [-9.0, 14.0]]
-TRUE = {"disc_offset": 8e-3, "cable_area": 3e-7, "cable_free_length": 1.2}
+TRUE = {"disc_offset": 8e-3, "cable_area": 3e-7, "cable_pretension": 45.0}
 BOUNDS = {
     "disc_offset": (1e-3, 2e-2),
     "cable_area": (3e-8, 3e-6),
-    "cable_free_length": (0.05, 5.0),
+    "cable_pretension": (1.0, 300.0),
     "linkage_damping": (1e-4, 1.0),  # enters no stiffness / frequency target
 }
 
@@ -34,7 +34,7 @@ def _measured(arm) -> list[dict]:
     """Targets of the arm with the TRUE values, from the public API (not identify's own code)."""
     true_arm = arm.replace(**{k: np.full(np.shape(getattr(arm, k)), v) for k, v in TRUE.items()})
     theta = sj.joint_angles(arm, np.deg2rad(CONFIG_DEG))
-    k_e = np.asarray(sj.cartesian_stiffness(true_arm, theta, 40.0))
+    k_e = np.asarray(sj.cartesian_stiffness(true_arm, theta, TRUE["cable_pretension"]))
     log_det = {f: np.linalg.slogdet(sj.cartesian_stiffness(true_arm, theta, f))[1] for f in (0, 60)}
     freq = {f: np.asarray(sj.natural_frequencies(true_arm, theta, f)) for f in (20.0, 80.0)}
     return [
@@ -42,7 +42,7 @@ def _measured(arm) -> list[dict]:
             "name": "stiffness",
             "kind": "end_stiffness",
             "configuration_deg": CONFIG_DEG,
-            "tension_n": 40.0,
+            "tension_n": "pretension",  # the fitted one
             "matrix": k_e.tolist(),
         },
         {
@@ -164,7 +164,11 @@ def test_paper_targets_load_from_paper_module(paper_arm):
 def test_bad_input_names_the_key(arm, change, key):
     d = _problem_dict(
         [
-            {"kind": "end_stiffness", "configuration_deg": CONFIG_DEG, "matrix": np.eye(6).tolist()},
+            {
+                "kind": "end_stiffness",
+                "configuration_deg": CONFIG_DEG,
+                "matrix": np.eye(6).tolist(),
+            },
             {"kind": "stiffness_factor_ratio", "tension_n": [10.0], "values": [0.9]},
             {"kind": "frequency", "tension_n": [10.0], "values": [1.0]},
         ]

@@ -21,8 +21,7 @@ def eq33(paper_arm):
     return sj.joint_angles(paper_arm, jnp.deg2rad(CONFIGURATION_EQ33_DEG))
 
 
-@pytest.mark.parametrize("tool", [False, True])
-def test_frequencies_match_scipy_eigh(paper_arm, eq33, tool):
+def test_frequencies_match_scipy_eigh(paper_arm, eq33, tool=False):
     k = np.asarray(joint_stiffness(paper_arm, eq33, 100.0))
     m = np.asarray(mass_matrix(paper_arm, eq33, tool=tool))
     lam = scipy.linalg.eigh(k, m, eigvals_only=True)

@@ -110,12 +110,18 @@ def test_bad_study_names_the_key(case):
         MC.study_from_dict(_study_dict(parameters=bad), arm)
 
 
+def _same(a, b, key):
+    # the equilibrium residual is round-off itself (~1e-13 N m): compared absolutely
+    atol = 1e-12 if key == "equilibrium_residual" else 1e-15
+    return np.allclose(a, b, rtol=1e-12, atol=atol)
+
+
 def test_chunked_equals_unchunked(case, chunked):
-    """Chunks of 2 and one call of 4: every sample goes through the same vmap-of-2 program."""
+    """Chunks of 2 and one call of 4, both vmap-ing 2 samples at a time: equal to round-off."""
     arm, _, study, setup = case
     whole = MC.run_samples(study, setup, N_SAMPLES, chunk=N_SAMPLES)
     for key, value in chunked.items():
-        assert np.array_equal(value, whole[key]), key
+        assert _same(value, whole[key], key), key
     assert np.unique(chunked["min_clearance"]).size == N_SAMPLES  # the samples differ
 
 
@@ -153,9 +159,7 @@ def test_sharded_over_four_host_devices_equals_one_device(case, chunked, tmp_pat
     assert run.returncode == 0, run.stderr[-3000:]
     sharded = np.load(tmp_path / "sharded.npz")
     for key, value in chunked.items():
-        # the equilibrium residual is round-off itself (~1e-13 N m): compared absolutely
-        atol = 1e-12 if key == "equilibrium_residual" else 1e-15
-        assert np.allclose(sharded[key], value, rtol=1e-12, atol=atol), key
+        assert _same(sharded[key], value, key), key
 
 
 def test_summary_statistics_and_failed_samples(case):

@@ -141,22 +141,21 @@ def test_end_compliance_matches_static_deflection(paper_arm, eq33):
     def internal(theta):
         return cable(theta) + linkage(theta)
 
-    preload = jax.grad(internal)(theta0)
+    preload = jax.jit(jax.grad(internal))(theta0)
 
     def potential(theta, wrench):
         return internal(theta) - preload @ theta - wrench @ _twist(arm, theta, theta0)
 
-    grad = jax.grad(potential)
+    grad = jax.jit(jax.grad(potential))
     # fixed-matrix Newton: the dense Hessian of the internal energy at theta0 as iteration
     # matrix; the fixed point grad = 0 does not depend on it (converges at rate O(|w|))
     lu = jax.scipy.linalg.lu_factor(jax.jit(jax.hessian(internal))(theta0))
+    step = jax.jit(lambda theta, g: theta - jax.scipy.linalg.lu_solve(lu, g))
 
-    @jax.jit
     def solve(wrench):
-        def step(theta, _):
-            return theta - jax.scipy.linalg.lu_solve(lu, grad(theta, wrench)), None
-
-        theta = jax.lax.scan(step, theta0, None, length=8)[0]
+        theta = theta0
+        for _ in range(8):
+            theta = step(theta, grad(theta, wrench))
         return theta, jnp.abs(grad(theta, wrench)).max()
 
     eps = 1e-3
@@ -254,31 +253,22 @@ def test_gradients_match_finite_differences(paper_arm, eq33, rng):
     tension = jnp.asarray(rng.uniform(20, 200, arm.n_cables))
     u = jnp.array([1.0, 0.5, 0.2])
 
-    def log_sigma(ten, radius_scale, modulus_scale):
+    def quantities(ten, radius_scale, modulus_scale):
         a = arm.replace(
             linkage_radius=arm.linkage_radius * radius_scale,
             cable_modulus=arm.cable_modulus * modulus_scale,
         )
-        return sj.end_stiffness(a, theta, ten).log_sigma
+        es = sj.end_stiffness(a, theta, ten)
+        return jnp.stack([es.log_sigma, st.directional_stiffness(es.compliance, u)])
 
-    def k_u(ten, radius_scale, modulus_scale):
-        a = arm.replace(
-            linkage_radius=arm.linkage_radius * radius_scale,
-            cable_modulus=arm.cable_modulus * modulus_scale,
-        )
-        return st.directional_stiffness(sj.end_stiffness(a, theta, ten).compliance, u)
-
+    f = jax.jit(quantities)
+    g_t, g_r, g_m = jax.jit(jax.jacrev(quantities, argnums=(0, 1, 2)))(tension, 1.0, 1.0)
     e = jnp.eye(arm.n_cables)
-    for fn in (log_sigma, k_u):
-        f = jax.jit(fn)
-        g_t, g_r, g_m = jax.jit(jax.grad(fn, argnums=(0, 1, 2)))(tension, 1.0, 1.0)
-        for y in (0, 7, 14):
-            fd = _central(lambda h, y=y, f=f: f(tension + h * e[y], 1.0, 1.0), 0.0, 1e-2)
-            assert float(g_t[y]) == pytest.approx(float(fd), rel=1e-5, abs=1e-9)
-        fd_r = _central(lambda s, f=f: f(tension, s, 1.0), 1.0, 1e-5)
-        fd_m = _central(lambda s, f=f: f(tension, 1.0, s), 1.0, 1e-5)
-        assert float(g_r) == pytest.approx(float(fd_r), rel=1e-6)
-        assert float(g_m) == pytest.approx(float(fd_m), rel=1e-6)
+    for y in (0, 7, 14):
+        fd = _central(lambda h, y=y: f(tension + h * e[y], 1.0, 1.0), 0.0, 1e-2)
+        np.testing.assert_allclose(g_t[:, y], fd, rtol=1e-5, atol=1e-9)
+    np.testing.assert_allclose(g_r, _central(lambda s: f(tension, s, 1.0), 1.0, 1e-5), rtol=1e-6)
+    np.testing.assert_allclose(g_m, _central(lambda s: f(tension, 1.0, s), 1.0, 1e-5), rtol=1e-6)
 
 
 def test_bad_inputs_name_the_argument(paper_arm, eq33):

@@ -48,7 +48,7 @@ from sccm_jax.chain import mass_matrix
 from sccm_jax.errors import ConfigError
 from sccm_jax.kinematics import end_jacobian, joint_angles
 from sccm_jax.modal import generalized_eigh
-from sccm_jax.optim import adam, random_search
+from sccm_jax.optim import adam
 from sccm_jax.stiffness import end_stiffness_matrix, joint_stiffness_parts
 from sccm_jax.studies import paper
 
@@ -352,7 +352,9 @@ def _parameter(name: str, spec: Any, arm: Arm, src: str) -> Parameter:
     start = float(_number(start, src, f"{where}.initial"))
     if not lo <= start <= hi:
         what = "initial" if "initial" in spec else "the config's value"
-        raise ConfigError(src, f"{where}.initial", f"{what} {start:g} lies outside [{lo:g}, {hi:g}]")
+        raise ConfigError(
+            src, f"{where}.initial", f"{what} {start:g} lies outside [{lo:g}, {hi:g}]"
+        )
     return Parameter(name, lo, hi, start)
 
 
@@ -532,9 +534,6 @@ def identify(arm: Arm, problem: Problem) -> dict:
     x_init = jnp.asarray(problem.initial)
     no_growth = jnp.zeros(n_trend)
 
-    def misfit(x):
-        return objective_of(evaluate(arm, problem, x), 1.0, no_growth)
-
     @jax.jit
     def run(x0, misfit_weight, growth_weights):  # one compilation for the fit and the trends
         return adam(
@@ -547,60 +546,89 @@ def identify(arm: Arm, problem: Problem) -> dict:
         )
 
     evaluate_jit = jax.jit(lambda x: evaluate(arm, problem, x))
-    misfit_jit = jax.jit(misfit)
-    search = random_search(
-        misfit,
-        lo,
-        hi,
-        problem.random_samples,
-        jax.random.PRNGKey(problem.seed),
-        batch_size=None,  # sequential: batched LAPACK (vmap) can deadlock jaxlib on 2 CPUs
-    )
-    f_init = float(misfit_jit(x_init))
+
+    def at(x) -> dict:
+        e = jax.tree.map(np.asarray, evaluate_jit(x))
+        return e | {"objective": float(objective_of(e, 1.0, no_growth))}
+
+    # random search of the log box for the start (sequential: one compiled evaluation)
+    u = jax.random.uniform(jax.random.PRNGKey(problem.seed), (problem.random_samples, lo.size))
+    samples = np.asarray(lo + (hi - lo) * u)
+    sampled = [at(x) for x in samples]
+    values = np.asarray([e["objective"] for e in sampled])
+    initial = at(x_init)
+    best = int(np.argmin(values))
     start, start_from = x_init, "initial values"
-    if float(search.value) < f_init:
-        start, start_from = search.x, "best random-search sample"
-    if not np.isfinite(min(f_init, float(search.value))):
+    if values[best] < initial["objective"]:
+        start, start_from = jnp.asarray(samples[best]), "best random-search sample"
+    if not np.isfinite(min(initial["objective"], values[best])):
         raise ConfigError(
             problem.source,
             "parameters",
             f"no admissible parameter set among the start and {problem.random_samples} random "
             "samples (K_theta not positive definite at some target): widen the bounds",
         )
-    fit = run(start, 1.0, no_growth)
-    jac = np.asarray(jax.jit(jax.jacfwd(lambda x: weighted_residuals(arm, problem, x)))(fit.x))
+    fit = jax.tree.map(np.asarray, run(start, 1.0, no_growth))
+    jac = residual_jacobian(lambda x: weighted_residuals(problem, at(x)), fit.x)
     # a parameter without effect on any target keeps its initial value (checked: J unchanged)
     col = np.linalg.norm(jac, axis=0)
-    idle = col <= 1e-9 * max(col.max(), 1e-300)
-    x_fit = jnp.where(idle, x_init, fit.x)
-    if not float(misfit_jit(x_fit)) <= float(fit.value) * (1 + 1e-12):
+    idle = col == 0.0
+    x_fit = np.where(idle, np.asarray(x_init), fit.x)
+    if not at(x_fit)["objective"] <= at(fit.x)["objective"]:
         x_fit, idle = fit.x, np.zeros_like(idle)
     trends = {}
     for k, t in enumerate(x for x in problem.targets if x.trend):
         sign = 1.0 if t.target_growth() >= 0 else -1.0  # push the model the target's way
-        best = run(x_fit, 0.0, jnp.zeros(n_trend).at[k].set(sign))
-        trends[t.name] = {"x": np.asarray(best.x), "growth": -sign * float(best.value)}
+        extreme = run(jnp.asarray(x_fit), 0.0, jnp.zeros(n_trend).at[k].set(sign))
+        # the furthest the target's way among Adam's result and the admissible samples
+        ok = np.isfinite(values)
+        pushed = [-float(extreme.value)] + [sign * e["growth"][k] for e in sampled]
+        points = [np.asarray(extreme.x)] + list(samples)
+        pushed = np.where(np.append(True, ok), pushed, -np.inf)
+        i = int(np.argmax(pushed))
+        trends[t.name] = {
+            "x": points[i],
+            "growth": sign * float(pushed[i]),
+            "samples_in_target_direction": int(np.sum(pushed[1:] > 0)),
+        }
     return {
         "x_initial": np.asarray(x_init),
-        "x_fitted": np.asarray(x_fit),
+        "x_fitted": x_fit,
         "idle": idle,
         "start_from": start_from,
-        "initial": jax.tree.map(np.asarray, evaluate_jit(x_init)),
-        "fitted": jax.tree.map(np.asarray, evaluate_jit(x_fit)),
-        "history": jax.tree.map(np.asarray, fit),
-        "random_search": jax.tree.map(np.asarray, search),
+        "initial": initial,
+        "fitted": at(x_fit),
+        "history": fit,
+        "random_search": {
+            "samples": problem.random_samples,
+            "admissible": int(np.sum(np.isfinite(values))),
+            "best_objective": float(values[best]),
+        },
         "trends": trends,
         "jacobian": jac,
         "seconds": time.perf_counter() - t0,
     }
 
 
-def weighted_residuals(arm: Arm, problem: Problem, x: jax.Array) -> jax.Array:
-    """All residuals, each scaled by sqrt(w_t / n_t), so that J = 1/2 |r|^2."""
-    res = evaluate(arm, problem, x)["residuals"]
-    return jnp.concatenate(
-        [jnp.sqrt(t.weight / r.size) * r for t, r in zip(problem.targets, res, strict=True)]
+def weighted_residuals(problem: Problem, evaluated: dict) -> np.ndarray:
+    """All residuals of an `evaluate` result, each scaled by sqrt(w_t / n_t): J = 1/2 |r|^2."""
+    return np.concatenate(
+        [
+            np.sqrt(t.weight / np.size(r)) * np.ravel(r)
+            for t, r in zip(problem.targets, evaluated["residuals"], strict=True)
+        ]
     )
+
+
+def residual_jacobian(residuals, x: np.ndarray, step: float = 1e-6) -> np.ndarray:
+    """dr/dx (R, K) by central differences in the log parameters (exactly zero for a parameter
+    no target depends on); a diagnostic, so it reuses the compiled evaluation."""
+    cols = []
+    for k in range(x.size):
+        e = np.zeros_like(x)
+        e[k] = step
+        cols.append((residuals(x + e) - residuals(x - e)) / (2 * step))
+    return np.stack(cols, axis=1)
 
 
 def _at_bound(x: float, p: Parameter) -> str:
@@ -665,26 +693,24 @@ def summarize(problem: Problem, out: dict) -> dict:
                         strict=True,
                     )
                 ),
+                "admissible_samples_in_target_direction": out["trends"][t.name][
+                    "samples_in_target_direction"
+                ],
                 "direction_reproduced": bool(sign * g_max > 0),
                 "reproduced": bool(sign * g_max >= sign * g_t),
             }
         targets[t.name] = row
     hist = out["history"]
-    search = out["random_search"]
     return {
         "parameters": params,
         "targets": targets,
-        "objective_initial": float(out["initial"]["misfit"]),
-        "objective_fitted": float(out["fitted"]["misfit"]),
+        "objective_initial": out["initial"]["objective"],  # inf: start not admissible
+        "objective_fitted": out["fitted"]["objective"],
         "initial_admissible": bool(out["initial"]["admissible"]),
         "start_from": out["start_from"],
         "adam_steps": problem.steps,
-        "accepted_steps": int(np.sum(np.asarray(hist.history_accepted))),
-        "random_search": {
-            "samples": problem.random_samples,
-            "admissible": int(np.sum(np.isfinite(np.asarray(search.values)))),
-            "best_objective": float(search.value),
-        },
+        "accepted_steps": int(np.sum(hist.history_accepted)),
+        "random_search": out["random_search"],
         "singular_values": sv,
         "seconds": out["seconds"],
         "conclusions": conclusions(targets),
@@ -747,8 +773,10 @@ def figures(problem: Problem, out: dict, out_dir: Path) -> list[Path]:
             {"initial": r0, "fitted": r1},
             out_dir / "residuals.png",
             f"{problem.name}: residuals in target order ("
-            + ", ".join(f"{t.name}: {np.size(r)}" for t, r in zip(
-                problem.targets, out["fitted"]["residuals"], strict=True))
+            + ", ".join(
+                f"{t.name}: {np.size(r)}"
+                for t, r in zip(problem.targets, out["fitted"]["residuals"], strict=True)
+            )
             + ")",
             "residual index",
             "dimensionless residual",
@@ -769,7 +797,8 @@ def problem_inputs(problem: Problem) -> dict:
         "seed": problem.seed,
         "parameters": [dataclasses.asdict(p) for p in problem.parameters],
         "targets": [
-            dataclasses.asdict(t) | {"tensions": [PRETENSION if f is None else f for f in t.tensions]}
+            dataclasses.asdict(t)
+            | {"tensions": [PRETENSION if f is None else f for f in t.tensions]}
             for t in problem.targets
         ],
     }
@@ -800,3 +829,102 @@ def run_identification(arm: Arm, problem: Problem, out_dir, config: str = "") ->
         out_dir, "identify", {"config": config, "arm": arm.name, **problem_inputs(problem)}, results
     )
     return results
+
+
+# ------------------------------------------------------------------------------------------
+# `sccm reproduce` study
+# ------------------------------------------------------------------------------------------
+
+_SOFTENING = (
+    "the exact active stiffness sum_y F_y H_y softens: d^2 l / dt^2 = -d/2 < 0 on every "
+    "crossing at theta = 0 for any d > 0, so tension lowers K_theta; the paper reports a rise"
+)
+
+
+def _paper_rows(problem: Problem, res: dict) -> list[dict]:
+    """One row per paper number the fit targets, plus the fitted values and the trend verdicts."""
+    rows = []
+    for p in res["parameters"].values():
+        if p["fitted"] is None:
+            value, cause = f"{p['value_used']:.4g} (unchanged)", "enters none of the targets"
+        else:
+            at = f", at the {p['at_bound']} bound" if p["at_bound"] else ""
+            value = f"{p['fitted']:.4g} in [{p['lower']:g}, {p['upper']:g}]{at}"
+            cause = "best admissible least-squares compromise of Eq. 35, Table 3 and Fig. 9"
+        row = {"quantity": f"fitted {p['meaning']} [{p['unit']}]", "paper": "not stated"}
+        rows.append(row | {"model": value, "difference": "", "cause": cause})
+    for t in problem.targets:
+        r = res["targets"][t.name]
+        model = np.asarray(r["fitted_model"])
+        if t.kind == "end_stiffness":
+            rows += [
+                {
+                    "quantity": f"K_e[{i + 1},{i + 1}] at the best fit (Eq. 35)",
+                    "paper": f"{t.values[i, i]:.1f}",
+                    "model": f"{model[i, i]:.1f}",
+                    "difference": f"x{model[i, i] / t.values[i, i]:.2f}",
+                    "cause": "the other targets pull the same parameters",
+                }
+                for i in range(6)
+            ]
+            continue
+        if t.is_ratio:
+            label = f"sigma({{:g}} N) / sigma({t.reference_tension:g} N)"
+        else:
+            label = f"order-{t.order} frequency at {{:g}} N [Hz]"
+        for f, target, value in zip(t.tensions, t.values, model, strict=True):
+            rows.append(
+                {
+                    "quantity": label.format(f) + " at the best admissible fit",
+                    "paper": f"{target:g}",
+                    "model": f"{value:.3g}",
+                    "difference": f"x{value / target:.3g}",
+                    "cause": _SOFTENING if not r["trend"]["direction_reproduced"] else "",
+                }
+            )
+        tr = r["trend"]
+        f_lo, f_hi = min(t.trend_levels(t.values)[0]), max(t.trend_levels(t.values)[0])
+        rows.append(
+            {
+                "quantity": f"{t.name}: change {f_lo:g} N -> {f_hi:g} N, the furthest any "
+                "admissible parameter set reaches",
+                "paper": f"x{math.exp(tr['target_growth_ln']):.3g}",
+                "model": f"x{math.exp(tr['extreme_admissible_growth_ln']):.3g}",
+                "difference": "reproduced"
+                if tr["reproduced"]
+                else ("direction only" if tr["direction_reproduced"] else "opposite direction"),
+                "cause": "" if tr["direction_reproduced"] else _SOFTENING,
+            }
+        )
+    return rows
+
+
+def reproduce(arm: Arm, out_dir, quick: bool) -> dict:
+    """`sccm reproduce` study: identification on the paper's targets (PAPER_TARGETS).
+
+    On an arm without the paper's 5 segments the Eq. 33 configuration is cut or zero-padded to
+    the arm (as the kinematics study does); the comparison with the paper is then a pipeline
+    check only.
+    """
+    out_dir = Path(out_dir)
+    reduced = arm.n_segments != paper.CONFIGURATION_EQ33_DEG.shape[0]
+    problem = load_problem(PAPER_TARGETS, arm, quick=quick, pad_configurations=reduced)
+    res = run_identification(arm, problem, out_dir, config="")
+    notes = [
+        f"{PAPER_TARGETS} ({'quick' if quick else 'full'}: {problem.steps} Adam steps, "
+        f"{problem.random_samples} random samples; {res['seconds']:.0f} s). Objective J = 1/2 "
+        f"sum mean r^2: {res['objective_initial']:.4g} at the config's values (inf: buckled at a "
+        f"target tension) -> {res['objective_fitted']:.4g}, started from the "
+        f"{res['start_from']}. Admissible: within the bounds and K_theta positive definite at "
+        "every target tension. Full numbers: identify/summary.json.",
+        *res["conclusions"],
+    ]
+    if reduced:
+        notes.insert(
+            0,
+            f"Reduced arm ({arm.n_segments} segments): the paper's targets belong to the "
+            "5-segment arm; Eq. 33 is cut / zero-padded to this arm, so these rows only check the "
+            "pipeline.",
+        )
+    figs = [f for f in res["files"] if f.endswith(".png")]
+    return {"rows": _paper_rows(problem, res), "figures": figs, "notes": notes}

@@ -288,14 +288,14 @@ def comparison_rows(numbers: dict) -> list[dict]:
 def reproduce(arm: Arm, out_dir, quick: bool) -> dict:
     """`sccm reproduce` study: the assumed paper trajectory (Sec. 5.4, Fig. 12-21).
 
-    quick: the same trajectory at a 5 ms step (Jacobian every 2 steps) instead of 2 ms.
+    quick: the same trajectory at a 5 ms step (Jacobian every 10 steps) instead of 2 ms.
     """
     import dataclasses
 
     scenario = dy.load_scenario(DEFAULT_SCENARIO)
     if quick:
         settings = dataclasses.replace(
-            scenario.settings, time_step=5e-3, output_every=2, jacobian_every=2
+            scenario.settings, time_step=5e-3, output_every=2, jacobian_every=10
         )
         scenario = dataclasses.replace(scenario, settings=settings)
     result = run(arm, scenario, Path(out_dir), progress=dy.print_progress)
