@@ -445,7 +445,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
     only = [s for s in args.only.split(",") if s]
     report = reproduce(args.config, Path(args.out or "out"), quick=args.quick, only=only)
-    return 0 if report["ok"] else 1
+    return 0 if report["complete"] else 1  # every study ran and filled its paper rows
 
 
 # ------------------------------------------------------------------------------------------

@@ -242,7 +242,7 @@ def advance(
             return steps(carry, jacobians_at(carry), reuse), None
 
         if settings.checkpoint:
-            window = jax.checkpoint(window)
+            window = jax.checkpoint(window, prevent_cse=False)
 
         def sample(carry: Carry, _):
             carry, _ = jax.lax.scan(window, carry, None, length=every // reuse)
@@ -267,7 +267,7 @@ def advance(
         return jax.lax.scan(sample, carry, None, length=per_window)
 
     if settings.checkpoint:
-        long_window = jax.checkpoint(long_window)
+        long_window = jax.checkpoint(long_window, prevent_cse=False)
     carry, (theta, theta_dot) = jax.lax.scan(
         long_window, carry, None, length=n_samples // per_window
     )

@@ -89,7 +89,7 @@ def crossing_gradients(arm: Arm, theta: jax.Array) -> jax.Array:
     t1, t2 = joint_pairs(arm, theta)
     f, shape = _crossing_fn(arm), arm.hole_angle.shape
     t1b, t2b = jnp.broadcast_to(t1, shape), jnp.broadcast_to(t2, shape)
-    one, zero = jnp.ones(shape), jnp.zeros(shape)
+    one, zero = jnp.ones(shape, t1.dtype), jnp.zeros(shape, t1.dtype)
     g1 = jax.jvp(f, (t1b, t2b), (one, zero))[1]
     g2 = jax.jvp(f, (t1b, t2b), (zero, one))[1]
     return jnp.where(arm.crossing_mask[..., None], jnp.stack([g1, g2], axis=-1), 0.0)
@@ -104,7 +104,7 @@ def crossing_hessians(arm: Arm, theta: jax.Array) -> jax.Array:
     t1, t2 = joint_pairs(arm, theta)
     f, shape = _crossing_fn(arm), arm.hole_angle.shape
     x = (jnp.broadcast_to(t1, shape), jnp.broadcast_to(t2, shape))
-    one, zero = jnp.ones(shape), jnp.zeros(shape)
+    one, zero = jnp.ones(shape, t1.dtype), jnp.zeros(shape, t1.dtype)
     dirs = ((one, zero), (zero, one))
 
     def dfd(u):  # directional derivative along u, as a function of the angles

@@ -10,6 +10,8 @@ from __future__ import annotations
 import base64
 import html
 import importlib
+import os
+import re
 import time
 import traceback
 from pathlib import Path
@@ -47,9 +49,95 @@ STUDIES: dict[str, tuple[str, str]] = {
         "Slit crossing: end trajectory against the safety lines (Sec. 5.5, Fig. 22-23)",
         "sccm_jax.studies.slit:reproduce",
     ),
+    "identify": (
+        "Identification of the unstated values against Eq. 35, Table 3 and Fig. 9 (sccm identify)",
+        "sccm_jax.studies.identify:reproduce",
+    ),
 }
 
 ROW_KEYS = ("quantity", "paper", "model", "difference", "cause")
+
+
+def paper_numbers() -> list[tuple[str, tuple[str, ...], str]]:
+    """Every number the paper reports: (what, studies that report it, regex on a row's quantity).
+
+    `missing_rows` lists those no study filled; the values are read from `studies.paper`.
+    """
+    from sccm_jax.studies import paper
+
+    k = paper.END_STIFFNESS_EQ35
+    rows = [
+        (f"Eq. 35: K_e[{i + 1},{i + 1}] = {k[i, i]:g}", ("fig7",), rf"K_e\[{i + 1},{i + 1}\]")
+        for i in range(6)
+    ]
+    rows += [
+        (f"Table 3: sigma({f:g} N) / sigma(0 N) > {r:g}", ("fig8_table3",), rf"sigma\({f:g} N\)")
+        for f, r in paper.STIFFNESS_FACTOR_RATIO_TABLE3.items()
+    ]
+    rows += [
+        (f"Fig. 9: first-order frequency {v:g} Hz at {f:g} N", ("fig9",), rf"1st.*at {f:g} N")
+        for f, v in paper.FIRST_FREQUENCY_FIG9_HZ.items()
+    ]
+    traj = ("trajectory",)
+    rows += [
+        (
+            f"Fig. 12: driving-cable length change < {paper.TRAJECTORY_CABLE_CHANGE_MAX_MM:g} mm",
+            traj,
+            r"cable length change",
+        ),
+        (
+            f"Fig. 16-18: driving-tension peak about {paper.TRAJECTORY_DRIVING_PEAK_N:g} N",
+            traj,
+            r"driving-tension peak",
+        ),
+        (
+            "Fig. 16-18: driving tension mostly below "
+            f"{paper.TRAJECTORY_DRIVING_MOSTLY_BELOW_N:g} N",
+            traj,
+            rf"< {paper.TRAJECTORY_DRIVING_MOSTLY_BELOW_N:g} N",
+        ),
+        (
+            f"Fig. 19-21: linkage tension < {paper.TRAJECTORY_LINKAGE_MAX_N:g} N",
+            traj,
+            r"linkage-tension peak",
+        ),
+        (
+            f"Fig. 13-15: joint jitter at about {paper.TRAJECTORY_JUMP_TIME_S:g} s",
+            traj,
+            r"joint deviation",
+        ),
+        (
+            f"Fig. 23: slit tolerance {paper.SLIT_TOLERANCE_MM:g} mm",
+            ("slit_crossing",),
+            r"tolerance",
+        ),
+        (
+            f"Fig. 23: oscillation amplitude {paper.SLIT_AMPLITUDE_MM:g} mm after the slit entry",
+            ("slit_crossing",),
+            r"oscillation amplitude",
+        ),
+        (
+            "Sec. 4.1: capstan friction mu = 0.309 and its hysteresis",
+            ("capstan_hysteresis",),
+            r"friction coefficient",
+        ),
+    ]
+    return rows
+
+
+def missing_rows(results: dict) -> list[str]:
+    """The paper numbers (`paper_numbers`) of the studies run that no row with a model value
+    fills (a failed study fills none)."""
+    missing = []
+    for what, studies, pattern in paper_numbers():
+        ran = [n for n in studies if n in results]
+        rows = [r for n in ran for r in results[n]["rows"]]
+        if ran and not any(
+            re.search(pattern, str(r.get("quantity", ""))) and _fmt(r.get("model")) != ""
+            for r in rows
+        ):
+            missing.append(f"{what} (study {', '.join(ran)})")
+    return missing
 
 
 def _load(target: str):
@@ -57,10 +145,23 @@ def _load(target: str):
     return getattr(importlib.import_module(module), func)
 
 
+# Wall time of the whole report on the 2-core development CPU (see docs/performance.md).
+EXPECTED_MINUTES = {"quick": None, "full": None}
+
+
+def _expected(quick: bool) -> str:
+    minutes = EXPECTED_MINUTES["quick" if quick else "full"]
+    return "not measured yet" if minutes is None else f"about {minutes:g} min on a 2-core CPU"
+
+
 def reproduce(
     config: str, out_dir: Path, quick: bool = False, only: list[str] | None = None
 ) -> dict:
-    """Run the studies (all, or those named in `only`) and write the report; returns its data."""
+    """Run the studies (all, or those named in `only`) and write the report; returns its data.
+
+    ``report["ok"]``: every study ran; ``report["missing"]``: paper numbers (`paper_numbers`) of
+    the studies run that no row fills; ``report["complete"]``: ok and nothing missing.
+    """
     from sccm_jax.errors import InputError
 
     unknown = [n for n in (only or []) if n not in STUDIES]
@@ -69,13 +170,15 @@ def reproduce(
     arm = load_arm(config)
     out_dir = Path(out_dir)
     names = [n for n in STUDIES if not only or n in only]
+    mode = "quick" if quick else "full"
+    print(f"sccm reproduce ({mode} mode, expected: {_expected(quick)})", flush=True)
     results, t_all = {}, time.perf_counter()
     for i, name in enumerate(names, 1):
         title, target = STUDIES[name]
         print(f"[{i}/{len(names)}] {name}: {title} ...", flush=True)
         t0 = time.perf_counter()
         try:
-            res = _load(target)(arm, out_dir / name, quick)
+            res = _checked(_load(target)(arm, out_dir / name, quick))
             res["status"] = "ok"
         except Exception as e:  # a failed study is reported, the others still run
             res = {
@@ -88,16 +191,22 @@ def reproduce(
         res["seconds"] = time.perf_counter() - t0
         print(f"      {res['status']} in {res['seconds']:.1f} s", flush=True)
         results[name] = res
+    missing = missing_rows(results)
+    ok = all(r["status"] == "ok" for r in results.values())
     report = {
         "config": str(resolve_path(config)),
         "quick": quick,
+        "expected": _expected(quick),
         "seconds": time.perf_counter() - t_all,
         "studies": results,
-        "ok": all(r["status"] == "ok" for r in results.values()),
+        "ok": ok,
+        "missing": missing,
+        "complete": ok and not missing,
         "versions": io.versions(),
     }
-    io.write_text(out_dir / "report.md", _markdown(report, arm, out_dir))
-    io.write_text(out_dir / "report.html", _html(report, arm, out_dir))
+    doc = _document(report, arm)
+    io.write_text(out_dir / "report.md", _markdown(doc, out_dir))
+    io.write_text(out_dir / "report.html", _html(doc))
     io.write_json(
         out_dir / "report.json",
         {k: v for k, v in report.items() if k != "studies"}
@@ -110,7 +219,23 @@ def reproduce(
     print(
         f"report: {out_dir / 'report.md'} and {out_dir / 'report.html'} ({report['seconds']:.0f} s)"
     )
+    if missing:
+        print(f"paper numbers without a model row: {len(missing)} (listed in the report)")
     return report
+
+
+def _checked(res) -> dict:
+    """A study's result with its rows and figures checked (TypeError / FileNotFoundError)."""
+    if not isinstance(res, dict) or not isinstance(res.get("rows"), list):
+        raise TypeError("a study must return a dict with a list of rows")
+    for row in res["rows"]:
+        if not isinstance(row, dict) or "quantity" not in row:
+            raise TypeError(f"a row must be a dict with a 'quantity', got {row!r}")
+    res.setdefault("figures", [])
+    for fig in res["figures"]:
+        if not Path(fig).is_file() or Path(fig).stat().st_size == 0:
+            raise FileNotFoundError(f"figure {fig} is missing or empty")
+    return res
 
 
 def assumed_values(config: str) -> list[tuple[str, str]]:
@@ -126,83 +251,156 @@ def assumed_values(config: str) -> list[tuple[str, str]]:
     return rows
 
 
+def arm_summary(arm) -> list[tuple[str, str]]:
+    """(quantity, value) of the arm the report ran on; per-segment values base to tip."""
+    import numpy as np
+
+    from sccm_jax.arm import driving_cable_stiffness, linkage_stiffness
+
+    first = arm.segment_start[:-1]  # first joint of every segment
+
+    def seg(values, scale=1.0, fmt="{:g}") -> str:
+        return ", ".join(fmt.format(scale * float(v)) for v in np.asarray(values)[first])
+
+    cables = np.bincount(np.asarray(arm.cable_segment), minlength=arm.n_segments)
+    k_y, k_c = np.asarray(driving_cable_stiffness(arm)), np.asarray(linkage_stiffness(arm))
+    return [
+        ("name", arm.name),
+        ("segments x joints per segment", f"{arm.n_segments} x {list(arm.joints_per_segment)}"),
+        ("driving cables per segment (anchored there)", ", ".join(map(str, cables))),
+        ("link length per segment [mm]", seg(arm.link_length, 1e3)),
+        ("link mass per segment [g]", seg(arm.link_mass, 1e3)),
+        ("hole-circle radius per segment [mm]", seg(arm.hole_radius[0], 1e3)),
+        ("disc offset d per segment [mm]", seg(arm.disc_offset, 1e3)),
+        (
+            "driving cables: E [GPa], A [mm^2], free length [m], pretension [N]",
+            f"{float(arm.cable_modulus[0]) / 1e9:g}, {float(arm.cable_area[0]) * 1e6:g}, "
+            f"{float(arm.cable_free_length[0]):g}, {float(arm.cable_pretension[0]):g}",
+        ),
+        (
+            "driving-cable axial stiffness k_y [kN/m], min - max",
+            f"{k_y.min() / 1e3:.4g} - {k_y.max() / 1e3:.4g}",
+        ),
+        (
+            "linkage stiffness k_c1, k_c2 per segment [N m/rad]",
+            "; ".join(f"{k_c[j, 0]:.4g}, {k_c[j, 1]:.4g}" for j in first),
+        ),
+        (
+            "linkage pretension [N], damping [N m s/rad]",
+            f"{float(arm.linkage_pretension):g}, {float(arm.linkage_damping):g}",
+        ),
+        ("hole friction mu", f"{float(arm.hole_mu):g}"),
+        ("tool mass [kg]", f"{float(arm.tool_mass):g}"),
+        ("gravity [m/s^2]", ", ".join(f"{float(g):g}" for g in np.asarray(arm.gravity))),
+    ]
+
+
 def _fmt(v) -> str:
     return "" if v is None else str(v)
 
 
-def _markdown(report: dict, arm, out_dir: Path) -> str:
-    lines = [
-        "# sccm_jax: reproduction of the SCCM stiffness and dynamics paper",
-        "",
-        f"Config `{report['config']}` ({arm.n_segments} segments, {arm.n_joints} joints, "
-        f"{arm.n_cables} driving cables); {'quick' if report['quick'] else 'full'} mode; "
-        f"{report['seconds']:.0f} s. Versions: "
-        + ", ".join(f"{k} {v}" for k, v in report["versions"].items()),
-        "",
-        "## Assumed values (the paper does not state them)",
-        "",
-        "| key = value | note |",
-        "| --- | --- |",
+# ------------------------------------------------------------------------------------------
+# Writers: one document, rendered as Markdown (figures linked) and HTML (figures embedded)
+# ------------------------------------------------------------------------------------------
+
+
+def _document(report: dict, arm) -> list[tuple]:
+    """The report as blocks: ("h", level, text), ("p", text), ("table", header, rows),
+    ("code", text), ("img", path)."""
+    mode = "quick" if report["quick"] else "full"
+    doc: list[tuple] = [
+        ("h", 1, "sccm_jax: reproduction of the SCCM stiffness and dynamics paper"),
+        (
+            "p",
+            f"Config {report['config']}; {mode} mode (expected: {report['expected']}); ran in "
+            f"{report['seconds']:.0f} s. Versions: "
+            + ", ".join(f"{k} {v}" for k, v in report["versions"].items())
+            + ".",
+        ),
+        ("h", 2, "The arm"),
+        ("table", ("quantity", "value"), arm_summary(arm)),
+        ("h", 2, "Assumed values (the paper does not state them)"),
+        ("table", ("key = value", "note"), assumed_values(report["config"])),
+        ("h", 2, "Paper against model"),
     ]
-    lines += [f"| `{k}` | {c} |" for k, c in assumed_values(report["config"])]
-    lines += ["", "## Paper against model", "", "| study | " + " | ".join(ROW_KEYS) + " |"]
-    lines += ["| --- " * (len(ROW_KEYS) + 1) + "|"]
+    rows = []
     for name, res in report["studies"].items():
         if res["status"] != "ok":
-            lines.append(
-                f"| {name} | **study failed**: {res['error']} |" + " |" * (len(ROW_KEYS) - 1)
-            )
-        for row in res["rows"]:
-            lines.append(f"| {name} | " + " | ".join(_fmt(row.get(k)) for k in ROW_KEYS) + " |")
+            rows.append((name, "STUDY FAILED", "", res["error"], "", "see its section"))
+        rows += [(name, *(_fmt(r.get(k)) for k in ROW_KEYS)) for r in res["rows"]]
+    doc.append(("table", ("study", *ROW_KEYS), rows))
+    doc.append(("h", 2, "Paper numbers without a model row"))
+    if report["missing"]:
+        doc.append(("table", ("paper number (study)",), [(m,) for m in report["missing"]]))
+    else:
+        doc.append(("p", "None: every number the paper reports (of the studies run) has a row."))
     for name, res in report["studies"].items():
-        title = STUDIES[name][0]
-        lines += ["", f"## {title}", "", f"Status: {res['status']} ({res['seconds']:.1f} s)."]
+        doc += [
+            ("h", 2, STUDIES[name][0]),
+            ("p", f"Study {name}: {res['status']} ({res['seconds']:.1f} s)."),
+        ]
         if res["status"] != "ok":
-            lines += ["", "```", res.get("traceback", res["error"]), "```"]
-        for note in res.get("notes", []):
-            lines += ["", note]
-        for fig in res["figures"]:
-            rel = Path(fig).relative_to(out_dir)
-            lines += ["", f"![{rel}]({rel.as_posix()})"]
-    return "\n".join(lines) + "\n"
+            doc.append(("code", res.get("traceback", res["error"])))
+        doc += [("p", note) for note in res.get("notes", [])]
+        doc += [("img", Path(fig)) for fig in res["figures"]]
+    return doc
 
 
-def _html(report: dict, arm, out_dir: Path) -> str:
-    """Self-contained HTML: the markdown's content with figures embedded as base64."""
+def _md_cell(v) -> str:
+    return _fmt(v).replace("|", "\\|").replace("\n", " ")
+
+
+def _markdown(doc: list[tuple], out_dir: Path) -> str:
+    lines: list[str] = []
+    for block in doc:
+        kind = block[0]
+        if kind == "h":
+            lines += ["#" * block[1] + " " + block[2], ""]
+        elif kind == "p":
+            lines += [block[1], ""]
+        elif kind == "code":
+            lines += ["```", block[1].rstrip(), "```", ""]
+        elif kind == "img":
+            rel = Path(os.path.relpath(block[1], out_dir)).as_posix()
+            lines += [f"![{rel}]({rel})", ""]
+        else:
+            _, header, rows = block
+            lines.append("| " + " | ".join(header) + " |")
+            lines.append("| " + " | ".join("---" for _ in header) + " |")
+            lines += ["| " + " | ".join(_md_cell(c) for c in row) + " |" for row in rows]
+            lines.append("")
+    return "\n".join(lines)
+
+
+def _html(doc: list[tuple]) -> str:
+    """Self-contained HTML (figures embedded as base64 PNG): viewable offline."""
     esc = html.escape
     parts = [
         "<!doctype html><html><head><meta charset='utf-8'><title>sccm_jax report</title>",
         "<style>body{font-family:sans-serif;max-width:1100px;margin:auto}table{border-collapse:"
-        "collapse}td,th{border:1px solid #999;padding:3px 6px}img{max-width:100%}</style>",
-        "</head><body><h1>sccm_jax: reproduction of the SCCM stiffness and dynamics paper</h1>",
-        f"<p>Config <code>{esc(report['config'])}</code>, {arm.n_joints} joints, "
-        f"{'quick' if report['quick'] else 'full'} mode, {report['seconds']:.0f} s.</p>",
-        "<h2>Assumed values</h2><table><tr><th>key = value</th><th>note</th></tr>",
+        "collapse}td,th{border:1px solid #999;padding:3px 6px;vertical-align:top}"
+        "img{max-width:100%}pre{background:#f4f4f4;padding:6px;overflow-x:auto}</style>",
+        "</head><body>",
     ]
-    parts += [
-        f"<tr><td><code>{esc(k)}</code></td><td>{esc(c)}</td></tr>"
-        for k, c in assumed_values(report["config"])
-    ]
-    parts += ["</table><h2>Paper against model</h2><table><tr><th>study</th>"]
-    parts += [f"<th>{k}</th>" for k in ROW_KEYS] + ["</tr>"]
-    for name, res in report["studies"].items():
-        if res["status"] != "ok":
+    for block in doc:
+        kind = block[0]
+        if kind == "h":
+            parts.append(f"<h{block[1]}>{esc(block[2])}</h{block[1]}>")
+        elif kind == "p":
+            parts.append(f"<p>{esc(block[1])}</p>")
+        elif kind == "code":
+            parts.append(f"<pre>{esc(block[1])}</pre>")
+        elif kind == "img":
+            data = base64.b64encode(block[1].read_bytes()).decode()
             parts.append(
-                f"<tr><td>{esc(name)}</td><td colspan=5><b>study failed</b>: "
-                f"{esc(res['error'])}</td></tr>"
+                f"<p><img src='data:image/png;base64,{data}' alt='{esc(block[1].name)}'></p>"
             )
-        for row in res["rows"]:
-            cells = "".join(f"<td>{esc(_fmt(row.get(k)))}</td>" for k in ROW_KEYS)
-            parts.append(f"<tr><td>{esc(name)}</td>{cells}</tr>")
-    parts.append("</table>")
-    for name, res in report["studies"].items():
-        parts.append(f"<h2>{esc(STUDIES[name][0])}</h2><p>Status: {res['status']}</p>")
-        for note in res.get("notes", []):
-            parts.append(f"<p>{esc(note)}</p>")
-        for fig in res["figures"]:
-            data = base64.b64encode(Path(fig).read_bytes()).decode()
-            parts.append(
-                f"<p><img src='data:image/png;base64,{data}' alt='{esc(Path(fig).name)}'></p>"
-            )
+        else:
+            _, header, rows = block
+            parts.append("<table><tr>" + "".join(f"<th>{esc(h)}</th>" for h in header) + "</tr>")
+            parts += [
+                "<tr>" + "".join(f"<td>{esc(_fmt(c))}</td>" for c in row) + "</tr>" for row in rows
+            ]
+            parts.append("</table>")
     parts.append("</body></html>")
     return "\n".join(parts) + "\n"

@@ -18,15 +18,17 @@ over the targets t of a TOML file (`load_problem`), with dimensionless residuals
 A parameter set is *physically admissible* when it lies inside the bounds and K_theta is positive
 definite at every target (the arm has not buckled under its cable tension, so K_e and the
 frequencies exist); elsewhere J = +inf and Adam rejects the step. The fit starts from the
-config's values (or ``initial``), or from the best point of a random search over the box
-(`optim.random_search`) when that is better or the start is not admissible.
+config's values (or ``initial``), or from the best of ``random_samples`` points drawn uniformly
+in the log box when that is better or the start is not admissible (evaluated one after another
+with the one compiled evaluation: batched LAPACK under vmap can deadlock jaxlib on 2 CPUs).
 
-Trend check: for every per-tension target, the growth of the model quantity from the lowest to the
-highest target tension, ``g = ln q(F_max) - ln q(F_min)``, is maximised over the admissible box
-(Adam again, from the fit) and compared to the target's growth: this says whether ANY admissible
-parameter set reproduces the trend (e.g. the paper's stiffening with tension), not only the best
-least-squares compromise. Identifiability: the singular values of dr/dx at the fit; a parameter
-whose column is zero does not affect the targets at all.
+Trend check: for every per-tension target, the change of the model quantity from the lowest to
+the highest target tension, ``g = ln q(F_max) - ln q(F_min)``, is pushed as far as it goes in the
+target's direction over the admissible box (Adam again, from the fit; the random samples count
+too) and compared to the target's change: this says whether ANY admissible parameter set found
+reproduces the trend (e.g. the paper's stiffening with tension), not only the best least-squares
+compromise. Identifiability: dr/dx at the fit by central differences, its singular values, and a
+parameter whose column is exactly zero affects no target (it keeps its initial value).
 """
 
 from __future__ import annotations
@@ -711,10 +713,23 @@ def summarize(problem: Problem, out: dict) -> dict:
         "adam_steps": problem.steps,
         "accepted_steps": int(np.sum(hist.history_accepted)),
         "random_search": out["random_search"],
-        "singular_values": sv,
+        "singular_values": sv,  # of dr / d ln p at the fit
+        "least_determined_combination": least_determined(problem, jac, out["idle"]),
         "seconds": out["seconds"],
         "conclusions": conclusions(targets),
     }
+
+
+def least_determined(problem: Problem, jac: np.ndarray, idle: np.ndarray) -> dict:
+    """Direction in ln p (unit, over the parameters that affect the targets) that changes the
+    residuals least: the right singular vector of dr/dx with the smallest singular value."""
+    active = [k for k in range(jac.shape[1]) if not idle[k]]
+    if not active:
+        return {}
+    _, sv, vt = np.linalg.svd(jac[:, active], full_matrices=False)
+    v = vt[-1] * np.sign(vt[-1][np.argmax(np.abs(vt[-1]))])
+    names = [problem.parameters[k].name for k in active]
+    return {"singular_value": float(sv[-1]), "direction": dict(zip(names, v, strict=True))}
 
 
 def conclusions(targets: dict) -> list[str]:
@@ -863,7 +878,8 @@ def _paper_rows(problem: Problem, res: dict) -> list[dict]:
                     "paper": f"{t.values[i, i]:.1f}",
                     "model": f"{model[i, i]:.1f}",
                     "difference": f"x{model[i, i] / t.values[i, i]:.2f}",
-                    "cause": "the other targets pull the same parameters",
+                    "cause": "compromise with Table 3 / Fig. 9 on the same parameters; Eq. 35's "
+                    "zero pattern cannot hold for the bent arm (see fig7)",
                 }
                 for i in range(6)
             ]
@@ -879,7 +895,9 @@ def _paper_rows(problem: Problem, res: dict) -> list[dict]:
                     "paper": f"{target:g}",
                     "model": f"{value:.3g}",
                     "difference": f"x{value / target:.3g}",
-                    "cause": _SOFTENING if not r["trend"]["direction_reproduced"] else "",
+                    "cause": "tension softens the exact model (see the change row below)"
+                    if not r["trend"]["direction_reproduced"]
+                    else "",
                 }
             )
         tr = r["trend"]

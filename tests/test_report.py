@@ -1,0 +1,111 @@
+"""`sccm reproduce` (sccm_jax.report): the quick report on a reduced arm, failure handling, the
+check for paper numbers no study filled, and the assumed values of the paper config."""
+
+import base64
+import json
+import re
+from pathlib import Path
+
+import tomli_w
+from conftest import PAPER, small_dict
+
+from sccm_jax import report
+from sccm_jax.cli import main
+
+
+def test_quick_report_on_a_reduced_arm(tmp_path):
+    """Every study runs on a 2-segment arm and fills every paper row, with its figures."""
+    cfg, out = tmp_path / "small.toml", tmp_path / "out"
+    cfg.write_text(tomli_w.dumps(small_dict(2, 3)))
+    rc = main(["reproduce", "--quick", "--config", str(cfg), "--out", str(out)])
+    data = json.loads((out / "report.json").read_text())
+    md, page = (out / "report.md").read_text(), (out / "report.html").read_text()
+    assert set(data["studies"]) == set(report.STUDIES)
+    failed = {n: s["error"] for n, s in data["studies"].items() if s["status"] != "ok"}
+    assert not failed, f"studies failed on the reduced arm: {failed}"
+    assert data["missing"] == [], data["missing"]
+    assert rc == 0 and data["complete"]
+    figures = [Path(f) for s in data["studies"].values() for f in s["figures"]]
+    assert figures
+    embedded = re.findall(r"data:image/png;base64,([A-Za-z0-9+/=]+)", page)
+    assert len(embedded) == len(figures)
+    for fig, data64 in zip(figures, embedded, strict=True):
+        assert fig.stat().st_size > 0
+        assert base64.b64decode(data64) == fig.read_bytes()  # viewable offline
+        assert f"]({fig.relative_to(out).as_posix()})" in md
+    for name, study in data["studies"].items():
+        assert study["rows"], f"{name} has no rows"
+        for row in study["rows"]:
+            assert row["quantity"] in md and row["quantity"] in page
+
+
+def _fake_study(arm, out_dir, quick):
+    import matplotlib.pyplot as plt
+
+    from sccm_jax.io import save_figure
+
+    fig, ax = plt.subplots()
+    ax.plot([0, 1], [0, quick])
+    path = save_figure(fig, Path(out_dir) / "fake.png")
+    row = {"quantity": "slit tolerance | width [mm]", "paper": 6.0, "model": "6.0"}
+    return {"rows": [row], "figures": [path], "notes": ["a note"]}
+
+
+def _broken_study(arm, out_dir, quick):
+    raise RuntimeError("boom at step 3")
+
+
+def _no_figure_study(arm, out_dir, quick):
+    return {"rows": [{"quantity": "x", "model": 1}], "figures": [Path(out_dir) / "none.png"]}
+
+
+def test_failed_study_is_reported_and_others_run(tmp_path, monkeypatch, capsys):
+    studies = {
+        "broken": ("Broken", f"{__name__}:_broken_study"),
+        "slit_crossing": ("Fake slit", f"{__name__}:_fake_study"),
+        "no_figure": ("No figure", f"{__name__}:_no_figure_study"),
+    }
+    monkeypatch.setattr(report, "STUDIES", studies)
+    rep = report.reproduce(str(PAPER), tmp_path, quick=True)
+    progress = capsys.readouterr().out
+    assert "[1/3] broken" in progress and "[3/3] no_figure" in progress
+    st = rep["studies"]
+    assert st["broken"]["status"] == "failed" and "boom at step 3" in st["broken"]["error"]
+    assert st["slit_crossing"]["status"] == "ok"
+    assert st["no_figure"]["status"] == "failed" and "none.png" in st["no_figure"]["error"]
+    assert not rep["ok"] and not rep["complete"]
+    # the fake slit study fills the tolerance row but not the oscillation amplitude
+    assert [m for m in rep["missing"] if "slit" in m] == [
+        "Fig. 23: oscillation amplitude 3.8 mm after the slit entry (study slit_crossing)"
+    ]
+    md = (tmp_path / "report.md").read_text()
+    assert f"quick mode (expected: {report._expected(True)})" in md
+    assert "boom at step 3" in md and "Traceback" in md
+    assert "slit tolerance \\| width" in md  # a '|' in a cell does not break the table
+    assert "oscillation amplitude 3.8 mm" in md.split("## Paper numbers without a model row")[1]
+    assert "a note" in (tmp_path / "report.html").read_text()
+    assert not list(tmp_path.glob(".*.tmp"))  # atomic writes leave no temporary files
+
+
+def test_every_paper_number_has_a_pattern():
+    numbers = report.paper_numbers()
+    # Eq. 35 diagonal (6), Table 3 (3), Fig. 9 (3), trajectory (5), slit (2), capstan (1)
+    assert len(numbers) == 20
+    assert {s for _, studies, _ in numbers for s in studies} <= set(report.STUDIES)
+
+
+def test_assumed_values_of_the_paper_config():
+    keys = [k for k, _ in report.assumed_values(str(PAPER))]
+    for key in (
+        "discs.disc_offset_m",
+        "driving_cables.area_m2",
+        "driving_cables.free_length_m",
+        "driving_cables.pretension_n",
+        "linkage_cables.pretension_n",
+        "linkage_cables.damping_n_m_s_per_rad",
+    ):
+        assert any(k.startswith(key) for k in keys), key
+
+
+def test_unknown_study_is_an_input_error(tmp_path):
+    assert main(["reproduce", "--only", "nope", "--out", str(tmp_path)]) == 2
