@@ -137,7 +137,7 @@ def mujoco_ratio(args) -> None:
     for mj_name, rate in mj_rates.items():
         if rate:
             for integ, our in ours.items():
-                print(f"  ratio MuJoCo {mj_name} / {integ}: {rate / our:8.1f}x faster")
+                print(f"  speed ratio MuJoCo C {mj_name} / sccm_jax {integ}: {rate / our:6.2f}")
 
 
 def batch(args) -> None:

@@ -62,7 +62,7 @@ INTEGRATORS: dict[str, float | None] = {
 }
 DEFAULT_INTEGRATOR = "linear_implicit_euler"  # measured choice, docs/dynamics.md
 
-# failure codes of `Rollout.failure`
+# failure codes of `Carry.failure`
 FAILURES = {0: "none", 1: "non-finite state", 2: "joint angle limit", 3: "kinetic energy limit"}
 
 ForceFn = Callable[[jax.Array, jax.Array, jax.Array], jax.Array]
@@ -74,11 +74,11 @@ class Settings:
 
     integrator: a key of `INTEGRATORS`; time_step: h [s]; output_every: steps per stored
     sample; jacobian_every: steps that share one force Jacobian (K, D) of the implicit schemes
-    (a divisor or a multiple of output_every); tool: include the tool in M and bias; backend: chain
-    backend ("recursive", "mjx");
-    angle_limit: largest |theta_i| before the rollout counts as diverged [rad];
-    energy_limit: largest kinetic energy before it counts as diverged [J];
-    checkpoint: rematerialize each step in reverse mode (memory O(steps x state)).
+    (a divisor or a multiple of output_every); tool: include the tool in M and bias;
+    backend: chain backend ("recursive", "mjx"); angle_limit: largest |theta_i| before the
+    rollout counts as diverged [rad]; energy_limit: largest kinetic energy before it counts as
+    diverged [J]; checkpoint: rematerialize each Jacobian window in reverse mode (memory
+    O(windows x state) instead of every intermediate of every step).
     """
 
     integrator: str = DEFAULT_INTEGRATOR
@@ -242,7 +242,7 @@ def advance(
             return steps(carry, jacobians_at(carry), reuse), None
 
         if settings.checkpoint:
-            window = jax.checkpoint(window, prevent_cse=False)
+            window = jax.checkpoint(window)
 
         def sample(carry: Carry, _):
             carry, _ = jax.lax.scan(window, carry, None, length=every // reuse)
@@ -267,7 +267,7 @@ def advance(
         return jax.lax.scan(sample, carry, None, length=per_window)
 
     if settings.checkpoint:
-        long_window = jax.checkpoint(long_window, prevent_cse=False)
+        long_window = jax.checkpoint(long_window)
     carry, (theta, theta_dot) = jax.lax.scan(
         long_window, carry, None, length=n_samples // per_window
     )

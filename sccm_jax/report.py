@@ -145,13 +145,14 @@ def _load(target: str):
     return getattr(importlib.import_module(module), func)
 
 
-# Wall time of the whole report on the 2-core development CPU (see docs/performance.md).
-EXPECTED_MINUTES = {"quick": None, "full": None}
+# Measured wall time of the whole report on configs/paper.toml, 2-core development CPU shared
+# with other jobs (docs/performance.md); remeasure when a study changes.
+EXPECTED_MINUTES = {"quick": 3.5, "full": 7.2}
 
 
 def _expected(quick: bool) -> str:
     minutes = EXPECTED_MINUTES["quick" if quick else "full"]
-    return "not measured yet" if minutes is None else f"about {minutes:g} min on a 2-core CPU"
+    return f"about {minutes:g} min for the paper arm on a 2-core CPU"
 
 
 def reproduce(

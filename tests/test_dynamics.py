@@ -63,14 +63,15 @@ def mujoco_rollout(arm, theta0, h, steps, every, integrator, springs, tau=None):
 
 
 def test_rigid_chain_matches_mujoco_under_the_same_generalized_forces(arm2, rng):
-    """Rigid-body part: same prescribed joint torques, same scheme (MuJoCo's Euler is the
-    semi-implicit Euler), same step: the trajectories agree to round-off."""
-    n2 = 2 * arm2.n_joints
+    """Rigid-body part, with gravity switched on: same prescribed joint torques, same scheme
+    (MuJoCo's Euler is the semi-implicit Euler), same step: the trajectories agree to round-off."""
+    arm = arm2.replace(gravity=jnp.array([1.0, -2.0, -9.81]))
+    n2 = 2 * arm.n_joints
     theta0 = rng.uniform(-0.1, 0.1, n2)
     amp, freq = rng.uniform(-0.05, 0.05, n2), rng.uniform(2.0, 20.0, n2)
     h, every, samples = 1e-4, 10, 100
     ref = mujoco_rollout(
-        arm2,
+        arm,
         theta0,
         h,
         samples * every,
@@ -83,8 +84,13 @@ def test_rigid_chain_matches_mujoco_under_the_same_generalized_forces(arm2, rng)
     def torque(theta, theta_dot, t):
         return jnp.asarray(amp) * jnp.sin(2 * jnp.pi * jnp.asarray(freq) * t)
 
-    settings = dy.Settings(integrator="semi_implicit_euler", time_step=h, output_every=every)
-    theta, _ = rollout(arm2, theta0, settings, samples, force_fn=torque)
+    settings = dy.Settings(
+        "semi_implicit_euler",
+        h,
+        output_every=every,
+        angle_limit=3.0,  # no cables: it falls
+    )
+    theta, _ = rollout(arm, theta0, settings, samples, force_fn=torque)
     assert np.abs(ref - theta0).max() > 0.1  # it moved
     np.testing.assert_allclose(theta, ref, rtol=0, atol=1e-12)
 

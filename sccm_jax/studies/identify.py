@@ -785,7 +785,7 @@ def figures(problem: Problem, out: dict, out_dir: Path) -> list[Path]:
     r1 = np.concatenate([np.ravel(r) for r in out["fitted"]["residuals"]])
     paths.append(
         plots.grouped_bars(
-            {"initial": r0, "fitted": r1},
+            {"initial (no bar: not admissible there)": r0, "fitted": r1},
             out_dir / "residuals.png",
             f"{problem.name}: residuals in target order ("
             + ", ".join(

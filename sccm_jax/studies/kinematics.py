@@ -37,11 +37,9 @@ def reproduce(arm: Arm, out_dir, quick: bool) -> dict:
 
     from sccm_jax.io import save_figure, write_json
     from sccm_jax.kinematics import link_frames
-    from sccm_jax.studies.paper import CONFIGURATION_EQ33_DEG
+    from sccm_jax.studies.paper import configuration_eq33
 
-    seg = np.deg2rad(CONFIGURATION_EQ33_DEG[: arm.n_segments])
-    if seg.shape[0] < arm.n_segments:
-        seg = np.concatenate([seg, np.zeros((arm.n_segments - seg.shape[0], 2))])
+    seg = configuration_eq33(arm.n_segments)
     result = configuration_report(arm, seg)
     out_dir = Path(out_dir)
     write_json(out_dir / "kinematics.json", {"segment_angles_rad": seg, **result})

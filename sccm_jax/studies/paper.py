@@ -10,6 +10,18 @@ CONFIGURATION_EQ33_DEG = np.array(
     [(-6.5, -7.8), (-13.5, -2.0), (15.0, 9.6), (15.0, 8.0), (-12.2, 0.7)]
 )
 
+
+def configuration_eq33(n_segments: int) -> np.ndarray:
+    """(S, 2) segment angles [rad] of Eq. 33 for an arm of `n_segments` segments.
+
+    The paper's 5-segment arm gets Eq. 33 itself; another arm (a reduced test arm, say) gets the
+    leading segments of Eq. 33, padded with straight segments.
+    """
+    seg = np.zeros((n_segments, 2))
+    k = min(n_segments, CONFIGURATION_EQ33_DEG.shape[0])
+    seg[:k] = np.deg2rad(CONFIGURATION_EQ33_DEG[:k])
+    return seg
+
 # Eq. 35: end Cartesian stiffness K_e at the Eq. 33 configuration, printed with the unit "Nm/rad"
 # for every entry (the driving tension used is left blank in Sec. 5.1).
 END_STIFFNESS_EQ35 = np.array(

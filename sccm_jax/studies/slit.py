@@ -855,7 +855,7 @@ def reproduce(arm: Arm, out_dir, quick: bool) -> dict:
             "quantity": "tolerance across the slit (gap - tool height) / 2 [mm]",
             "paper": paper.SLIT_TOLERANCE_MM,
             "model": round(1e3 * tol, 2),
-            "difference": round(1e3 * tol - paper.SLIT_TOLERANCE_MM, 2),
+            "difference": round(1e3 * tol - paper.SLIT_TOLERANCE_MM, 2) + 0.0,
             "cause": "",
         },
         {

@@ -54,11 +54,11 @@ def entry_units() -> np.ndarray:
 
 
 def eq33_theta(arm: Arm) -> jax.Array:
-    """theta of the paper configuration (Eq. 33, degrees as the spec reads it)."""
-    seg = paper.CONFIGURATION_EQ33_DEG
-    if seg.shape[0] != arm.n_segments:
-        raise ValueError(f"the Eq. 33 configuration needs a 5-segment arm, not {arm.n_segments}")
-    return joint_angles(arm, jnp.deg2rad(seg))
+    """theta of the paper configuration (Eq. 33, degrees as the spec reads it).
+
+    A reduced arm gets the leading segments of Eq. 33 (`paper.configuration_eq33`).
+    """
+    return joint_angles(arm, jnp.asarray(paper.configuration_eq33(arm.n_segments)))
 
 
 def _row(quantity, paper_value, model, difference="", cause="") -> dict:
@@ -123,7 +123,7 @@ def fig7(arm: Arm, out_dir, quick: bool = False) -> dict:
     io.write_json(
         out_dir / "fig7.json",
         {
-            "configuration_deg": paper.CONFIGURATION_EQ33_DEG,
+            "configuration_deg": np.rad2deg(paper.configuration_eq33(arm.n_segments)),
             "tension_n": tension,
             "tension_note": "paper leaves the Eq. 35 tension blank; configured pretension used",
             "entry_units": units,

@@ -216,6 +216,7 @@ def comparison_rows(numbers: dict) -> list[dict]:
 
     assumed = "assumed trajectory, pretension (30 N) and friction smoothing; see notes"
     n = numbers
+    per_segment = n["cable_length_change_max_per_segment_mm"]
     return [
         _row(
             "largest driving-cable length change [mm] (Fig. 12)",
@@ -229,9 +230,10 @@ def comparison_rows(numbers: dict) -> list[dict]:
         _row(
             "length change by segment, base to tip [mm]",
             "smaller closer to the base",
-            ", ".join(f"{v:.1f}" for v in n["cable_length_change_max_per_segment_mm"]),
-            "",
-            "set by the assumed bends: a cable's change is the sum over the segments it crosses",
+            ", ".join(f"{v:.1f}" for v in per_segment),
+            "agrees" if np.all(np.diff(per_segment) >= 0) else "not increasing toward the tip",
+            "assumed bends alternate in sign (Eq. 33): a distal cable's changes partly cancel "
+            "along the segments it crosses",
         ),
         _row(
             "driving-tension peak [N] (Fig. 16-18)",
@@ -265,8 +267,8 @@ def comparison_rows(numbers: dict) -> list[dict]:
             "largest joint deviation from the plan [deg] (Fig. 13-15)",
             f"jitter at about {paper.TRAJECTORY_JUMP_TIME_S:g} s (700 g tool)",
             f"{n['joint_deviation_max_deg']:.3f} at {n['joint_deviation_max_time_s']:.1f} s",
-            "",
-            assumed,
+            "no jitter reproduced",
+            "assumed legs of 10 s start and stop with zero acceleration (minimum jerk)",
         ),
         _row(
             "largest spread of joint angles within a segment [deg]",
