@@ -240,13 +240,14 @@ def _checked(res) -> dict:
 
 
 def assumed_values(config: str) -> list[tuple[str, str]]:
-    """(key = value, comment) for every config line whose comment says 'assumed'."""
+    """(key = value, comment) for every config line whose comment says 'assumed' or 'numerical'
+    (values the paper does not state, and numerical choices such as smoothing widths)."""
     rows, section = [], ""
     for line in resolve_path(config).read_text().splitlines():
         s = line.strip()
         if s.startswith("[") and s.endswith("]"):
             section = s[1:-1]
-        elif "=" in s and "#" in s and "assumed" in s.split("#", 1)[1]:
+        elif "=" in s and "#" in s and re.search(r"\b(assumed|numerical)\b", s.split("#", 1)[1]):
             code, comment = s.split("#", 1)
             rows.append((f"{section}.{code.strip()}", comment.strip()))
     return rows
@@ -320,7 +321,7 @@ def _document(report: dict, arm) -> list[tuple]:
         ),
         ("h", 2, "The arm"),
         ("table", ("quantity", "value"), arm_summary(arm)),
-        ("h", 2, "Assumed values (the paper does not state them)"),
+        ("h", 2, "Assumed values and numerical choices (the paper does not state them)"),
         ("table", ("key = value", "note"), assumed_values(report["config"])),
         ("h", 2, "Paper against model"),
     ]

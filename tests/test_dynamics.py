@@ -257,6 +257,7 @@ def test_simulate_small_scenario_outputs(arm2):
     )
 
 
+@pytest.mark.slow
 def test_mjx_backend_gives_the_same_rollout(rng):
     """The MJX chain backend (short chain: MJX compile time grows with depth) gives the same
     trajectory as the recursive one."""

@@ -180,13 +180,14 @@ _TARGET_KEYS = {
 
 
 def load_problem(
-    path, arm: Arm, quick: bool = False, steps: int | None = None, pad_configurations=False
+    path, arm: Arm, quick: bool = False, steps: int | None = None, reduced_eq33: bool = False
 ) -> Problem:
     """Read and validate an identification TOML (see configs/studies/identify_paper.toml).
 
     ConfigError names the file, the key and the reason. quick: use the ``[quick]`` settings;
-    steps: override the Adam steps; pad_configurations: cut or zero-pad configurations to the
-    arm's segments (the report's reduced-arm runs) instead of rejecting a mismatch.
+    steps: override the Adam steps; reduced_eq33: a target at "paper:CONFIGURATION_EQ33_DEG" on
+    an arm without 5 segments gets the leading segments of Eq. 33 (`paper.configuration_eq33`,
+    as the other paper studies do) instead of a ConfigError.
     """
     p = resolve_path(path)
     src = str(path)
@@ -196,7 +197,7 @@ def load_problem(
         data = tomllib.loads(p.read_text())
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(src, "<file>", f"not valid TOML: {e}") from None
-    return problem_from_dict(data, arm, src, quick, steps, pad_configurations)
+    return problem_from_dict(data, arm, src, quick, steps, reduced_eq33)
 
 
 def _number(x: Any, src: str, key: str, positive=False, integer=False) -> float:
@@ -230,15 +231,15 @@ def _array(x: Any, src: str, key: str, shape=None) -> np.ndarray:
     return a
 
 
-def _configuration(t: dict, arm: Arm, src: str, key: str, pad: bool) -> np.ndarray:
-    c = _array(t.get("configuration_deg", [[0.0, 0.0]] * arm.n_segments), src, key)
-    s = arm.n_segments
+def _configuration(t: dict, arm: Arm, src: str, key: str, reduced_eq33: bool) -> np.ndarray:
+    raw = t.get("configuration_deg", [[0.0, 0.0]] * arm.n_segments)
+    if reduced_eq33 and raw == "paper:CONFIGURATION_EQ33_DEG":
+        return np.rad2deg(paper.configuration_eq33(arm.n_segments))
+    c = _array(raw, src, key)
     if c.ndim != 2 or c.shape[1] != 2:
         raise ConfigError(src, key, f"must be a list of [alpha, beta] pairs [deg], got {c.shape}")
-    if c.shape[0] != s:
-        if not pad:
-            raise ConfigError(src, key, f"has {c.shape[0]} segments, the arm has {s}")
-        c = np.concatenate([c[:s], np.zeros((max(s - c.shape[0], 0), 2))])
+    if c.shape[0] != arm.n_segments:
+        raise ConfigError(src, key, f"has {c.shape[0]} segments, the arm has {arm.n_segments}")
     return c
 
 
@@ -252,7 +253,7 @@ def _tension(x: Any, src: str, key: str, pretension_ok: bool = False) -> float |
     return f
 
 
-def _target(t: Any, i: int, arm: Arm, src: str, pad: bool) -> Target:
+def _target(t: Any, i: int, arm: Arm, src: str, reduced_eq33: bool) -> Target:
     where = f"targets[{i}]"
     if not isinstance(t, dict):
         raise ConfigError(src, where, "must be a table")
@@ -268,7 +269,9 @@ def _target(t: Any, i: int, arm: Arm, src: str, pad: bool) -> Target:
     common = {
         "name": name,
         "kind": kind,
-        "configuration_deg": _configuration(t, arm, src, f"{where}.configuration_deg", pad),
+        "configuration_deg": _configuration(
+            t, arm, src, f"{where}.configuration_deg", reduced_eq33
+        ),
         "weight": float(_number(t.get("weight", 1.0), src, f"{where}.weight", positive=True)),
     }
     if kind == "end_stiffness":
@@ -366,7 +369,7 @@ def problem_from_dict(
     source: str = "<dict>",
     quick: bool = False,
     steps: int | None = None,
-    pad_configurations: bool = False,
+    reduced_eq33: bool = False,
 ) -> Problem:
     """Validate a parsed identification mapping (see `load_problem`)."""
     for k in data:
@@ -386,7 +389,7 @@ def problem_from_dict(
     targets = data.get("targets")
     if not isinstance(targets, list) or not targets:
         raise ConfigError(source, "targets", "needs at least one [[targets]] table")
-    parsed = tuple(_target(t, i, arm, source, pad_configurations) for i, t in enumerate(targets))
+    parsed = tuple(_target(t, i, arm, source, reduced_eq33) for i, t in enumerate(targets))
     names = [t.name for t in parsed]
     if len(set(names)) != len(names):
         raise ConfigError(source, "targets", f"target names must be unique, got {names}")
@@ -466,9 +469,9 @@ def target_model(arm: Arm, target: Target, at: Pose | None = None) -> tuple[jax.
         return jnp.exp(log_sigma[1:] - log_sigma[0]), ok
     m = mass_matrix(arm, at.theta, tool=target.tool)
     lam = jnp.stack([generalized_eigh(k_theta(f), m)[0] for f in target.tensions])
-    ok = jnp.all(lam[:, 0] > 0)
-    safe = jnp.where(ok, lam[:, target.order - 1], 1.0)
-    return jnp.sqrt(safe) / (2 * jnp.pi), ok
+    stable = lam[:, 0] > 0  # per tension; NaN frequencies where buckled
+    safe = jnp.where(stable, lam[:, target.order - 1], 1.0)
+    return jnp.where(stable, jnp.sqrt(safe) / (2 * jnp.pi), jnp.nan), jnp.all(stable)
 
 
 def target_residuals(target: Target, model: jax.Array) -> jax.Array:
@@ -920,13 +923,13 @@ def _paper_rows(problem: Problem, res: dict) -> list[dict]:
 def reproduce(arm: Arm, out_dir, quick: bool) -> dict:
     """`sccm reproduce` study: identification on the paper's targets (PAPER_TARGETS).
 
-    On an arm without the paper's 5 segments the Eq. 33 configuration is cut or zero-padded to
-    the arm (as the kinematics study does); the comparison with the paper is then a pipeline
-    check only.
+    On an arm without the paper's 5 segments the targets use the leading segments of Eq. 33
+    (`paper.configuration_eq33`, as the other paper studies do); the comparison with the paper is
+    then a pipeline check only.
     """
     out_dir = Path(out_dir)
     reduced = arm.n_segments != paper.CONFIGURATION_EQ33_DEG.shape[0]
-    problem = load_problem(PAPER_TARGETS, arm, quick=quick, pad_configurations=reduced)
+    problem = load_problem(PAPER_TARGETS, arm, quick=quick, reduced_eq33=reduced)
     res = run_identification(arm, problem, out_dir, config="")
     notes = [
         f"{PAPER_TARGETS} ({'quick' if quick else 'full'}: {problem.steps} Adam steps, "
@@ -941,7 +944,7 @@ def reproduce(arm: Arm, out_dir, quick: bool) -> dict:
         notes.insert(
             0,
             f"Reduced arm ({arm.n_segments} segments): the paper's targets belong to the "
-            "5-segment arm; Eq. 33 is cut / zero-padded to this arm, so these rows only check the "
+            "5-segment arm; they use the leading segments of Eq. 33, so these rows only check the "
             "pipeline.",
         )
     figs = [f for f in res["files"] if f.endswith(".png")]

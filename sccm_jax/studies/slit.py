@@ -775,12 +775,14 @@ def crossing_figure(sims: dict[str, dict], scenario: SlitScenario, tool_height: 
     ax.set_ylabel("Y: height above the lower surface [mm]")
     ax.set_title(f"slit crossing ({scenario.name}): {gap:.0f} mm gap, safety lines in red")
     ax.legend(fontsize=8, loc="best")
-    for label, sim in sims.items():
+    for (label, sim), color in zip(sims.items(), ("tab:blue", "tab:green"), strict=False):
         dev = 1e3 * (sim["tool"][:, 1] - sim["tool_plan"][:, 1])
-        axes[1].plot(sim["time"], dev, label=label)
-        clear = sim["clearances"].min(axis=2)
-        axes[2].plot(sim["time"], 1e3 * clear[:, -1], label=f"tool ({label})")
-        axes[2].plot(sim["time"], 1e3 * clear[:, :-1].min(axis=1), "--", label=f"links ({label})")
+        axes[1].plot(sim["time"], dev, color=color, label=label)
+        clear = 1e3 * sim["clearances"].min(axis=2)
+        axes[2].plot(sim["time"], clear[:, -1], color=color, label=f"tool ({label})")
+        axes[2].plot(
+            sim["time"], clear[:, :-1].min(axis=1), "--", color=color, label=f"links ({label})"
+        )
     tol = 0.5 * (gap - 2 * half)
     for s in (-tol, tol):
         axes[1].axhline(s, color="r", ls="--", lw=0.8)
