@@ -498,6 +498,23 @@ class Scenario:
             changes["gravity"] = jnp.asarray(self.gravity, dtype=jnp.float64)
         return arm.replace(**changes) if changes else arm
 
+    def for_segments(self, n_segments: int) -> Scenario:
+        """The scenario on an arm of `n_segments` segments (a reduced test arm, say).
+
+        Each waypoint's segment angles are cut to (or padded with straight segments to)
+        `n_segments`; waypoints given as end points are kept as they are.
+        """
+
+        def fit(wp):
+            if wp.segment_angles is None or wp.segment_angles.shape[0] == n_segments:
+                return wp
+            seg = np.zeros((n_segments, 2))
+            k = min(n_segments, wp.segment_angles.shape[0])
+            seg[:k] = wp.segment_angles[:k]
+            return wp._replace(segment_angles=seg)
+
+        return dataclasses.replace(self, waypoints=tuple(fit(wp) for wp in self.waypoints))
+
 
 _SCENARIO_KEYS = {
     "": {"name", "description", "plan", "simulation"},

@@ -15,9 +15,14 @@ from sccm_jax.cli import main
 
 
 def test_quick_report_on_a_reduced_arm(tmp_path):
-    """Every study runs on a 2-segment arm and fills every paper row, with its figures."""
+    """Every study runs on a reduced arm and fills every paper row, with its figures.
+
+    The reduced arm keeps the 5 segments but has 2 joints each (10 instead of 30): a 2-segment
+    constant-curvature arm has 4 DOF, fewer than the 5 constraints of the slit approach (end
+    point and end axis on the line), so the slit study cannot run on it.
+    """
     cfg, out = tmp_path / "small.toml", tmp_path / "out"
-    cfg.write_text(tomli_w.dumps(small_dict(2, 3)))
+    cfg.write_text(tomli_w.dumps(small_dict(5, 2)))
     rc = main(["reproduce", "--quick", "--config", str(cfg), "--out", str(out)])
     data = json.loads((out / "report.json").read_text())
     md, page = (out / "report.md").read_text(), (out / "report.html").read_text()

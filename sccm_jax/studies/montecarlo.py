@@ -20,8 +20,9 @@ Parameters (each optional; absent = nominal):
   per-crossing leaves; a zero offset of the cross-axis angles themselves would need a new leaf).
 
 Sample i draws from ``fold_in(fold_in(PRNGKey(seed), i), parameter index)``: its parameters
-depend on (seed, i) only, so results do not depend on the chunk size, the device count or the
-total number of samples (the first 100 of a 1000-sample run are the 100-sample run).
+depend on (seed, i) only, not on the chunk size, the device count or the number of samples (the
+first 100 samples of a 1000-sample run are those of the 100-sample run); results agree to
+round-off across chunkings and devices (`sharding.map_samples`).
 
 Sensitivities: ``d min_clearance / d p`` by reverse-mode autodiff through the whole rollout
 for the first `sensitivity_samples` samples, per parameter p of the scalar vector below (for

@@ -824,6 +824,27 @@ def run_scenario(arm: Arm, scenario: SlitScenario, out_dir, config: str = "") ->
     return results
 
 
+def _scaled_to(arm: Arm, scenario: SlitScenario) -> SlitScenario:
+    """The paper scenario on another arm (a reduced test arm): the leading segments of its start
+    posture, approach and insertion lengths scaled by the arm's length over the paper arm's."""
+    from sccm_jax.arm import DEFAULT_CONFIG, load_arm
+
+    reference = float(jnp.sum(load_arm(DEFAULT_CONFIG).link_length))
+    share = float(jnp.sum(arm.link_length)) / reference
+    n_start = len(scenario.start_segment_angles)
+    if arm.n_segments == n_start and abs(share - 1.0) < 1e-9:
+        return scenario
+    seg0 = np.zeros((arm.n_segments, 2))
+    k = min(arm.n_segments, n_start)
+    seg0[:k] = np.asarray(scenario.start_segment_angles)[:k]
+    return dataclasses.replace(
+        scenario,
+        start_segment_angles=tuple(map(tuple, seg0)),
+        approach_length=scenario.approach_length * share,
+        insertion=scenario.insertion * share,
+    )
+
+
 def reproduce(arm: Arm, out_dir, quick: bool) -> dict:
     """`sccm reproduce` study slit_crossing (Sec. 5.5, Fig. 22-23), with and without friction."""
     from pathlib import Path
@@ -833,6 +854,7 @@ def reproduce(arm: Arm, out_dir, quick: bool) -> dict:
 
     out_dir = Path(out_dir)
     scenario = load_scenario("configs/scenarios/slit_crossing.toml", quick=quick)
+    scenario = _scaled_to(arm, scenario)
     crossing = prepare_crossing(arm, scenario)
     sims = {
         f"mu = {float(arm.hole_mu):.3f}": simulate_crossing(arm, scenario, crossing),

@@ -294,7 +294,7 @@ def reproduce(arm: Arm, out_dir, quick: bool) -> dict:
     """
     import dataclasses
 
-    scenario = dy.load_scenario(DEFAULT_SCENARIO)
+    scenario = dy.load_scenario(DEFAULT_SCENARIO).for_segments(arm.n_segments)
     if quick:
         settings = dataclasses.replace(
             scenario.settings, time_step=5e-3, output_every=2, jacobian_every=10

@@ -62,6 +62,7 @@ class TuneStudy:
     objective: str
     steps: int
     learning_rate: float
+    beta2: float
     seed: int
     variable_names: tuple[str, ...]
     lower: tuple[float, ...]
@@ -219,6 +220,7 @@ def study_from_dict(
         objective=objective,
         steps=int(steps),
         learning_rate=top.number("learning_rate", 0.05, above=0.0),
+        beta2=top.number("beta2", 0.999, above=0.0),
         seed=int(seed),
         variable_names=tuple(names),
         lower=tuple(lo),
@@ -358,6 +360,7 @@ def optimize(study: TuneStudy, arm: Arm, objective, warm: bool | None = None) ->
             x_start,
             steps=study.steps,
             learning_rate=study.learning_rate,
+            b2=study.beta2,
             lower=lower,
             upper=upper,
         )
