@@ -14,8 +14,13 @@ def test_paper_arm_matches_spec(paper_arm):
     assert (arm.n_segments, arm.n_joints, arm.n_cables) == (5, 30, 15)
     assert arm.cable_segment == tuple(np.repeat(range(5), 3))
     np.testing.assert_allclose(linkage_stiffness(arm)[0], [103.0, 313.5], atol=0.05)
-    np.testing.assert_allclose(np.asarray(arm.hole_angle)[:, 0], np.deg2rad([0, 120, 240, 24, 144, 264, 48, 168, 288, 72, 192, 312, 96, 216, 336]))
-    np.testing.assert_allclose(np.asarray(arm.hole_radius)[0, [0, 17, 18, 29]], [0.021, 0.021, 0.016, 0.016])
+    np.testing.assert_allclose(
+        np.asarray(arm.hole_angle)[:, 0],
+        np.deg2rad([0, 120, 240, 24, 144, 264, 48, 168, 288, 72, 192, 312, 96, 216, 336]),
+    )
+    np.testing.assert_allclose(
+        np.asarray(arm.hole_radius)[0, [0, 17, 18, 29]], [0.021, 0.021, 0.016, 0.016]
+    )
     k = driving_cable_stiffness(arm)
     np.testing.assert_allclose(k[0], 206e9 * 5.03e-7 / (0.5 + 6 * 0.085))
     np.testing.assert_allclose(k[-1], 206e9 * 5.03e-7 / (0.5 + 18 * 0.085 + 12 * 0.1))
@@ -49,15 +54,35 @@ BAD = [
     ("missing section", lambda d: d.pop("friction"), "friction.hole_mu"),
     ("wrong type", lambda d: d["driving_cables"].update(area_m2="thin"), "driving_cables.area_m2"),
     ("bool as number", lambda d: d["friction"].update(hole_mu=True), "friction.hole_mu"),
-    ("non-positive length", lambda d: d["links"].update(length_m=[0.085, 0, 0.085, 0.1, 0.1]), "links.length_m"),
+    (
+        "non-positive length",
+        lambda d: d["links"].update(length_m=[0.085, 0, 0.085, 0.1, 0.1]),
+        "links.length_m",
+    ),
     ("negative mass", lambda d: d["links"].update(mass_kg=-0.1), "links.mass_kg"),
-    ("zero modulus", lambda d: d["linkage_cables"].update(youngs_modulus_pa=0.0), "linkage_cables.youngs_modulus_pa"),
-    ("cable past last segment", lambda d: d["structure"].update(cable_end_segment=[0] * 14 + [5]), "structure.cable_end_segment"),
+    (
+        "zero modulus",
+        lambda d: d["linkage_cables"].update(youngs_modulus_pa=0.0),
+        "linkage_cables.youngs_modulus_pa",
+    ),
+    (
+        "cable past last segment",
+        lambda d: d["structure"].update(cable_end_segment=[0] * 14 + [5]),
+        "structure.cable_end_segment",
+    ),
     ("mismatched list", lambda d: d["links"].update(com_m=[0.03, 0.03]), "links.com_m"),
-    ("mismatched joints list", lambda d: d["structure"].update(joints_per_segment=[6, 6, 6]), "structure.joints_per_segment"),
+    (
+        "mismatched joints list",
+        lambda d: d["structure"].update(joints_per_segment=[6, 6, 6]),
+        "structure.joints_per_segment",
+    ),
     ("non-integer count", lambda d: d["structure"].update(segments=2.5), "structure.segments"),
     ("bad inertia", lambda d: d["tool"].update(inertia_kg_m2=[1e-4, 1e-4]), "tool.inertia_kg_m2"),
-    ("hole angles count", lambda d: d["discs"].update(hole_angles_deg=[[0, 120]] * 5), "discs.hole_angles_deg"),
+    (
+        "hole angles count",
+        lambda d: d["discs"].update(hole_angles_deg=[[0, 120]] * 5),
+        "discs.hole_angles_deg",
+    ),
 ]
 
 
@@ -90,7 +115,9 @@ def test_config_describes_other_arms(tmp_path):
 
     arm = sj.load_arm(write(tmp_path, edit(mutate)))
     assert (arm.n_joints, arm.n_cables) == (7, 7)
-    np.testing.assert_allclose(np.rad2deg(np.asarray(arm.hole_angle)[:, 0]), [0, 90, 180, 270, 45, 165, 285])
+    np.testing.assert_allclose(
+        np.rad2deg(np.asarray(arm.hole_angle)[:, 0]), [0, 90, 180, 270, 45, 165, 285]
+    )
     assert arm.crossing_mask.sum(1).tolist() == [4, 4, 4, 4, 7, 7, 7]
     assert len(arm.linkage_pairs) == 3 + 2
 

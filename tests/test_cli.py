@@ -8,7 +8,16 @@ from sccm_jax.cli import main
 
 
 def test_kinematics_json(tmp_path, capsys):
-    rc = main(["kinematics", "--segment-angles-deg", "-6.5,-7.8,-13.5,-2,15,9.6,15,8,-12.2,0.7", "--json", "--out", str(tmp_path)])
+    rc = main(
+        [
+            "kinematics",
+            "--segment-angles-deg",
+            "-6.5,-7.8,-13.5,-2,15,9.6,15,8,-12.2,0.7",
+            "--json",
+            "--out",
+            str(tmp_path),
+        ]
+    )
     assert rc == 0
     data = json.loads(capsys.readouterr().out)
     assert len(data["cable_lengths_m"]) == 15 and len(data["end_position_m"]) == 3
@@ -19,7 +28,16 @@ def test_kinematics_json(tmp_path, capsys):
 
 def test_bad_input_is_one_line_error(tmp_path):
     r = subprocess.run(
-        [sys.executable, "-m", "sccm_jax.cli", "kinematics", "--segment-angles-deg", "1,2", "--out", str(tmp_path)],
+        [
+            sys.executable,
+            "-m",
+            "sccm_jax.cli",
+            "kinematics",
+            "--segment-angles-deg",
+            "1,2",
+            "--out",
+            str(tmp_path),
+        ],
         capture_output=True,
         text=True,
     )

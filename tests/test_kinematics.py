@@ -19,8 +19,14 @@ def eq2_length(t1, t2, r, b, d):
 
 def test_crossing_length_equals_eq2(rng):
     t1, t2 = rng.uniform(-0.6, 0.6, (2, 200))
-    r, b, d = rng.uniform(0.005, 0.03, 200), rng.uniform(-np.pi, np.pi, 200), rng.uniform(0.002, 0.01, 200)
-    np.testing.assert_allclose(kin.crossing_length(t1, t2, r, b, d), eq2_length(t1, t2, r, b, d), rtol=1e-13)
+    r, b, d = (
+        rng.uniform(0.005, 0.03, 200),
+        rng.uniform(-np.pi, np.pi, 200),
+        rng.uniform(0.002, 0.01, 200),
+    )
+    np.testing.assert_allclose(
+        kin.crossing_length(t1, t2, r, b, d), eq2_length(t1, t2, r, b, d), rtol=1e-13
+    )
 
 
 def test_cable_lengths_sum_eq2_over_crossed_joints(paper_arm, rng):
@@ -29,7 +35,10 @@ def test_cable_lengths_sum_eq2_over_crossed_joints(paper_arm, rng):
     t = theta.reshape(-1, 2)
     r, b, d = np.asarray(arm.hole_radius), np.asarray(arm.hole_angle), np.asarray(arm.disc_offset)
     expect = [
-        sum(eq2_length(t[j, 0], t[j, 1], r[y, j], b[y, j], d[j]) for j in range(arm.cable_last_joint[y] + 1))
+        sum(
+            eq2_length(t[j, 0], t[j, 1], r[y, j], b[y, j], d[j])
+            for j in range(arm.cable_last_joint[y] + 1)
+        )
         for y in range(arm.n_cables)
     ]
     np.testing.assert_allclose(sj.cable_lengths(arm, jnp.asarray(theta)), expect, rtol=1e-13)
@@ -63,7 +72,10 @@ def test_cable_jacobian_matches_finite_differences(paper_arm, rng):
 def test_crossing_hessians_match_finite_differences_of_gradient(paper_arm, rng):
     theta = rng.uniform(-0.3, 0.3, 60)
     h = np.asarray(kin.crossing_hessians(paper_arm, jnp.asarray(theta)))
-    g = lambda t: kin.crossing_gradients(paper_arm, jnp.asarray(t))  # (W, N, 2)
+
+    def g(t):  # (W, N, 2)
+        return kin.crossing_gradients(paper_arm, jnp.asarray(t))
+
     fd = central_fd(g, theta, h=1e-5).reshape(15, 30, 2, 30, 2)
     fd_blocks = np.stack([fd[:, j, :, j, :] for j in range(30)], axis=1)
     np.testing.assert_allclose(h, fd_blocks, atol=1e-7)
@@ -106,7 +118,7 @@ def test_joint_angles_and_inverse(paper_arm, rng):
     np.testing.assert_allclose(theta[0::2][:6], seg[0, 0] / 6)
     np.testing.assert_allclose(theta[1::2][24:], seg[4, 1] / 6)
     np.testing.assert_allclose(sj.segment_angles(paper_arm, theta), seg, atol=1e-15)
-    # least squares: for non-synchronous theta, joint_angles(segment_angles(theta)) is the projection
+    # least squares: for non-synchronous theta, joint_angles(segment_angles(.)) is the projection
     noisy = theta + rng.normal(0, 0.01, 60)
     proj = np.asarray(sj.joint_angles(paper_arm, sj.segment_angles(paper_arm, noisy)))
     resid = noisy - proj
@@ -134,8 +146,13 @@ def test_vmap_over_arm_parameter_equals_loop(paper_arm, rng):
     loop = np.stack([np.asarray(lengths(s)) for s in scales])
     np.testing.assert_allclose(batched, loop, rtol=1e-13)
     # the arm itself is a pytree: vmap over a stacked batch of arms
-    arms = jax.tree.map(lambda *xs: jnp.stack(xs), *[paper_arm.replace(disc_offset=paper_arm.disc_offset * s) for s in scales])
-    np.testing.assert_allclose(jax.vmap(sj.cable_lengths, in_axes=(0, None))(arms, theta), loop, rtol=1e-13)
+    arms = jax.tree.map(
+        lambda *xs: jnp.stack(xs),
+        *[paper_arm.replace(disc_offset=paper_arm.disc_offset * s) for s in scales],
+    )
+    np.testing.assert_allclose(
+        jax.vmap(sj.cable_lengths, in_axes=(0, None))(arms, theta), loop, rtol=1e-13
+    )
 
 
 def test_grad_through_arm_parameters(paper_arm, rng):

@@ -24,18 +24,24 @@ def test_mujoco_frames_and_tendons_match(paper_arm, rng):
             np.testing.assert_allclose(data.xmat[b].reshape(3, 3), rot[j], atol=1e-12)
         np.testing.assert_allclose(data.site("end").xpos, pos[-1], atol=1e-12)
         # tendon length includes the fixed in-link pieces: compare changes from theta = 0
-        ours = sj.cable_lengths(paper_arm, jnp.asarray(theta)) - sj.cable_lengths(paper_arm, jnp.zeros(60))
+        ours = sj.cable_lengths(paper_arm, jnp.asarray(theta)) - sj.cable_lengths(
+            paper_arm, jnp.zeros(60)
+        )
         np.testing.assert_allclose(data.ten_length - ref.ten_length, ours, atol=1e-12)
         # each hole site: distal hole of joint j at P_j + R_j [r cos b, r sin b, d]
         r, b, d = np.asarray(paper_arm.hole_radius), np.asarray(paper_arm.hole_angle), 0.006
         for y, j in [(0, 0), (7, 11), (14, 29)]:
             local = np.array([r[y, j] * np.cos(b[y, j]), r[y, j] * np.sin(b[y, j]), d])
-            np.testing.assert_allclose(data.site(f"c{y}_j{j}_d").xpos, pos[j] + rot[j] @ local, atol=1e-12)
+            np.testing.assert_allclose(
+                data.site(f"c{y}_j{j}_d").xpos, pos[j] + rot[j] @ local, atol=1e-12
+            )
 
 
 def test_qpos_permutation_roundtrip(paper_arm, rng):
     theta = rng.normal(size=60)
-    np.testing.assert_array_equal(mjcf.qpos_to_theta(paper_arm, mjcf.theta_to_qpos(paper_arm, theta)), theta)
+    np.testing.assert_array_equal(
+        mjcf.qpos_to_theta(paper_arm, mjcf.theta_to_qpos(paper_arm, theta)), theta
+    )
     q = mjcf.theta_to_qpos(paper_arm, theta)
     assert q[0] == theta[1] and q[1] == theta[0]  # qpos holds [t2, t1] per joint
 

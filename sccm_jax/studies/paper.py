@@ -22,6 +22,7 @@ def configuration_eq33(n_segments: int) -> np.ndarray:
     seg[:k] = np.deg2rad(CONFIGURATION_EQ33_DEG[:k])
     return seg
 
+
 # Eq. 35: end Cartesian stiffness K_e at the Eq. 33 configuration, printed with the unit "Nm/rad"
 # for every entry (the driving tension used is left blank in Sec. 5.1).
 END_STIFFNESS_EQ35 = np.array(
