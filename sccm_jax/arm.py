@@ -217,16 +217,20 @@ def resolve_path(path: str | Path) -> Path:
     return alt if alt.exists() else p
 
 
-def load_arm(path: str | Path = DEFAULT_CONFIG) -> Arm:
-    """Read, validate and build an `Arm` from a TOML file. Raises `ConfigError` on bad input."""
-    p = resolve_path(path)
-    src = str(path)
+def read_toml(path: str | Path) -> tuple[dict, str]:
+    """Parsed TOML file and its name for messages; `ConfigError` when missing or malformed."""
+    p, src = resolve_path(path), str(path)
     if not p.exists():
         raise ConfigError(src, "<file>", "file not found")
     try:
-        data = tomllib.loads(p.read_text())
+        return tomllib.loads(p.read_text()), src
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(src, "<file>", f"not valid TOML: {e}") from None
+
+
+def load_arm(path: str | Path = DEFAULT_CONFIG) -> Arm:
+    """Read, validate and build an `Arm` from a TOML file. Raises `ConfigError` on bad input."""
+    data, src = read_toml(path)
     return arm_from_dict(data, source=src)
 
 

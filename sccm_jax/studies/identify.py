@@ -36,7 +36,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-import tomllib
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -45,7 +44,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from sccm_jax import io, plots
-from sccm_jax.arm import Arm, resolve_path
+from sccm_jax.arm import Arm, read_toml
 from sccm_jax.chain import mass_matrix
 from sccm_jax.errors import ConfigError
 from sccm_jax.kinematics import end_jacobian, joint_angles
@@ -189,14 +188,7 @@ def load_problem(
     an arm without 5 segments gets the leading segments of Eq. 33 (`paper.configuration_eq33`,
     as the other paper studies do) instead of a ConfigError.
     """
-    p = resolve_path(path)
-    src = str(path)
-    if not p.exists():
-        raise ConfigError(src, "<file>", "file not found")
-    try:
-        data = tomllib.loads(p.read_text())
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(src, "<file>", f"not valid TOML: {e}") from None
+    data, src = read_toml(path)
     return problem_from_dict(data, arm, src, quick, steps, reduced_eq33)
 
 

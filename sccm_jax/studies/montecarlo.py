@@ -42,7 +42,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sccm_jax.arm import Arm
+from sccm_jax.arm import Arm, read_toml
 from sccm_jax.dynamics import FAILURES, Settings
 from sccm_jax.sharding import device_summary, map_samples, sample_mesh
 from sccm_jax.studies.slit import (
@@ -52,7 +52,6 @@ from sccm_jax.studies.slit import (
     crossing_sample,
     load_scenario,
     prepare_crossing,
-    read_toml,
 )
 
 # order of the scalar parameter vector p (units of the sampled value)

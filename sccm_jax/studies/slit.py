@@ -24,7 +24,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sccm_jax.arm import Arm
+from sccm_jax.arm import Arm, read_toml
 from sccm_jax.dynamics import (
     FAILURES,
     INTEGRATORS,
@@ -229,21 +229,6 @@ def contact_report(time: np.ndarray, clearances: np.ndarray, names: list[str]) -
 # ------------------------------------------------------------------------------------------
 # Study files (TOML)
 # ------------------------------------------------------------------------------------------
-
-
-def read_toml(path) -> tuple[dict, str]:
-    """Parsed TOML and its name for messages; ConfigError when missing or malformed."""
-    import tomllib
-
-    from sccm_jax.arm import resolve_path
-
-    p, src = resolve_path(path), str(path)
-    if not p.exists():
-        raise ConfigError(src, "<file>", "file not found")
-    try:
-        return tomllib.loads(p.read_text()), src
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(src, "<file>", f"not valid TOML: {e}") from None
 
 
 class Fields:

@@ -17,7 +17,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-import tomllib
 from pathlib import Path
 from typing import Any
 
@@ -25,7 +24,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sccm_jax.arm import Arm, resolve_path
+from sccm_jax.arm import Arm, read_toml
 from sccm_jax.errors import ConfigError
 from sccm_jax.kinematics import joint_angles
 from sccm_jax.modal import modes
@@ -171,14 +170,7 @@ _STUDY_KEYS = {
 
 def load_study(path: str | Path) -> Study:
     """Read and validate a study TOML; `ConfigError` names the file, the key and the reason."""
-    p = resolve_path(path)
-    src = str(path)
-    if not p.exists():
-        raise ConfigError(src, "<file>", "file not found")
-    try:
-        data = tomllib.loads(p.read_text())
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(src, "<file>", f"not valid TOML: {e}") from None
+    data, src = read_toml(path)
     return study_from_dict(data, source=src)
 
 

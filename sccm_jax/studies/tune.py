@@ -32,7 +32,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sccm_jax.arm import Arm
+from sccm_jax.arm import Arm, read_toml
 from sccm_jax.kinematics import joint_angles
 from sccm_jax.modal import natural_frequencies
 from sccm_jax.optim import adam, log_barrier, random_search
@@ -43,7 +43,6 @@ from sccm_jax.studies.slit import (
     crossing_sample,
     load_scenario,
     prepare_crossing,
-    read_toml,
     shaped_motor,
 )
 
