@@ -124,6 +124,7 @@ def study_from_dict(
             "objective",
             "steps",
             "learning_rate",
+            "beta2",
             "seed",
             "configuration",
             "tension",
