@@ -78,7 +78,9 @@ class Settings:
     backend: chain backend ("recursive", "mjx"); angle_limit: largest |theta_i| before the
     rollout counts as diverged [rad]; energy_limit: largest kinetic energy before it counts as
     diverged [J]; checkpoint: rematerialize each Jacobian window in reverse mode (memory
-    O(windows x state) instead of every intermediate of every step).
+    O(windows x state) instead of every intermediate of every step); unroll: steps per loop
+    iteration of the innermost `lax.scan` (same arithmetic; fewer loop iterations trade
+    compile time for less per-iteration overhead on a GPU, docs/performance.md).
     """
 
     integrator: str = DEFAULT_INTEGRATOR
@@ -90,6 +92,7 @@ class Settings:
     angle_limit: float = 1.0
     energy_limit: float = 10.0
     checkpoint: bool = True
+    unroll: int = 1
 
     def __post_init__(self):
         if self.integrator not in INTEGRATORS:
@@ -98,7 +101,7 @@ class Settings:
             )
         if not (np.isfinite(self.time_step) and self.time_step > 0):
             raise InputError("time_step", f"must be a positive time [s], got {self.time_step}")
-        for name in ("output_every", "jacobian_every"):
+        for name in ("output_every", "jacobian_every", "unroll"):
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):
                 raise InputError(name, f"must be an integer >= 1, got {value}")
@@ -228,7 +231,8 @@ def advance(
         )
 
     def steps(carry: Carry, jacobians, n: int) -> Carry:
-        return jax.lax.scan(lambda c, _: (one(c, jacobians), None), carry, None, length=n)[0]
+        body = lambda c, _: (one(c, jacobians), None)  # noqa: E731
+        return jax.lax.scan(body, carry, None, length=n, unroll=min(settings.unroll, n))[0]
 
     def jacobians_at(carry: Carry):
         if not implicit:

@@ -1,0 +1,340 @@
+"""One benchmark table for the CPU or a GPU (printed and saved; speed is never asserted).
+
+    python -m benchmarks.run --device gpu                 # the full GPU suite (about 20 min)
+    python -m benchmarks.run --device cpu --suite quick   # small sizes: a smoke run (~3 min)
+    python -m benchmarks.run --device gpu --only kernel,trajectory --budget 600
+
+Every case of the suite runs in its own child process (fresh JAX: its own compile, its own
+peak-memory figure, its own time limit), workloads from `benchmarks.workloads`. Rows are
+appended to ``<out>/rows.jsonl`` as they are measured, so a run cut short keeps what it
+measured; at the end ``<out>/benchmark.json`` (versions, device, rows) and
+``<out>/benchmark.md`` (the table, the ratios, the targets of issue 8) are written and the
+table is printed. The parent process never imports JAX (it would take GPU memory).
+
+Columns: workload, variant, batch, precision, compile [s] (trace + lower + compile), rate
+(samples, simulated seconds or calls per wall second of the compiled program), wall [s] of
+the timed run, peak device memory [MiB] (GPU allocator peak; CPU: peak resident set of the
+child), notes (divergences, errors, float32 error, time-limit stops).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from importlib import metadata
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+# Each case: (time limit [s], {"workload": name, ...workload arguments}).
+GPU_SUITE = [
+    (150, {"workload": "kernel", "kernel": "cartesian_stiffness",
+           "batches": [1, 1024, 65536, 1048576], "chunk": 65536}),
+    (240, {"workload": "trajectory", "batches": [1, 1024], "seconds": 20.0, "chunk_seconds": 1.0}),
+    (90, {"workload": "mujoco_c", "batches": [1024],
+          "seconds": 2.0, "integrators": [["DISCRETE", 2e-3], ["IMPLICITFAST", 2e-4]]}),
+    (150, {"workload": "frictionless", "batches": [1024, 4096], "seconds": 2.0,
+           "chunk_seconds": 1.0}),
+    (120, {"workload": "profile", "batch": 1024}),
+    (300, {"workload": "montecarlo", "samples": 1024, "batch": 1024, "chunk": 1024}),
+    (90, {"workload": "mjx_rollout", "links": 10, "batches": [1, 1024], "steps": 100}),
+    (120, {"workload": "mjx_rollout", "links": 20, "batches": [1], "steps": 100}),
+    (150, {"workload": "mjx_rollout", "links": 30, "batches": [1, 1024], "steps": 100}),
+    (120, {"workload": "kernel", "kernel": "cartesian_stiffness", "dtype": "float32",
+           "batches": [1024, 65536, 1048576], "chunk": 65536}),
+    (100, {"workload": "kernel", "kernel": "cartesian_stiffness",
+           "batches": [1048576], "chunk": 16384}),
+    (100, {"workload": "kernel", "kernel": "cartesian_stiffness",
+           "batches": [1048576], "chunk": 131072}),
+    (120, {"workload": "kernel", "kernel": "natural_frequencies",
+           "batches": [1, 1024, 16384], "chunk": 16384}),
+    (150, {"workload": "frictionless", "batches": [4096], "seconds": 2.0, "chunk_seconds": 1.0,
+           "unroll": [5, 25]}),
+    (180, {"workload": "trajectory", "batches": [1024], "seconds": 20.0, "chunk_seconds": 1.0,
+           "unroll": [5]}),
+    (240, {"workload": "trajectory", "batches": [4096], "seconds": 20.0, "chunk_seconds": 1.0}),
+]  # fmt: skip
+
+QUICK_SUITE = [
+    (120, {"workload": "kernel", "kernel": "cartesian_stiffness", "batches": [1, 256],
+           "chunk": 256, "repeats": 2}),
+    (120, {"workload": "kernel", "kernel": "cartesian_stiffness", "dtype": "float32",
+           "batches": [256], "chunk": 256, "repeats": 2}),
+    (90, {"workload": "kernel", "kernel": "natural_frequencies", "batches": [16], "chunk": 16,
+          "repeats": 2}),
+    (150, {"workload": "trajectory", "batches": [1], "seconds": 0.2, "chunk_seconds": 0.1}),
+    (60, {"workload": "mujoco_c", "batches": [8], "seconds": 0.2,
+          "integrators": [["DISCRETE", 2e-3]]}),
+    (120, {"workload": "frictionless", "batches": [8], "seconds": 0.2, "chunk_seconds": 0.1,
+           "unroll": [1, 5]}),
+    (120, {"workload": "mjx_rollout", "links": 5, "batches": [1, 4], "steps": 10}),
+    (120, {"workload": "profile", "batch": 8}),
+    (200, {"workload": "montecarlo", "samples": 2, "batch": 2, "chunk": 2, "quick": True}),
+]  # fmt: skip
+
+SUITES = {"gpu": GPU_SUITE, "quick": QUICK_SUITE, "cpu": QUICK_SUITE}
+
+TARGETS = (
+    "issue 8 targets (one H100): >= 1e6 cartesian_stiffness evaluations/s in float64; "
+    "1024 rollouts of the 20 s paper trajectory with friction in <= 60 s; "
+    ">= 5x the MuJoCo C rollout throughput of the machine's CPU on the frictionless arm"
+)
+
+
+def versions() -> dict:
+    out = {"python": platform.python_version()}
+    for name in ("jax", "jaxlib", "jax-cuda13-plugin", "jax-cuda12-plugin", "mujoco",
+                 "mujoco-mjx", "numpy"):  # fmt: skip
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            pass
+    return out
+
+
+def host() -> dict:
+    cpu = "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    out = {"cpu": cpu, "cores": os.cpu_count()}
+    try:
+        smi = subprocess.run(
+            ["nvidia-smi", "--query-gpu=name,memory.total,driver_version", "--format=csv,noheader"],
+            capture_output=True,
+            text=True,
+            timeout=20,
+        )
+        if smi.returncode == 0:
+            out["gpus"] = [g.strip() for g in smi.stdout.strip().splitlines()]
+    except (OSError, subprocess.TimeoutExpired):
+        pass
+    return out
+
+
+# ------------------------------------------------------------------------------------------
+# Child: run one case, print rows
+# ------------------------------------------------------------------------------------------
+
+
+def child(case: dict) -> int:
+    sys.path.insert(0, str(ROOT))
+    os.chdir(ROOT)
+    import jax
+
+    import sccm_jax  # noqa: F401  (float64, OPENBLAS_NUM_THREADS)
+    from benchmarks.workloads import WORKLOADS
+
+    dev = jax.devices()[0]
+    device = f"{dev.platform} {dev.device_kind}"
+    for r in WORKLOADS[case["workload"]](case):
+        r["device"] = device
+        print("ROW " + json.dumps(r), flush=True)
+    return 0
+
+
+# ------------------------------------------------------------------------------------------
+# Parent: run the suite, collect, write, print
+# ------------------------------------------------------------------------------------------
+
+
+def run_case(limit: float, case: dict, env: dict, log) -> list[dict]:
+    case = dict(case, time_limit_s=max(limit - 20.0, 10.0))
+    cmd = [sys.executable, "-m", "benchmarks.run", "--child", json.dumps(case)]
+    start = time.perf_counter()
+    rows: list[dict] = []
+    proc = subprocess.Popen(
+        cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+    )
+    tail: list[str] = []
+    try:
+        import selectors
+
+        sel = selectors.DefaultSelector()
+        sel.register(proc.stdout, selectors.EVENT_READ)
+        while True:
+            left = limit - (time.perf_counter() - start)
+            if left <= 0:
+                raise subprocess.TimeoutExpired(cmd, limit)
+            if not sel.select(timeout=min(left, 5.0)):
+                continue
+            line = proc.stdout.readline()
+            if not line:
+                break
+            if line.startswith("ROW "):
+                r = json.loads(line[4:])
+                r["case"] = case["workload"]
+                rows.append(r)
+                log(r)
+            else:
+                tail = (tail + [line.rstrip()])[-15:]
+        proc.wait(timeout=30)
+        if proc.returncode != 0:
+            rows.append(failed_row(case, f"exit {proc.returncode}: " + " | ".join(tail[-3:])))
+            log(rows[-1])
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+        rows.append(failed_row(case, f"time limit {limit:.0f} s reached (killed)"))
+        log(rows[-1])
+    return rows
+
+
+def failed_row(case: dict, why: str) -> dict:
+    label = {k: v for k, v in case.items() if k not in ("workload", "time_limit_s")}
+    return {
+        "workload": case["workload"],
+        "variant": json.dumps(label),
+        "batch": None,
+        "precision": case.get("dtype", "float64"),
+        "compile_s": None,
+        "rate": None,
+        "unit": "",
+        "wall_s": None,
+        "peak_mb": None,
+        "notes": "NOT MEASURED: " + why,
+        "case": case["workload"],
+    }
+
+
+def _num(x, fmt: str) -> str:
+    return "-" if x is None else format(x, fmt)
+
+
+def table(rows: list[dict]) -> str:
+    head = "| workload | variant | batch | precision | compile [s] | rate | unit | wall [s] "
+    head += "| peak [MiB] | notes |\n|---|---|---|---|---|---|---|---|---|---|\n"
+    body = "".join(
+        f"| {r['workload']} | {r['variant']} | {_num(r['batch'], 'd')} | {r['precision']} "
+        f"| {_num(r['compile_s'], '.1f')} | {_num(r['rate'], '.4g')} | {r['unit']} "
+        f"| {_num(r['wall_s'], '.3g')} | {_num(r['peak_mb'], '.0f')} | {r['notes']} |\n"
+        for r in rows
+    )
+    return head + body
+
+
+def ratios(rows: list[dict]) -> list[str]:
+    """Ratios of rates measured in this run (same machine), and the targets."""
+    out = []
+    measured = [r for r in rows if r["rate"]]
+    k_e = [r for r in measured if r["workload"] == "cartesian_stiffness"]
+    for prec in ("float64", "float32"):
+        best = max((r for r in k_e if r["precision"] == prec), key=lambda r: r["rate"], default=0)
+        if best:
+            out.append(
+                f"cartesian_stiffness {prec}: best {best['rate']:.3g} samples/s "
+                f"(batch {best['batch']}, {best['variant']}); target 1e6/s (float64): "
+                f"{best['rate'] / 1e6:.2f}x"
+            )
+    for r in measured:
+        if r["workload"] == "trajectory, friction" and r["batch"] == 1024:
+            wall = 1024 * 20.0 / r["rate"]
+            out.append(
+                f"trajectory 1024 x 20 s ({r['variant']}): {wall:.1f} s wall (target <= 60 s)"
+            )
+    mj = {
+        r["batch"]: r
+        for r in measured
+        if r["workload"] == "frictionless rollout" and r["variant"].startswith("MuJoCo C DISCRETE")
+    }
+    ref = max(mj.values(), key=lambda r: r["rate"], default=None)
+    if ref:
+        for r in measured:
+            if r["workload"] == "frictionless rollout" and not r["variant"].startswith("MuJoCo"):
+                out.append(
+                    f"frictionless, batch {r['batch']}: {r['variant']} / {ref['variant']} "
+                    f"(batch {ref['batch']}) = {r['rate'] / ref['rate']:.2f}x (target >= 5x)"
+                )
+    depth = sorted(
+        (r for r in measured if r["workload"] == "mjx depth"), key=lambda r: r["variant"]
+    )
+    if depth:
+        per_step = ", ".join(f"{r['variant'].split(', ')[-1]}: {r['notes'].split(';')[0]}"
+                             for r in depth)  # fmt: skip
+        out.append(f"MJX depth check (batch 1): {per_step}")
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--device", choices=("cpu", "gpu"), default="cpu")
+    ap.add_argument("--suite", choices=sorted(SUITES), default=None,
+                    help="case list (default: gpu on --device gpu, quick on cpu)")  # fmt: skip
+    ap.add_argument("--only", default="", help="comma-separated workload names to keep")
+    ap.add_argument("--budget", type=float, default=3600.0, help="total seconds for the suite")
+    ap.add_argument("--out", default=None, help="output folder (default out/bench-<device>)")
+    ap.add_argument("--child", default=None, help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.child:
+        return child(json.loads(args.child))
+
+    suite = SUITES[args.suite or ("gpu" if args.device == "gpu" else "quick")]
+    only = {w for w in args.only.split(",") if w}
+    unknown = only - {c["workload"] for _, c in GPU_SUITE + QUICK_SUITE}
+    if unknown:
+        ap.error(f"--only: unknown workload(s) {sorted(unknown)}")
+    suite = [(t, c) for t, c in suite if not only or c["workload"] in only]
+    out = Path(args.out or ROOT / "out" / f"bench-{args.device}")
+    out.mkdir(parents=True, exist_ok=True)
+    env = dict(os.environ, JAX_PLATFORMS="cuda" if args.device == "gpu" else "cpu")
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    env["PYTHONUNBUFFERED"] = "1"
+    header = {
+        "versions": versions(),
+        "host": host(),
+        "device_flag": args.device,
+        "started": time.strftime("%Y-%m-%d %H:%M:%S"),
+        "command": " ".join(sys.argv),
+    }
+    print(json.dumps(header), flush=True)
+    log_path = out / "rows.jsonl"
+    log_path.write_text("")
+
+    def log(r: dict) -> None:
+        with log_path.open("a") as fh:
+            fh.write(json.dumps(r) + "\n")
+        print(
+            f"  {r['workload']:22s} {r['variant'][:48]:48s} batch {_num(r['batch'], 'd'):>8s}"
+            f" {r['precision']}: {_num(r['rate'], '.4g')} {r['unit']}, compile "
+            f"{_num(r['compile_s'], '.1f')} s  {r['notes'][:90]}",
+            flush=True,
+        )
+
+    rows: list[dict] = []
+    start = time.perf_counter()
+    timed_out: set[str] = set()  # workloads whose case hit its limit: later (larger) ones skip
+    for limit, case in suite:
+        left = args.budget - (time.perf_counter() - start)
+        if left < 30 or case["workload"] in timed_out:
+            why = "suite budget spent" if left < 30 else "an earlier, smaller case timed out"
+            rows.append(failed_row(case, why))
+            log(rows[-1])
+            continue
+        print(f"[{time.perf_counter() - start:6.0f} s] {json.dumps(case)}", flush=True)
+        got = run_case(min(limit, left), case, env, log)
+        if case["workload"] == "mjx_rollout" and "time limit" in got[-1]["notes"]:
+            timed_out.add(case["workload"])
+        rows += got
+    lines = ratios(rows)
+    device = next((r["device"] for r in rows if r.get("device")), args.device)
+    md = f"# Benchmark table ({device})\n\n`{header['command']}`, {header['started']}\n\n"
+    md += f"Versions: {json.dumps(header['versions'])}\n\nHost: {json.dumps(header['host'])}\n\n"
+    md += table(rows) + "\n" + "".join(f"- {line}\n" for line in lines)
+    md += f"- {TARGETS}\n"
+    (out / "benchmark.json").write_text(json.dumps({**header, "rows": rows}, indent=1) + "\n")
+    (out / "benchmark.md").write_text(md)
+    print("\n" + md, flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
