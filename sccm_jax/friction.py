@@ -25,7 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from sccm_jax.arm import Arm
-from sccm_jax.kinematics import crossing_vector, joint_pairs
+from sccm_jax.kinematics import crossing_vector, joint_pairs, per_joint
 
 
 def hole_mask(arm: Arm) -> np.ndarray:
@@ -66,6 +66,17 @@ def _angle_between(u: jax.Array, v: jax.Array) -> jax.Array:
     return jnp.arctan2(norm, jnp.sum(u * v, axis=-1))
 
 
+@per_joint
+def _wrap_angles(t1, t2, radius, angle, offset, inbound, outbound):
+    """(proximal, distal) wrap angles (W, N) from the joint angles (1, N) (`hole_wrap_angles`)."""
+    cross_piece = jnp.stack(crossing_vector(t1, t2, radius, angle, offset), -1)
+    ox, oy, oz = outbound[..., 0], outbound[..., 1], outbound[..., 2]
+    c1, s1, c2, s2 = jnp.cos(t1), jnp.sin(t1), jnp.cos(t2), jnp.sin(t2)
+    x1, y1, z1 = c1 * ox + s1 * oz, oy, -s1 * ox + c1 * oz  # Ry(t1)
+    outbound_prox = jnp.stack([x1, c2 * y1 - s2 * z1, s2 * y1 + c2 * z1], -1)  # then Rx(t2)
+    return _angle_between(inbound, cross_piece), _angle_between(cross_piece, outbound_prox)
+
+
 def hole_wrap_angles(arm: Arm, theta: jax.Array) -> jax.Array:
     """(W, N, 2) wrap angle eta of Eq. 30 at every hole [rad].
 
@@ -73,23 +84,22 @@ def hole_wrap_angles(arm: Arm, theta: jax.Array) -> jax.Array:
     along +z for j = 0) and the crossing piece, both in frame R_(j-1). Distal hole: angle
     between the crossing piece and the outbound piece inside link j (the inbound piece of
     joint j + 1), compared in frame R_(j-1) after rotating the outbound piece by
-    ``Rx(t2_j) Ry(t1_j)``. Zero at the anchor and at holes the cable does not pass.
+    ``Rx(t2_j) Ry(t1_j)``. Zero at the anchor and at holes the cable does not pass. Each
+    depends on its own joint's angles only (`kinematics.per_joint`: cheap force Jacobians).
     """
     t1, t2 = joint_pairs(arm, theta)
-    t1b, t2b = t1[None, :], t2[None, :]
-    cross_piece = jnp.stack(
-        crossing_vector(t1b, t2b, arm.hole_radius, arm.hole_angle, arm.disc_offset[None, :]), -1
-    )
     inbound = _inbound_pieces(arm)
     outbound = jnp.concatenate([inbound[:, 1:], inbound[:, :1]], axis=1)  # last column unused
-    ox, oy, oz = outbound[..., 0], outbound[..., 1], outbound[..., 2]
-    c1, s1, c2, s2 = jnp.cos(t1b), jnp.sin(t1b), jnp.cos(t2b), jnp.sin(t2b)
-    x1, y1, z1 = c1 * ox + s1 * oz, oy, -s1 * ox + c1 * oz  # Ry(t1)
-    outbound_prox = jnp.stack([x1, c2 * y1 - s2 * z1, s2 * y1 + c2 * z1], -1)  # then Rx(t2)
-    eta = jnp.stack(
-        [_angle_between(inbound, cross_piece), _angle_between(cross_piece, outbound_prox)], -1
+    prox, dist = _wrap_angles(
+        t1[None, :],
+        t2[None, :],
+        arm.hole_radius,
+        arm.hole_angle,
+        arm.disc_offset[None, :],
+        inbound,
+        outbound,
     )
-    return jnp.where(hole_mask(arm), eta, 0.0)
+    return jnp.where(hole_mask(arm), jnp.stack([prox, dist], -1), 0.0)
 
 
 def hole_shortening(arm: Arm, crossing_change: jax.Array) -> jax.Array:

@@ -9,8 +9,11 @@ Frames (spec): world = base; at theta = 0 the backbone lies along +z with P_0 at
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import jax
 import jax.numpy as jnp
+from jax.custom_derivatives import SymbolicZero
 
 from sccm_jax.arm import Arm
 
@@ -33,6 +36,45 @@ def joint_pairs(arm: Arm, theta: jax.Array) -> tuple[jax.Array, jax.Array]:
     """Split theta (2N,) into (t1, t2), each (N,)."""
     t = jnp.reshape(theta, (arm.n_joints, 2))
     return t[:, 0], t[:, 1]
+
+
+def per_joint(fn: Callable) -> Callable:
+    """``fn(t1, t2, *params)`` with a JVP that exploits locality in the joints.
+
+    Contract: t1, t2 broadcast against every output leaf, and output element ``[..., j]``
+    depends on the angles only through ``t1[..., j], t2[..., j]`` (true of every per-crossing
+    and per-hole quantity: a crossing piece and its hole angles move with their own joint only).
+    Then ``d out / d t1`` is one forward pass seeded with ones, and the JVP of any tangent is
+    ``d1 * dt1 + d2 * dt2``: `jax.jacfwd` over all 2N angles (the force Jacobians of Eq. 28)
+    costs two passes of `fn` instead of 2N, whatever the number of tangents. Tangents of
+    `params` (arm leaves) take the ordinary JVP of `fn`. Same values and derivatives (every
+    order) as `fn` itself.
+    """
+
+    @jax.custom_jvp
+    def local(t1, t2, *params):
+        return fn(t1, t2, *params)
+
+    def rule(primals, tangents):
+        t1, t2, *params = primals
+        dt1, dt2, *dparams = tangents
+        out, d1 = jax.jvp(lambda a: fn(a, t2, *params), (t1,), (jnp.ones_like(t1),))
+        d2 = jax.jvp(lambda b: fn(t1, b, *params), (t2,), (jnp.ones_like(t2),))[1]
+        tangent = jax.tree.map(jnp.zeros_like, out)
+        for d, dt in ((d1, dt1), (d2, dt2)):
+            if not isinstance(dt, SymbolicZero):
+                tangent = jax.tree.map(lambda acc, x, dt=dt: acc + x * dt, tangent, d)
+        if not all(isinstance(dp, SymbolicZero) for dp in dparams):
+            dparams = [
+                jnp.zeros_like(p) if isinstance(dp, SymbolicZero) else dp
+                for p, dp in zip(params, dparams, strict=True)
+            ]
+            extra = jax.jvp(lambda *p: fn(t1, t2, *p), tuple(params), tuple(dparams))[1]
+            tangent = jax.tree.map(jnp.add, tangent, extra)
+        return out, tangent
+
+    local.defjvp(rule, symbolic_zeros=True)
+    return local
 
 
 # ------------------------------------------------------------------------------------------
@@ -65,9 +107,13 @@ def _crossing_inputs(arm: Arm, theta: jax.Array):
     return t1[None, :], t2[None, :], arm.hole_radius, arm.hole_angle, arm.disc_offset[None, :]
 
 
+_local_crossing_length = per_joint(crossing_length)
+
+
 def crossing_lengths(arm: Arm, theta: jax.Array) -> jax.Array:
     """(W, N) length of every driving cable across every joint; 0 where it does not cross."""
-    return jnp.where(arm.crossing_mask, crossing_length(*_crossing_inputs(arm, theta)), 0.0)
+    length = _local_crossing_length(*_crossing_inputs(arm, theta))
+    return jnp.where(arm.crossing_mask, length, 0.0)
 
 
 def cable_lengths(arm: Arm, theta: jax.Array) -> jax.Array:
@@ -84,14 +130,21 @@ def _crossing_fn(arm: Arm):
     return lambda t1, t2: crossing_length(t1, t2, r, b, d)
 
 
+@per_joint
+def _crossing_gradient(t1, t2, radius, angle, offset):
+    """(d l / d t1, d l / d t2) of `crossing_length`, elementwise, by forward mode."""
+
+    def f(a, b):
+        return crossing_length(a, b, radius, angle, offset)
+
+    t1, t2 = jnp.broadcast_arrays(t1, t2, radius)[:2]
+    one, zero = jnp.ones_like(t1), jnp.zeros_like(t1)
+    return jax.jvp(f, (t1, t2), (one, zero))[1], jax.jvp(f, (t1, t2), (zero, one))[1]
+
+
 def crossing_gradients(arm: Arm, theta: jax.Array) -> jax.Array:
     """(W, N, 2) d l_yj / d (t1_j, t2_j) by forward-mode autodiff (the rows of Eq. 4)."""
-    t1, t2 = joint_pairs(arm, theta)
-    f, shape = _crossing_fn(arm), arm.hole_angle.shape
-    t1b, t2b = jnp.broadcast_to(t1, shape), jnp.broadcast_to(t2, shape)
-    one, zero = jnp.ones(shape, t1.dtype), jnp.zeros(shape, t1.dtype)
-    g1 = jax.jvp(f, (t1b, t2b), (one, zero))[1]
-    g2 = jax.jvp(f, (t1b, t2b), (zero, one))[1]
+    g1, g2 = _crossing_gradient(*_crossing_inputs(arm, theta))
     return jnp.where(arm.crossing_mask[..., None], jnp.stack([g1, g2], axis=-1), 0.0)
 
 
