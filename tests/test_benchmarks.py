@@ -1,0 +1,69 @@
+"""benchmarks.run: the orchestrator records what it measured and what it could not (no speed is
+asserted), and a killed case leaves a NOT MEASURED row instead of a gap."""
+
+from __future__ import annotations
+
+import json
+
+from benchmarks import run
+
+
+def _row(workload, variant, batch, rate, **kw):
+    r = {
+        "workload": workload,
+        "variant": variant,
+        "batch": batch,
+        "precision": "float64",
+        "compile_s": 1.0,
+        "rate": rate,
+        "unit": "sim s/s",
+        "wall_s": 1.0,
+        "peak_mb": 10.0,
+        "notes": "",
+    }
+    r.update(kw)
+    return r
+
+
+def test_ratios_against_targets():
+    rows = [
+        _row("cartesian_stiffness", "chunk 65536", 65536, 2.0e6, unit="samples/s"),
+        _row("trajectory, friction", "unroll 1", 1024, 1024 * 20.0 / 40.0),
+        _row("frictionless rollout", "MuJoCo C DISCRETE h = 2 ms, 16 threads", 1024, 100.0),
+        _row("frictionless rollout", "sccm_jax implicit Euler 2 ms, unroll 1", 4096, 700.0),
+    ]
+    lines = run.ratios(rows)
+    assert any("2e+06 samples/s" in line and "2.00x" in line for line in lines)
+    assert any("40.0 s wall" in line for line in lines)
+    assert any("= 7.00x" in line for line in lines)
+
+
+def test_case_that_fails_leaves_a_row(tmp_path):
+    logged = []
+    env = dict(run.os.environ, JAX_PLATFORMS="cpu", PYTHONPATH=str(run.ROOT))
+    case = {"workload": "no_such_workload"}
+    rows = run.run_case(60.0, case, env, logged.append)
+    assert len(rows) == 1 and rows[0]["rate"] is None
+    assert rows[0]["notes"].startswith("NOT MEASURED: exit 1")
+    assert logged == rows
+    assert "| no_such_workload |" in run.table(rows)
+
+
+def test_kernel_case_measures_and_writes(tmp_path):
+    env = dict(run.os.environ, JAX_PLATFORMS="cpu", PYTHONPATH=str(run.ROOT))
+    case = {
+        "workload": "kernel",
+        "kernel": "cartesian_stiffness",
+        "dtype": "float32",
+        "batches": [2],
+        "chunk": 2,
+        "repeats": 1,
+    }
+    rows = run.run_case(120.0, case, env, lambda r: None)
+    assert [r["batch"] for r in rows] == [2]
+    r = rows[0]
+    assert r["rate"] > 0 and r["compile_s"] > 0 and r["device"].startswith("cpu")
+    assert "float32 error vs float64: max" in r["notes"]
+    err = float(r["notes"].split("max ")[1].split(",")[0])
+    assert err < 1e-3  # float32 K_e within 0.1 % of float64 on the sampled configurations
+    json.dumps(rows)  # rows are plain JSON
