@@ -407,12 +407,14 @@ def mjx_rollout(case: dict) -> Iterator[dict]:
 def montecarlo(case: dict) -> Iterator[dict]:
     """`sccm montecarlo` on configs/studies/slit_mc.toml: case samples, batch, chunk, quick.
 
-    Run twice: the first call compiles (compile_s = first - second), the second is timed.
+    The first call compiles; a second, timed call runs if the first took under a third of the
+    time limit (compile_s = first - second); otherwise the rate includes the compile (noted).
     """
     from sccm_jax.sharding import sample_mesh
     from sccm_jax.studies import montecarlo as mc
     from sccm_jax.studies.slit import load_scenario
 
+    deadline = _deadline(case)
     arm = sj.load_arm(CONFIG)
     study = mc.load_study("configs/studies/slit_mc.toml", arm)
     scenario = load_scenario(study.scenario, quick=case.get("quick", False))
@@ -423,11 +425,14 @@ def montecarlo(case: dict) -> Iterator[dict]:
     mesh = sample_mesh(jax.devices()[: case.get("devices")] if case.get("devices") else None)
     setup = mc.prepare(study, arm, scenario)
     start = time.perf_counter()
-    mc.run_samples(study, setup, n, chunk, mesh)
-    first = time.perf_counter() - start
-    start = time.perf_counter()
     res = mc.run_samples(study, setup, n, chunk, mesh)
-    wall = time.perf_counter() - start
+    first = wall = time.perf_counter() - start
+    compile_s, timing = None, "rate includes the compile"
+    if time.perf_counter() + 1.2 * first < deadline:
+        start = time.perf_counter()
+        res = mc.run_samples(study, setup, n, chunk, mesh)
+        wall = time.perf_counter() - start
+        compile_s, timing = max(first - wall, 0.0), "second call timed"
     ok = res["failure"] == 0
     contacts = int((res["contact"].astype(bool) & ok).sum())
     steps = (setup.crossing.time.shape[0] - 1) * setup.settings.output_every
@@ -436,11 +441,11 @@ def montecarlo(case: dict) -> Iterator[dict]:
         f"{'quick' if case.get('quick') else 'full'} crossing, {steps} steps, "
         f"{len(mesh.devices.flat)} device(s)",
         n,
-        compile_s=max(first - wall, 0.0),
+        compile_s=compile_s,
         rate=n / wall,
         unit="samples/s",
         wall_s=wall,
-        notes=f"batch {case['batch']}, chunk {chunk}; {int(ok.sum())} simulated, "
+        notes=f"{timing}; batch {case['batch']}, chunk {chunk}; {int(ok.sum())} simulated, "
         f"{contacts} contact; mean min clearance "
         f"{1e3 * float(np.mean(res['min_clearance'][ok])):.3f} mm",
     )
