@@ -260,6 +260,15 @@ def ratios(rows: list[dict]) -> list[str]:
     return out
 
 
+def report(rows: list[dict], header: dict, device_flag: str) -> str:
+    """The markdown page: command, versions, host, the table, the ratios and the targets."""
+    device = next((r["device"] for r in rows if r.get("device")), device_flag)
+    md = f"# Benchmark table ({device})\n\n`{header['command']}`, {header['started']}\n\n"
+    md += f"Versions: {json.dumps(header['versions'])}\n\nHost: {json.dumps(header['host'])}\n\n"
+    md += table(rows) + "\n" + "".join(f"- {line}\n" for line in ratios(rows))
+    return md + f"- {TARGETS}\n"
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--device", choices=("cpu", "gpu"), default="cpu")
@@ -268,16 +277,31 @@ def main(argv=None) -> int:
     ap.add_argument("--only", default="", help="comma-separated workload names to keep")
     ap.add_argument("--budget", type=float, default=3600.0, help="total seconds for the suite")
     ap.add_argument("--out", default=None, help="output folder (default out/bench-<device>)")
+    ap.add_argument("--cases", default=":", help="slice of the suite to run, e.g. 0:5 or 5:")
+    ap.add_argument(
+        "--render", nargs="*", default=None, help="only write the table from these rows.jsonl files"
+    )
     ap.add_argument("--child", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child:
         return child(json.loads(args.child))
+    if args.render is not None:
+        rows = [json.loads(line) for f in args.render for line in Path(f).read_text().splitlines()]
+        header = {"versions": {}, "host": {}, "started": "", "command": " ".join(sys.argv)}
+        md = report(rows, header, args.device)
+        if args.out:
+            Path(args.out).mkdir(parents=True, exist_ok=True)
+            (Path(args.out) / "benchmark.md").write_text(md)
+        print(md)
+        return 0
 
     suite = SUITES[args.suite or ("gpu" if args.device == "gpu" else "quick")]
     only = {w for w in args.only.split(",") if w}
     unknown = only - {c["workload"] for _, c in GPU_SUITE + QUICK_SUITE}
     if unknown:
         ap.error(f"--only: unknown workload(s) {sorted(unknown)}")
+    first, _, last = args.cases.partition(":")
+    suite = suite[int(first) if first else None : int(last) if last else None]
     suite = [(t, c) for t, c in suite if not only or c["workload"] in only]
     out = Path(args.out or ROOT / "out" / f"bench-{args.device}")
     out.mkdir(parents=True, exist_ok=True)
@@ -320,12 +344,7 @@ def main(argv=None) -> int:
         if case["workload"] == "mjx_rollout" and "time limit" in got[-1]["notes"]:
             timed_out.add(case["workload"])
         rows += got
-    lines = ratios(rows)
-    device = next((r["device"] for r in rows if r.get("device")), args.device)
-    md = f"# Benchmark table ({device})\n\n`{header['command']}`, {header['started']}\n\n"
-    md += f"Versions: {json.dumps(header['versions'])}\n\nHost: {json.dumps(header['host'])}\n\n"
-    md += table(rows) + "\n" + "".join(f"- {line}\n" for line in lines)
-    md += f"- {TARGETS}\n"
+    md = report(rows, header, args.device)
     (out / "benchmark.json").write_text(json.dumps({**header, "rows": rows}, indent=1) + "\n")
     (out / "benchmark.md").write_text(md)
     print("\n" + md, flush=True)
