@@ -178,3 +178,41 @@ def test_other_arm_shapes(n_seg, n_j, n_w):
     assert sj.cable_jacobian(arm, theta).shape == (n_seg * n_w, 2 * n_seg * n_j)
     # w cables evenly spaced: at theta = 0 the bending moments of equal tensions cancel
     np.testing.assert_allclose(sj.cable_jacobian(arm, theta).sum(0), 0, atol=1e-15)
+
+
+def test_per_joint_jvp_matches_plain_autodiff(paper_arm, rng):
+    """The local JVP of `per_joint` (2 seeded passes, then multiply-adds) gives the same first
+    and second derivatives as plain autodiff of the same function, in the angles and in the arm
+    leaves (hole radii), for the crossing lengths and for the friction wrap angles."""
+    from sccm_jax import friction
+
+    arm = paper_arm
+    theta = jnp.asarray(rng.uniform(-0.2, 0.2, 2 * arm.n_joints))
+
+    def lengths(fn, th, radius):
+        t1, t2 = kin.joint_pairs(arm, th)
+        return fn(t1[None], t2[None], radius, arm.hole_angle, arm.disc_offset[None])
+
+    plain, local = kin.crossing_length, kin.per_joint(kin.crossing_length)
+    jac = [jax.jacfwd(lengths, 1)(f, theta, arm.hole_radius) for f in (plain, local)]
+    np.testing.assert_allclose(jac[1], jac[0], rtol=1e-12, atol=1e-15)
+    rev = jax.jacrev(lengths, 1)(local, theta, arm.hole_radius)
+    np.testing.assert_allclose(rev, jac[0], rtol=1e-12, atol=1e-15)
+
+    def energy(fn, th, radius):  # a scalar mixing joints, for second derivatives
+        return jnp.sum(jnp.sin(3.0 * lengths(fn, th, radius)).sum(0) * jnp.arange(arm.n_joints))
+
+    hess = [jax.hessian(energy, 1)(f, theta, arm.hole_radius) for f in (plain, local)]
+    np.testing.assert_allclose(hess[1], hess[0], rtol=1e-10, atol=1e-12)
+    mixed = [jax.jacfwd(jax.grad(energy, 1), 2)(f, theta, arm.hole_radius) for f in (plain, local)]
+    np.testing.assert_allclose(mixed[1], mixed[0], rtol=1e-10, atol=1e-12)
+
+    # the wrap angles: against central differences of the same function
+    jw = jax.jacfwd(lambda th: friction.hole_wrap_angles(arm, th))(theta)
+    step = 1e-6
+    for i in (0, 1, 17, 2 * arm.n_joints - 1):
+        e = jnp.zeros_like(theta).at[i].set(step)
+        fd = (
+            friction.hole_wrap_angles(arm, theta + e) - friction.hole_wrap_angles(arm, theta - e)
+        ) / (2 * step)
+        np.testing.assert_allclose(jw[..., i], fd, atol=1e-8)
