@@ -287,7 +287,12 @@ def main(argv=None) -> int:
         return child(json.loads(args.child))
     if args.render is not None:
         rows = [json.loads(line) for f in args.render for line in Path(f).read_text().splitlines()]
-        header = {"versions": {}, "host": {}, "started": "", "command": " ".join(sys.argv)}
+        saved = Path(args.render[0]).parent / "header.json"  # written next to the rows, if any
+        header = json.loads(saved.read_text()) if saved.exists() else {}
+        header = {"versions": {}, "host": {}, "started": "", **header}
+        header["command"] = (
+            f"{header.get('command', '')} (rendered from {len(args.render)} file(s))"
+        )
         md = report(rows, header, args.device)
         if args.out:
             Path(args.out).mkdir(parents=True, exist_ok=True)
