@@ -1,7 +1,6 @@
 """Dynamics rollout speed and integrator study (printed, not asserted).
 
     python benchmarks/dynamics.py                  # 20 s paper trajectory + MuJoCo C ratio
-    python benchmarks/dynamics.py --batch 1024 --batch-seconds 20 --device gpu
     python benchmarks/dynamics.py --step-study     # largest stable step, accuracy (slow: minutes)
 
 Trajectory: the scenario (default configs/scenarios/paper_trajectory.toml: friction, linkage
@@ -11,7 +10,7 @@ MuJoCo C: the exported MJCF with spatial-tendon springs (driving cables) and fix
 (linkage), i.e. the frictionless, undamped cable network, tool on, released at rest from a small
 perturbation with the motors holding; `mj_step` in this process, against our rollout of the same
 frictionless arm from the same state. Reported as simulated seconds per wall second.
-Batch: vmap over rollouts whose driving pretension is spread over 25-35 N.
+Batched rollouts (vmap, GPU): `python -m benchmarks.run` (trajectory and frictionless cases).
 Step study: each integrator over a range of steps on the scenario; "stable" means the rollout
 did not diverge (non-finite, joint angle or kinetic-energy limit); accuracy is the largest joint
 angle difference to a reference run (the linearly implicit midpoint rule at 0.5 ms, which the
@@ -140,36 +139,6 @@ def mujoco_ratio(args) -> None:
                 print(f"  speed ratio MuJoCo C {mj_name} / sccm_jax {integ}: {rate / our:6.2f}")
 
 
-def batch(args) -> None:
-    arm, scenario, plan, _ = plan_and_settings(args.config, args.scenario)
-    settings = scenario.settings
-    end = min(args.batch_seconds, float(plan.time[-1]))
-    n = int(np.ceil(end / settings.output_dt - 1e-9))
-    pretension = jnp.linspace(25.0, 35.0, args.batch)
-
-    def one(f0):
-        a = arm.replace(cable_pretension=jnp.full(arm.n_cables, f0))
-        carry, (theta, _) = dy.motor_rollout(
-            a, plan.time, plan.motor, plan.joint_angles[0], None, n, settings
-        )
-        return carry.failure, theta[-1]
-
-    start = time.perf_counter()
-    exe = jax.jit(jax.vmap(one)).lower(pretension).compile()
-    t_compile = time.perf_counter() - start
-    start = time.perf_counter()
-    failure, last = exe(pretension)
-    jax.block_until_ready(last)
-    wall = time.perf_counter() - start
-    sim_s = n * settings.output_dt
-    print(
-        f"\nbatch of {args.batch} rollouts x {sim_s:g} s on {jax.devices()[0].device_kind}: "
-        f"compile {t_compile:.1f} s, wall {wall:.2f} s, "
-        f"{args.batch * sim_s / wall:.1f} simulated s per wall s, "
-        f"{int(np.sum(np.asarray(failure) != 0))} diverged"
-    )
-
-
 STUDY = (  # the first entry is the reference
     ("linear_implicit_midpoint", 5e-4, 20),
     ("semi_implicit_euler", 5e-5, 1),
@@ -237,8 +206,6 @@ def main() -> None:
     parser.add_argument("--config", default="configs/paper.toml")
     parser.add_argument("--scenario", default="configs/scenarios/paper_trajectory.toml")
     parser.add_argument("--device", default=None, help="cpu or gpu (default: JAX's default)")
-    parser.add_argument("--batch", type=int, default=0, help="also time vmap over this batch")
-    parser.add_argument("--batch-seconds", type=float, default=20.0)
     parser.add_argument("--mujoco-seconds", type=float, default=2.0)
     parser.add_argument("--no-trajectory", action="store_true", help="skip trajectory + MuJoCo")
     parser.add_argument("--step-study", action="store_true", help="integrator step study")
@@ -251,8 +218,6 @@ def main() -> None:
     if not args.no_trajectory:
         trajectory(args)
         mujoco_ratio(args)
-    if args.batch:
-        batch(args)
     if args.step_study:
         step_study(args)
 

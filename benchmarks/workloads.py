@@ -154,32 +154,18 @@ def _pretensions(arm, batch: int) -> jax.Array:
     return jnp.linspace(f0 * 5 / 6, f0 * 7 / 6, batch)
 
 
-def chunked_rollouts(
-    arm, plan_time, motor, theta0, pretension, seconds, settings, chunk_seconds, deadline
-):
-    """vmap over pretensions of `dy.advance` in chunks of `chunk_seconds`, timed per chunk.
-
-    Returns (compile_s, wall_s, simulated_s_done, failures, note). Stops early once the next
-    chunk would end past `deadline` (time.perf_counter() value) and says so in the note; the
-    rate is then measured on the chunks run.
-    """
-    per_chunk = int(round(chunk_seconds / settings.output_dt))
-    n_chunks = int(round(seconds / chunk_seconds))
-
-    def one(f0, carry):
-        a = arm.replace(cable_pretension=jnp.full(arm.n_cables, f0))
-        force = dy.cable_force_fn(a, plan_time, motor)
-        return dy.advance(a, force, carry, per_chunk, settings)[0]
-
-    batch = pretension.shape[0]
-    carry = jax.vmap(lambda _: dy.initial_carry(theta0, None))(pretension)
+def timed_chunks(one, batched, carry, n_chunks: int, deadline: float):
+    """Compile ``jit(vmap(one))(*batched, carry) -> carry`` (carry donated) and call it
+    `n_chunks` times, each call timed. Returns (compile_s, wall_s, chunks_run, failures, note):
+    stops early once the next chunk would end past `deadline` (a time.perf_counter() value)
+    and says so in the note; the rate is then measured on the chunks run."""
     start = time.perf_counter()
-    exe = jax.jit(jax.vmap(one), donate_argnums=1).lower(pretension, carry).compile()
+    exe = jax.jit(jax.vmap(one), donate_argnums=len(batched)).lower(*batched, carry).compile()
     compile_s = time.perf_counter() - start
     wall, done, note = 0.0, 0, ""
     for k in range(n_chunks):
         start = time.perf_counter()
-        carry = _block(exe(pretension, carry))
+        carry = _block(exe(*batched, carry))
         took = time.perf_counter() - start
         wall += took
         done += 1
@@ -187,51 +173,71 @@ def chunked_rollouts(
             note = f"stopped at the time limit: {done} of {n_chunks} chunks"
             break
     failures = int(np.sum(np.asarray(carry.failure) != 0))
-    del batch
-    return compile_s, wall, done * chunk_seconds, failures, note
+    return compile_s, wall, done, failures, note
+
+
+def rollout_rows(workload, variant, arm, force_for, thetas, pretension, case, settings):
+    """One row: vmap over rollouts (initial angles `thetas` (B, 2N), per-rollout pretension
+    (B,) or None) of `dy.advance` in chunks of ``case["chunk_seconds"]``."""
+    per_chunk = int(round(case["chunk_seconds"] / settings.output_dt))
+    n_chunks = int(round(case["seconds"] / case["chunk_seconds"]))
+    batched = () if pretension is None else (pretension,)
+
+    def one(*args):
+        *f0, carry = args
+        a = arm if not f0 else arm.replace(cable_pretension=jnp.full(arm.n_cables, f0[0]))
+        return dy.advance(a, force_for(a), carry, per_chunk, settings)[0]
+
+    carry = jax.vmap(lambda th: dy.initial_carry(th + 0.0, None))(thetas)  # own buffers
+    compile_s, wall, done, failures, note = timed_chunks(
+        one, batched, carry, n_chunks, _deadline(case)
+    )
+    batch = thetas.shape[0]
+    rate = batch * done * case["chunk_seconds"] / wall
+    notes = [f"{failures} diverged"]
+    if workload.startswith("trajectory"):
+        notes.append(
+            f"1024 x {case['seconds']:g} s would take {1024 * case['seconds'] / rate:.1f} s"
+        )
+    return row(
+        workload,
+        variant,
+        batch,
+        compile_s=compile_s,
+        rate=rate,
+        unit="sim s/s",
+        wall_s=wall,
+        notes="; ".join(notes + ([note] if note else [])),
+    )
 
 
 def _deadline(case: dict) -> float:
-    return time.perf_counter() + case.get("time_limit_s", 1e9)
+    """The case's end (perf_counter value), fixed at the first call: time_limit_s from then."""
+    return case.setdefault("_deadline", time.perf_counter() + case.get("time_limit_s", 1e9))
 
 
 def trajectory(case: dict) -> Iterator[dict]:
     """The 20 s paper trajectory with friction (configs/scenarios/paper_trajectory.toml).
 
     case: batches, seconds, chunk_seconds, unroll (list: one row per value), time_limit_s.
-    Rate = rollouts x simulated seconds per wall second.
+    Rate = rollouts x simulated seconds per wall second; rollout i has its own pretension.
     """
     arm = sj.load_arm(CONFIG)
     scenario = dy.load_scenario(TRAJECTORY)
     arm = scenario.arm_for(arm)
     plan = _block(dy.plan_scenario(arm, scenario))
-    deadline = _deadline(case)
+
+    def force_for(a):
+        return dy.cable_force_fn(a, plan.time, plan.motor)
+
     for batch in case["batches"]:
+        thetas = jnp.broadcast_to(plan.joint_angles[0], (batch, 2 * arm.n_joints))
         for unroll in case.get("unroll", [1]):
             settings = dataclasses.replace(scenario.settings, unroll=unroll)
-            compile_s, wall, sim, failures, note = chunked_rollouts(
-                arm,
-                plan.time,
-                plan.motor,
-                plan.joint_angles[0],
-                _pretensions(arm, batch),
-                case["seconds"],
-                settings,
-                case["chunk_seconds"],
-                deadline,
-            )
-            rate = batch * sim / wall
-            notes = f"{failures} diverged; 1024 x {case['seconds']:g} s would take "
-            notes += f"{1024 * case['seconds'] / rate:.1f} s"
-            yield row(
-                "trajectory, friction",
-                f"implicit Euler 2 ms, unroll {unroll}",
-                batch,
-                compile_s=compile_s,
-                rate=rate,
-                unit="sim s/s",
-                wall_s=wall,
-                notes="; ".join(x for x in (notes, note) if x),
+            variant = f"implicit Euler 2 ms, unroll {unroll}"
+            pretension = _pretensions(arm, batch)
+            yield rollout_rows(
+                "trajectory, friction", variant, arm, force_for, thetas, pretension, case, settings
             )
 
 
@@ -300,52 +306,20 @@ def frictionless(case: dict) -> Iterator[dict]:
     """
     arm = frictionless_arm(case.get("joints_per_segment", 6))
     plan_time, motor = jnp.array([0.0, 1.0]), jnp.zeros((2, arm.n_cables))
-    deadline = _deadline(case)
+
+    def force_for(a):
+        return dy.cable_force_fn(a, plan_time, motor)
+
     for batch in case["batches"]:
         thetas = jnp.asarray(initial_thetas(arm, batch))
         for unroll in case.get("unroll", [1]):
             settings = dy.Settings(
                 time_step=2e-3, output_every=25, jacobian_every=25, unroll=unroll
             )
-            compile_s, wall, sim, failures, note = _frictionless_batch(
-                arm, plan_time, motor, thetas, case, settings, deadline
+            variant = f"sccm_jax implicit Euler 2 ms, unroll {unroll}"
+            yield rollout_rows(
+                "frictionless rollout", variant, arm, force_for, thetas, None, case, settings
             )
-            yield row(
-                "frictionless rollout",
-                f"sccm_jax implicit Euler 2 ms, unroll {unroll}",
-                batch,
-                compile_s=compile_s,
-                rate=batch * sim / wall,
-                unit="sim s/s",
-                wall_s=wall,
-                notes="; ".join(x for x in (f"{failures} diverged", note) if x),
-            )
-
-
-def _frictionless_batch(arm, plan_time, motor, thetas, case, settings, deadline):
-    per_chunk = int(round(case["chunk_seconds"] / settings.output_dt))
-    n_chunks = int(round(case["seconds"] / case["chunk_seconds"]))
-    force = dy.cable_force_fn(arm, plan_time, motor)
-
-    def one(carry):
-        return dy.advance(arm, force, carry, per_chunk, settings)[0]
-
-    carry = jax.vmap(lambda th: dy.initial_carry(th + 0.0, None))(thetas)  # own buffers
-    start = time.perf_counter()
-    exe = jax.jit(jax.vmap(one), donate_argnums=0).lower(carry).compile()
-    compile_s = time.perf_counter() - start
-    wall, done, note = 0.0, 0, ""
-    for k in range(n_chunks):
-        start = time.perf_counter()
-        carry = _block(exe(carry))
-        took = time.perf_counter() - start
-        wall += took
-        done += 1
-        if k + 1 < n_chunks and time.perf_counter() + took > deadline:
-            note = f"stopped at the time limit: {done} of {n_chunks} chunks"
-            break
-    failures = int(np.sum(np.asarray(carry.failure) != 0))
-    return compile_s, wall, done * case["chunk_seconds"], failures, note
 
 
 def mjx_rollout(case: dict) -> Iterator[dict]:

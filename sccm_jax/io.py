@@ -93,6 +93,21 @@ def save_figure(fig, path: Path) -> Path:
     return write_bytes(path, buf.getvalue())
 
 
+def study_inputs(study, config: str, arm, **extra) -> dict:
+    """The inputs block of a study's summary: its file, its fields (a dataclass), the arm config,
+    the arm's name, the seed, then `extra`."""
+    import dataclasses
+
+    inputs = {
+        "study_file": study.source,
+        "study": dataclasses.asdict(study),
+        "config": config,
+        "arm": arm.name,
+        "seed": study.seed,
+    }
+    return {**inputs, **extra}
+
+
 def write_summary(out_dir: Path, command: str, inputs: dict, results: dict) -> Path:
     """``summary.json``: the command, its inputs, its key numbers and the versions."""
     return write_json(

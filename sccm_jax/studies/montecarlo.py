@@ -596,17 +596,15 @@ def run_study(
     figs = histograms(res, out_dir, f"{study.name}: {study.samples} samples, seed {study.seed}")
     figs += sensitivity_figure(summary, out_dir)
     summary["files"] = ["samples.npz", *[Path(f).name for f in figs]]
-    inputs = {
-        "study_file": study.source,
-        "study": dataclasses.asdict(study),
-        "config": config,
-        "arm": arm.name,
-        "seed": study.seed,
-        "samples": study.samples,
-        "chunk": study.chunk,
-        "batch": study.batch,
-        "devices": device_summary(mesh),
-        "nominal_values": dict(zip(SCALARS, np.asarray(nominal_values(arm)).tolist(), strict=True)),
-    }
+    inputs = io.study_inputs(
+        study,
+        config,
+        arm,
+        samples=study.samples,
+        chunk=study.chunk,
+        batch=study.batch,
+        devices=device_summary(mesh),
+        nominal_values=dict(zip(SCALARS, np.asarray(nominal_values(arm)).tolist(), strict=True)),
+    )
     io.write_summary(out_dir, "montecarlo", inputs, summary)
     return summary

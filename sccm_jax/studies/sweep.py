@@ -361,13 +361,6 @@ def run_study(arm: Arm, study: Study, out_dir: Path, config: str = "") -> dict:
         },
         "files": ["results.npz", "results.csv", *[Path(f).name for f in figures]],
     }
-    inputs = {
-        "study_file": study.source,
-        "study": dataclasses.asdict(study),
-        "config": config,
-        "arm": arm.name,
-        "seed": study.seed,
-        "tension_pattern": TENSION_ASSUMPTION,
-    }
+    inputs = io.study_inputs(study, config, arm, tension_pattern=TENSION_ASSUMPTION)
     io.write_summary(out_dir, "sweep", inputs, results)
     return results

@@ -529,12 +529,6 @@ def run_study(study: TuneStudy, arm: Arm, out_dir: Path, config: str = "") -> di
         "constraints": cons,
         "files": ["history.npz", Path(fig).name],
     }
-    inputs = {
-        "study_file": study.source,
-        "study": dataclasses.asdict(study),
-        "config": config,
-        "arm": arm.name,
-        "seed": study.seed,
-    }
+    inputs = io.study_inputs(study, config, arm)
     io.write_summary(out_dir, "tune", inputs, results)
     return results
