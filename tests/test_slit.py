@@ -1,4 +1,5 @@
-"""Slit geometry, clearances and contact detection (paper Sec. 5.5), and the crossing scenario."""
+"""The slit-crossing scenario (paper Sec. 5.5): contact timing of a crossing, the scenario file,
+the planned crossing."""
 
 import math
 
@@ -7,45 +8,16 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from conftest import small_dict
+from test_clearance import straight_arm_slit
 
 import sccm_jax as sj
+from sccm_jax import clearance as C
 from sccm_jax.dynamics import initial_carry
 from sccm_jax.errors import ConfigError
 from sccm_jax.studies import slit as S
 
-
-def _sdf_box(p, lo, hi):
-    """Exact signed distance of points (..., 2) to an axis-aligned rectangle (negative inside)."""
-    c, h = (lo + hi) / 2, (hi - lo) / 2
-    q = np.abs(p - c) - h
-    return np.linalg.norm(np.maximum(q, 0), axis=-1) + np.minimum(q.max(axis=-1), 0)
-
-
-def test_segment_box_distance_against_dense_sampling(rng):
-    f = jax.jit(S.segment_box_distance)
-    t = np.linspace(0, 1, 20001)[:, None]
-    for i in range(300):
-        lo = rng.uniform(-1, 0, 2)
-        hi = lo + rng.uniform(0.1, 1, 2)
-        a = rng.uniform(-2, 2, 2)
-        b = a + rng.uniform(-1, 1, 2) * (i % 4 != 0)  # every 4th segment is a point
-        d = float(f(*map(jnp.asarray, (a, b, lo, hi))))
-        dense = _sdf_box(a + t * (b - a), lo, hi).min()
-        if dense > 0:  # apart: the exact distance (dense sampling is within 1e-7 of it)
-            assert d == pytest.approx(dense, abs=2e-7)
-        else:  # overlapping: minus the penetration depth, at least the deepest point's depth
-            assert d < 0 and -d >= -dense - 1e-12
-            if i % 4 == 0:
-                assert d == pytest.approx(dense, abs=1e-12)  # a point: its own depth
-
-
-_clearances = jax.jit(S.trajectory_clearances)
+_clearances = jax.jit(C.trajectory_clearances)
 _metrics = jax.jit(S.crossing_metrics)
-
-
-def _straight_arm_slit(arm, mouth_z):
-    """Slit along +z (the straight arm's axis), normal +x, centred on the axis."""
-    return S.make_slit([-0.0235, 0.0, mouth_z], [0, 0, 1], [1, 0, 0], 0.047, 0.3, 0.005)
 
 
 @pytest.mark.parametrize("case", ["tool", "link"])
@@ -60,10 +32,10 @@ def test_hand_built_trajectory_touches_at_the_right_time(small_arm, case):
     arm = small_arm
     length = float(jnp.sum(arm.link_length))
     if case == "tool":
-        slit = _straight_arm_slit(arm, length + 0.0125)
+        slit = straight_arm_slit(arm, length + 0.0125)
         sin_c, body = (-0.0235 + 0.0175) / (length + 0.0175), "tool"
     else:
-        slit = _straight_arm_slit(arm, length - 0.04)
+        slit = straight_arm_slit(arm, length - 0.04)
         sin_c, body = (-0.0235 + 0.020) / length, f"link {arm.n_joints - 1} (segment 1)"
     t_contact = -math.asin(sin_c) / 0.03
     time = np.linspace(0.0, 1.0, 1001)
@@ -72,7 +44,7 @@ def test_hand_built_trajectory_touches_at_the_right_time(small_arm, case):
     theta = jnp.asarray(theta)
     clear = np.asarray(_clearances(arm, slit, theta))
     assert clear[0].min() > 0
-    rep = S.contact_report(time, clear, S.body_names(arm))
+    rep = C.contact_report(time, clear, C.body_names(arm))
     first = rep["first_contact"]
     assert rep["contact"] and first is not None
     assert first["body"] == body and first["surface"] == "lower"
@@ -88,19 +60,8 @@ def test_hand_built_trajectory_touches_at_the_right_time(small_arm, case):
     m = _metrics(arm, crossing, theta, initial_carry(theta[0], None), 0.0)
     assert bool(m.contact)
     assert float(m.first_contact_time) == pytest.approx(first["time_s"])
-    assert S.body_names(arm)[int(m.first_contact_body)] == body
+    assert C.body_names(arm)[int(m.first_contact_body)] == body
     assert float(m.amplitude) == pytest.approx(0.0, abs=1e-15)  # the plan is the trajectory
-
-
-def test_clearance_of_the_centred_straight_arm(small_arm):
-    """Centred in a 47 mm slit: the 35 mm tool has 6 mm each side, the 40 mm links 3.5 mm."""
-    arm = small_arm
-    length = float(jnp.sum(arm.link_length))
-    slit = _straight_arm_slit(arm, length - 0.05)
-    c = np.asarray(S.body_clearances(arm, slit, jnp.zeros(2 * arm.n_joints)))
-    assert c[-1] == pytest.approx([0.006, 0.006], abs=1e-12)  # tool
-    assert c[-2] == pytest.approx([0.0035, 0.0035], abs=1e-12)  # last link
-    assert np.all(c[:-3] > 0.0035)  # links before the mouth: farther (only corners count)
 
 
 def _scenario_dict(**approach):

@@ -43,12 +43,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from sccm_jax.arm import Arm, read_toml
+from sccm_jax.clearance import body_names
 from sccm_jax.dynamics import FAILURES, Settings
 from sccm_jax.sharding import device_summary, map_samples, sample_mesh
 from sccm_jax.studies.slit import (
     Crossing,
     Fields,
-    body_names,
     crossing_sample,
     load_scenario,
     prepare_crossing,
