@@ -406,7 +406,8 @@ def _identify_args(p: argparse.ArgumentParser) -> None:
 )
 def cmd_identify(args: argparse.Namespace) -> int:
     import sccm_jax as sj
-    from sccm_jax.studies.identify import load_problem, run_identification
+    from sccm_jax.studies.identify import run_identification
+    from sccm_jax.studies.identify_problem import load_problem
 
     if args.steps is not None and args.steps < 1:
         raise InputError("--steps", f"must be at least 1, got {args.steps}")

@@ -14,6 +14,7 @@ import sccm_jax as sj
 from sccm_jax.cli import main
 from sccm_jax.errors import ConfigError
 from sccm_jax.studies import identify as idf
+from sccm_jax.studies import identify_problem as idp
 
 CONFIG_DEG = [[12.0, -6.0], [-9.0, 14.0]]
 TRUE = {"disc_offset": 8e-3, "cable_area": 3e-7, "cable_pretension": 45.0}
@@ -118,7 +119,7 @@ def test_tension_never_stiffens_the_exact_model(arm):
         }
         for name, value in (("stiffening", 1.8), ("softening", 0.9))
     ]
-    problem = idf.problem_from_dict(_problem_dict(targets, steps=60), arm)
+    problem = idp.problem_from_dict(_problem_dict(targets, steps=60), arm)
     res = idf.summarize(problem, idf.identify(arm, problem))
     stiff, soft = res["targets"]["stiffening"]["trend"], res["targets"]["softening"]["trend"]
     assert not stiff["direction_reproduced"] and stiff["extreme_admissible_growth_ln"] < 0
@@ -129,7 +130,7 @@ def test_tension_never_stiffens_the_exact_model(arm):
 
 
 def test_paper_targets_load_from_paper_module(paper_arm):
-    problem = idf.load_problem(idf.PAPER_TARGETS, paper_arm, quick=True)
+    problem = idp.load_problem(idp.PAPER_TARGETS, paper_arm, quick=True)
     from sccm_jax.studies import paper
 
     by_name = {t.name: t for t in problem.targets}
@@ -141,7 +142,7 @@ def test_paper_targets_load_from_paper_module(paper_arm):
     fig9 = by_name["fig9_first_frequency"]
     assert dict(zip(fig9.tensions, fig9.values, strict=True)) == paper.FIRST_FREQUENCY_FIG9_HZ
     assert by_name["eq35_end_stiffness"].tensions == (None,)  # the arm's (fitted) pretension
-    assert problem.steps < idf.load_problem(idf.PAPER_TARGETS, paper_arm).steps
+    assert problem.steps < idp.load_problem(idp.PAPER_TARGETS, paper_arm).steps
 
 
 @pytest.mark.parametrize(
@@ -175,4 +176,4 @@ def test_bad_input_names_the_key(arm, change, key):
     )
     change(d)
     with pytest.raises(ConfigError, match=key.replace("[", r"\[").replace("]", r"\]")):
-        idf.problem_from_dict(d, arm, source="t.toml")
+        idp.problem_from_dict(d, arm, source="t.toml")
