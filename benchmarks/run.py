@@ -36,15 +36,17 @@ GPU_SUITE = [  # in priority order: a run cut short keeps the first rows
     (120, {"workload": "kernel", "kernel": "cartesian_stiffness",
            "batches": [1, 1024, 65536, 1048576], "chunk": 65536}),
     (200, {"workload": "trajectory", "batches": [1, 1024], "seconds": 20.0, "chunk_seconds": 1.0}),
-    (60, {"workload": "mujoco_c", "batches": [1024],
-          "seconds": 2.0, "integrators": [["DISCRETE", 2e-3], ["IMPLICITFAST", 2e-4]]}),
+    (90, {"workload": "mujoco_c", "batches": [1024],
+          "integrators": [["DISCRETE", 2e-3, 2.0], ["IMPLICITFAST", 2e-4, 0.2]]}),
     (120, {"workload": "frictionless", "batches": [1024, 4096], "seconds": 2.0,
            "chunk_seconds": 1.0}),
     (100, {"workload": "profile", "batch": 1024}),
-    (200, {"workload": "montecarlo", "samples": 1024, "batch": 1024, "chunk": 1024}),
-    (80, {"workload": "mjx_rollout", "links": 10, "batches": [1, 1024], "steps": 100}),
-    (90, {"workload": "mjx_rollout", "links": 20, "batches": [1], "steps": 100}),
-    (120, {"workload": "mjx_rollout", "links": 30, "batches": [1, 1024], "steps": 100}),
+    (300, {"workload": "montecarlo", "samples": 1024, "batch": 1024, "chunk": 1024}),
+    (90, {"workload": "mjx_rollout", "links": 10, "batches": [1], "steps": 100}),
+    (100, {"workload": "mjx_rollout", "links": 20, "batches": [1], "steps": 100}),
+    (130, {"workload": "mjx_rollout", "links": 30, "batches": [1], "steps": 100}),
+    (60, {"workload": "mujoco_c", "batches": [16], "threads": 1,
+          "integrators": [["DISCRETE", 2e-3, 2.0]]}),
     (90, {"workload": "kernel", "kernel": "cartesian_stiffness", "dtype": "float32",
           "batches": [1024, 65536, 1048576], "chunk": 65536}),
     (90, {"workload": "kernel", "kernel": "natural_frequencies",
@@ -54,6 +56,7 @@ GPU_SUITE = [  # in priority order: a run cut short keeps the first rows
     (90, {"workload": "kernel", "kernel": "cartesian_stiffness",
           "batches": [1048576], "chunk": 131072}),
     (240, {"workload": "trajectory", "batches": [4096], "seconds": 20.0, "chunk_seconds": 1.0}),
+    (240, {"workload": "mjx_rollout", "links": 10, "batches": [64], "steps": 100}),
 ]  # fmt: skip
 
 QUICK_SUITE = [
@@ -64,8 +67,7 @@ QUICK_SUITE = [
     (90, {"workload": "kernel", "kernel": "natural_frequencies", "batches": [16], "chunk": 16,
           "repeats": 2}),
     (150, {"workload": "trajectory", "batches": [1], "seconds": 0.2, "chunk_seconds": 0.1}),
-    (60, {"workload": "mujoco_c", "batches": [8], "seconds": 0.2,
-          "integrators": [["DISCRETE", 2e-3]]}),
+    (60, {"workload": "mujoco_c", "batches": [8], "integrators": [["DISCRETE", 2e-3, 0.2]]}),
     (120, {"workload": "frictionless", "batches": [8], "seconds": 0.2, "chunk_seconds": 0.1,
            "unroll": [1, 5]}),
     (120, {"workload": "mjx_rollout", "links": 5, "batches": [1, 4], "steps": 10}),
@@ -336,7 +338,7 @@ def main(argv=None) -> int:
 
     rows: list[dict] = []
     start = time.perf_counter()
-    timed_out: set[str] = set()  # workloads whose case hit its limit: later (larger) ones skip
+    timed_out: set[str] = set()  # workloads whose case measured nothing: later (larger) skip
     for limit, case in suite:
         left = args.budget - (time.perf_counter() - start)
         if left < 30 or case["workload"] in timed_out:
@@ -346,8 +348,8 @@ def main(argv=None) -> int:
             continue
         print(f"[{time.perf_counter() - start:6.0f} s] {json.dumps(case)}", flush=True)
         got = run_case(min(limit, left), case, env, log)
-        if case["workload"] == "mjx_rollout" and "time limit" in got[-1]["notes"]:
-            timed_out.add(case["workload"])
+        if case["workload"] == "mjx_rollout" and not any(r["rate"] for r in got):
+            timed_out.add(case["workload"])  # not even batch 1 came: deeper chains won't
         rows += got
     md = report(rows, header, args.device)
     (out / "benchmark.json").write_text(json.dumps({**header, "rows": rows}, indent=1) + "\n")

@@ -260,7 +260,8 @@ def initial_thetas(arm, batch: int, seed: int = 0) -> np.ndarray:
 def mujoco_c(case: dict) -> Iterator[dict]:
     """`mujoco.rollout` on the exported frictionless arm with spatial-tendon springs, tool on.
 
-    case: batches, seconds, integrators ([name, h] pairs), threads (default: all CPUs).
+    case: batches, integrators ([name, h, simulated seconds] triples), threads (default: all
+    CPUs; one MjData per thread).
     """
     import mujoco
     from mujoco import rollout
@@ -268,13 +269,13 @@ def mujoco_c(case: dict) -> Iterator[dict]:
     arm = frictionless_arm(case.get("joints_per_segment", 6))
     rest = mjcf.pretensioned_rest_lengths(arm)
     threads = case.get("threads") or os.cpu_count()
-    for name, h in case["integrators"]:
+    for name, h, seconds in case["integrators"]:
         model, data = mjcf.load_mujoco(arm, tool=True, springs=True, tendon_rest=rest, timestep=h)
         model.opt.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{name}")
         spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
         size = mujoco.mj_stateSize(model, spec)
         datas = [mujoco.MjData(model) for _ in range(threads)]
-        nstep = int(round(case["seconds"] / h))
+        nstep = int(round(seconds / h))
         for batch in case["batches"]:
             init = np.zeros((batch, size))
             for i, theta in enumerate(initial_thetas(arm, batch)):
@@ -291,7 +292,7 @@ def mujoco_c(case: dict) -> Iterator[dict]:
                 "frictionless rollout",
                 f"MuJoCo C {name} h = {h * 1e3:g} ms, {threads} threads",
                 batch,
-                rate=batch * case["seconds"] / wall,
+                rate=batch * seconds / wall,
                 unit="sim s/s",
                 wall_s=wall,
                 notes=f"{bad} diverged; {nstep} steps; CPU",
