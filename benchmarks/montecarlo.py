@@ -9,9 +9,9 @@ JSON record (also written with --json). Examples::
     python benchmarks/montecarlo.py --platform cuda --devices 2 --samples 2048 --batch 256
 
 --devices N shards over the first N devices (default all); --quick uses the scenario's [quick]
-horizon and time step; --time-step, --output-every, --integrator and --velocity-scale override
-the scenario's integration and the arm's friction smoothing (time-step convergence checks; with
---json and at most 64 samples the per-sample metrics are written too).
+horizon and time step; --time-step, --output-every, --integrator, --jacobian-every and
+--velocity-scale override the scenario's integration and the arm's friction smoothing
+(convergence checks; with --json and at most 64 samples the per-sample metrics are written too).
 """
 
 from __future__ import annotations
@@ -38,6 +38,7 @@ def main() -> int:
     p.add_argument("--time-step", type=float, default=None, help="override h [s]")
     p.add_argument("--output-every", type=int, default=None, help="override steps per sample")
     p.add_argument("--integrator", default=None, help="override the scenario's integrator")
+    p.add_argument("--jacobian-every", type=int, default=None, help="override steps per Jacobian")
     p.add_argument(
         "--velocity-scale", type=float, default=None, help="override the friction smoothing v_s"
     )
@@ -69,6 +70,7 @@ def main() -> int:
         "time_step": args.time_step,
         "output_every": args.output_every,
         "integrator": args.integrator,
+        "jacobian_every": args.jacobian_every,
     }
     settings = dataclasses.replace(
         scenario.settings, **{k: v for k, v in changes.items() if v is not None}

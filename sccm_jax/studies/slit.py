@@ -140,7 +140,7 @@ class SlitScenario:
         return self.approach_time + self.settle_time
 
 
-_SCENARIO_TIMES = {"duration_s", "settle_s", "time_step_s", "output_every"}
+_SCENARIO_TIMES = {"duration_s", "settle_s", "time_step_s", "output_every", "jacobian_every"}
 
 
 def scenario_from_dict(data: dict, source: str = "<dict>", quick: bool = False) -> SlitScenario:
@@ -159,7 +159,9 @@ def scenario_from_dict(data: dict, source: str = "<dict>", quick: bool = False) 
         {"start_segment_angles_deg", "direction", "length_m", "duration_s", "settle_s"},
         required=True,
     )
-    sim = top.table("simulation", {"integrator", "time_step_s", "output_every", "tool"})
+    sim = top.table(
+        "simulation", {"integrator", "time_step_s", "output_every", "jacobian_every", "tool"}
+    )
     fast = top.table("quick", _SCENARIO_TIMES)
     over = fast.data if quick else {}
 
@@ -184,6 +186,7 @@ def scenario_from_dict(data: dict, source: str = "<dict>", quick: bool = False) 
         integrator=sim.string("integrator", "linear_implicit_euler", tuple(INTEGRATORS)),
         time_step=timed(sim, "time_step_s", default=2e-3, above=0.0),
         output_every=timed(sim, "output_every", default=10, lo=1, integer=True),
+        jacobian_every=timed(sim, "jacobian_every", default=1, lo=1, integer=True),
         tool=sim.boolean("tool", True),
     )
     return SlitScenario(
