@@ -101,6 +101,10 @@ def test_scenario_errors_name_the_key():
     with pytest.raises(ConfigError, match="not a multiple of the output step"):
         arm = sj.arm_from_dict(small_dict(3, 2))
         S.prepare_crossing(arm, S.scenario_from_dict(_scenario_dict(duration_s=0.413)))
+    with pytest.raises(ConfigError, match=r"simulation\.jacobian_every.*divide or be a multiple"):
+        d = _scenario_dict()
+        d["simulation"]["jacobian_every"] = 3  # output_every is 5
+        S.scenario_from_dict(d)
     with pytest.raises(ConfigError, match="has 3 segments, the arm has 2"):
         S.prepare_crossing(sj.arm_from_dict(small_dict()), S.scenario_from_dict(_scenario_dict()))
 
@@ -110,6 +114,9 @@ def test_shipped_scenario_loads_and_quick_overrides():
     quick = S.load_scenario("configs/scenarios/slit_crossing.toml", quick=True)
     assert full.gap == pytest.approx(0.047)
     assert quick.horizon < full.horizon and quick.settings.time_step >= full.settings.time_step
+    for sc in (full, quick):  # the Jacobian refresh of docs/performance.md: 20 ms in both
+        dt = sc.settings.time_step * sc.settings.jacobian_every
+        assert dt == pytest.approx(0.02)
 
 
 @pytest.fixture(scope="module")

@@ -182,13 +182,17 @@ def scenario_from_dict(data: dict, source: str = "<dict>", quick: bool = False) 
         if np.linalg.norm(d) == 0:
             raise ap.error("direction", "must be a non-zero vector")
         direction = tuple(d / np.linalg.norm(d))
-    settings = Settings(
-        integrator=sim.string("integrator", "linear_implicit_euler", tuple(INTEGRATORS)),
-        time_step=timed(sim, "time_step_s", default=2e-3, above=0.0),
-        output_every=timed(sim, "output_every", default=10, lo=1, integer=True),
-        jacobian_every=timed(sim, "jacobian_every", default=1, lo=1, integer=True),
-        tool=sim.boolean("tool", True),
-    )
+    try:
+        settings = Settings(
+            integrator=sim.string("integrator", "linear_implicit_euler", tuple(INTEGRATORS)),
+            time_step=timed(sim, "time_step_s", default=2e-3, above=0.0),
+            output_every=timed(sim, "output_every", default=10, lo=1, integer=True),
+            jacobian_every=timed(sim, "jacobian_every", default=1, lo=1, integer=True),
+            tool=sim.boolean("tool", True),
+        )
+    except InputError as e:  # a combination of keys (e.g. jacobian_every vs output_every)
+        section = "quick" if e.name in over else "simulation"
+        raise ConfigError(source, f"{section}.{e.name}", e.reason) from None
     return SlitScenario(
         name=name,
         gap=sl.number("gap_m", above=0.0),
