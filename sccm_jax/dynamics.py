@@ -79,8 +79,8 @@ class Settings:
     rollout counts as diverged [rad]; energy_limit: largest kinetic energy before it counts as
     diverged [J]; checkpoint: rematerialize each Jacobian window in reverse mode (memory
     O(windows x state) instead of every intermediate of every step); unroll: steps per loop
-    iteration of the innermost `lax.scan` (same arithmetic; fewer loop iterations trade
-    compile time for less per-iteration overhead on a GPU, docs/performance.md).
+    iteration of the innermost `lax.scan` (same arithmetic, longer compile; measured no faster
+    on the CPU or an H100, docs/performance.md, hence 1).
     """
 
     integrator: str = DEFAULT_INTEGRATOR
