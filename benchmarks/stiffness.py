@@ -288,14 +288,14 @@ def time_eigh_users(arm, batch: int, chunk: int, repeats: int) -> dict[str, floa
     return out
 
 
-def float32_error(arm, batch: int = 1024) -> float:
-    """Max over samples of max |K_e32 - K_e64| / max |K_e64|."""
-    th, te = samples(arm, batch)
-    f = jax.jit(jax.vmap(_cartesian, in_axes=(None, 0, 0)))
+def float32_errors(arm, batch: int = 1024, fn=None, seed: int = 0) -> np.ndarray:
+    """Per sample: max |K32 - K64| / max |K64| of `fn` (default `cartesian_stiffness`), (batch,)."""
+    th, te = samples(arm, batch, seed=seed)
+    f = jax.jit(jax.vmap(fn or _cartesian, in_axes=(None, 0, 0)))
     k64 = np.asarray(f(arm, th, te))
     k32 = np.asarray(f(cast_arm(arm, jnp.float32), th.astype(jnp.float32), te.astype(jnp.float32)))
     scale = np.abs(k64).reshape(batch, -1).max(axis=1)
-    return float(np.nanmax(np.abs(k32 - k64).reshape(batch, -1).max(axis=1) / scale))
+    return np.abs(k32 - k64).reshape(batch, -1).max(axis=1) / scale
 
 
 def run(
@@ -353,7 +353,7 @@ def run(
             per = result["eigh_users"][b] = time_eigh_users(arm, b, chunk, repeats)
             print(f"  batch {b:6d}: " + ", ".join(f"{k} {1e6 * v:.1f}" for k, v in per.items()))
     if dtype == "float32":
-        err = result["float32_rel_error"] = float32_error(arm)
+        err = result["float32_rel_error"] = float(np.nanmax(float32_errors(arm)))
         print(f"\nfloat32 error: max over samples of max|K_e32 - K_e64| / max|K_e64| = {err:.1e}")
     return result
 

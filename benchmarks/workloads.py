@@ -79,8 +79,8 @@ def _best(repeats: int, fn, *args) -> float:
 # ------------------------------------------------------------------------------------------
 
 KERNELS = {
-    "cartesian_stiffness": lambda arm, th, te: sj.cartesian_stiffness(arm, th, te),
-    "natural_frequencies": lambda arm, th, te: sj.natural_frequencies(arm, th, te),
+    "cartesian_stiffness": sj.cartesian_stiffness,
+    "natural_frequencies": sj.natural_frequencies,
 }
 
 
@@ -104,12 +104,7 @@ def kernel(case: dict) -> Iterator[dict]:
     fn = KERNELS[name]
     notes = ""
     if dtype == "float32":
-        th, te = stiffness_bench.samples(arm64, 1024, seed=3)
-        f = jax.jit(jax.vmap(fn, in_axes=(None, 0, 0)))
-        ref = np.asarray(f(arm64, th, te))
-        low = np.asarray(f(arm, th.astype(dt), te.astype(dt)))
-        scale = np.abs(ref).reshape(1024, -1).max(axis=1)
-        err = np.abs(low - ref).reshape(1024, -1).max(axis=1) / scale
+        err = stiffness_bench.float32_errors(arm64, 1024, fn, seed=3)
         notes = f"float32 error vs float64: max {np.nanmax(err):.1e}, median {np.median(err):.1e}"
         notes += f", non-finite {int(np.sum(~np.isfinite(err)))}/1024"
     exes = {}
