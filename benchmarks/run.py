@@ -250,7 +250,7 @@ def ratios(rows: list[dict]) -> list[str]:
             if r["workload"] == "frictionless rollout" and not r["variant"].startswith("MuJoCo"):
                 out.append(
                     f"frictionless, batch {r['batch']}: {r['variant']} / {ref['variant']} "
-                    f"(batch {ref['batch']}) = {r['rate'] / ref['rate']:.2f}x (target >= 5x)"
+                    f"(batch {ref['batch']}) = {r['rate'] / ref['rate']:.3g}x (target >= 5x)"
                 )
     depth = sorted(
         (r for r in measured if r["workload"] == "mjx depth"), key=lambda r: r["variant"]

@@ -35,7 +35,7 @@ def test_ratios_against_targets():
     lines = run.ratios(rows)
     assert any("2e+06 samples/s" in line and "2.00x" in line for line in lines)
     assert any("40.0 s wall" in line for line in lines)
-    assert any("= 7.00x" in line for line in lines)
+    assert any("= 7x" in line for line in lines)
 
 
 def test_case_that_fails_leaves_a_row(tmp_path):
