@@ -147,7 +147,7 @@ def _load(target: str):
 
 # Measured wall time of the whole report on configs/paper.toml, 2-core development CPU shared
 # with other jobs (docs/performance.md); remeasure when a study changes.
-EXPECTED_MINUTES = {"quick": 3.5, "full": 7.2}
+EXPECTED_MINUTES = {"quick": 1.5, "full": 2.0}  # docs/performance.md, with headroom for load
 
 
 def _expected(quick: bool) -> str:
