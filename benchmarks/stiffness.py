@@ -84,21 +84,25 @@ def numpy_params(arm) -> dict:
 H1, H2 = 1e-6, 1e-4  # steps of the first and second central differences [rad]
 
 
+def _crossings(p: dict, theta: np.ndarray):
+    """(y, j, length(t1, t2), t1_j, t2_j) for every crossing of cable y over joint j."""
+    for y in range(p["w"]):
+        for j in range(p["n"]):
+            if p["mask"][y, j]:
+                r, b, d = p["r"][y, j], p["b"][y, j], p["d"][j]
+
+                def length(a1, a2, r=r, b=b, d=d):
+                    return _crossing_length(a1, a2, r, b, d)
+
+                yield y, j, length, theta[2 * j], theta[2 * j + 1]
+
+
 def _cable_jacobian_loops(p: dict, theta: np.ndarray) -> np.ndarray:
     """G (W, 2N) by central differences of every crossing length (Eq. 4-6)."""
     g = np.zeros((p["w"], 2 * p["n"]))
-    for y in range(p["w"]):
-        for j in range(p["n"]):
-            if not p["mask"][y, j]:
-                continue
-            r, b, d = p["r"][y, j], p["b"][y, j], p["d"][j]
-            t1, t2 = theta[2 * j], theta[2 * j + 1]
-            g[y, 2 * j] = (
-                _crossing_length(t1 + H1, t2, r, b, d) - _crossing_length(t1 - H1, t2, r, b, d)
-            ) / (2 * H1)
-            g[y, 2 * j + 1] = (
-                _crossing_length(t1, t2 + H1, r, b, d) - _crossing_length(t1, t2 - H1, r, b, d)
-            ) / (2 * H1)
+    for y, j, length, t1, t2 in _crossings(p, theta):
+        g[y, 2 * j] = (length(t1 + H1, t2) - length(t1 - H1, t2)) / (2 * H1)
+        g[y, 2 * j + 1] = (length(t1, t2 + H1) - length(t1, t2 - H1)) / (2 * H1)
     return g
 
 
@@ -121,29 +125,20 @@ def _active_dense_fd(p: dict, theta: np.ndarray, tension: np.ndarray) -> np.ndar
 def _active_block_fd(p: dict, theta: np.ndarray, tension: np.ndarray) -> np.ndarray:
     """sum_y F_y H_y from per-crossing 2 x 2 second differences (uses the block structure)."""
     k_active = np.zeros((2 * p["n"], 2 * p["n"]))
-    for y in range(p["w"]):
-        for j in range(p["n"]):
-            if not p["mask"][y, j]:
-                continue
-            r, b, d = p["r"][y, j], p["b"][y, j], p["d"][j]
-            t1, t2 = theta[2 * j], theta[2 * j + 1]
-
-            def length(a1, a2, r=r, b=b, d=d):
-                return _crossing_length(a1, a2, r, b, d)
-
-            l0 = length(t1, t2)
-            h11 = (length(t1 + H2, t2) - 2 * l0 + length(t1 - H2, t2)) / H2**2
-            h22 = (length(t1, t2 + H2) - 2 * l0 + length(t1, t2 - H2)) / H2**2
-            h12 = (
-                length(t1 + H2, t2 + H2)
-                - length(t1 + H2, t2 - H2)
-                - length(t1 - H2, t2 + H2)
-                + length(t1 - H2, t2 - H2)
-            ) / (4 * H2**2)
-            k_active[2 * j, 2 * j] += tension[y] * h11
-            k_active[2 * j + 1, 2 * j + 1] += tension[y] * h22
-            k_active[2 * j, 2 * j + 1] += tension[y] * h12
-            k_active[2 * j + 1, 2 * j] += tension[y] * h12
+    for y, j, length, t1, t2 in _crossings(p, theta):
+        l0 = length(t1, t2)
+        h11 = (length(t1 + H2, t2) - 2 * l0 + length(t1 - H2, t2)) / H2**2
+        h22 = (length(t1, t2 + H2) - 2 * l0 + length(t1, t2 - H2)) / H2**2
+        h12 = (
+            length(t1 + H2, t2 + H2)
+            - length(t1 + H2, t2 - H2)
+            - length(t1 - H2, t2 + H2)
+            + length(t1 - H2, t2 - H2)
+        ) / (4 * H2**2)
+        k_active[2 * j, 2 * j] += tension[y] * h11
+        k_active[2 * j + 1, 2 * j + 1] += tension[y] * h22
+        k_active[2 * j, 2 * j + 1] += tension[y] * h12
+        k_active[2 * j + 1, 2 * j] += tension[y] * h12
     return k_active
 
 
