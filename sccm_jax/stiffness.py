@@ -31,6 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.scipy.linalg import cho_solve, solve_triangular
 
+from sccm_jax import structured
 from sccm_jax.arm import Arm, driving_cable_stiffness, linkage_stiffness
 from sccm_jax.errors import InputError, PhysicalFailure
 from sccm_jax.kinematics import cable_jacobian, crossing_hessians, end_jacobian
@@ -187,6 +188,8 @@ def joint_stiffness(arm: Arm, theta, tension) -> jax.Array:
 # End (Cartesian) stiffness (Eq. 23-27)
 # ------------------------------------------------------------------------------------------
 
+METHODS = ("structured", "dense")
+
 
 class Compliance(NamedTuple):
     """End compliance ``C = J K_theta^-1 J^T`` (6, 6) and whether K_theta was positive definite."""
@@ -198,6 +201,7 @@ class Compliance(NamedTuple):
 def end_compliance(jacobian: jax.Array, k_theta: jax.Array) -> Compliance:
     """C = J K^-1 J^T via the Cholesky factor K = L L^T: ``C = X^T X`` with ``X = L^-1 J^T``.
 
+    The dense reference (any K_theta; `structured_compliance` exploits the arm's structure).
     Units: [m/N] (translation per force), [rad/(N m)] (rotation per moment), [1/N] coupling.
     NaN entries where K is not positive definite (the Cholesky factor fails), with the flag.
     """
@@ -209,11 +213,123 @@ def end_compliance(jacobian: jax.Array, k_theta: jax.Array) -> Compliance:
     return Compliance(jnp.where(pd, c, jnp.nan), pd)
 
 
-def _stiffness_from_compliance(c: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """(K_e = C^-1, log det K_e = -log det C) through the Cholesky factor of C."""
-    chol = jnp.linalg.cholesky(c)
-    k_e = cho_solve((chol, True), jnp.eye(c.shape[0], dtype=c.dtype))
-    return 0.5 * (k_e + k_e.T), -2.0 * jnp.sum(jnp.log(jnp.diagonal(chol)))
+def segment_blocks(arm: Arm, weighted_hessian: jax.Array) -> list[jax.Array]:
+    """Per segment the block ``B_s = sum_y F_y H_y + K_c`` (2 n_s, 2 n_s) of K_theta - G^T k G."""
+    kc = linkage_stiffness_matrix(arm)
+    out = []
+    for s in range(arm.n_segments):
+        a, b = arm.segment_start[s], arm.segment_start[s + 1]
+        out.append(_block_diagonal(weighted_hessian[a:b]) + kc[2 * a : 2 * b, 2 * a : 2 * b])
+    return out
+
+
+def structured_compliance(
+    arm: Arm, geometry, rows: jax.Array, tension_scale=1.0, factor: str | None = None
+) -> Compliance:
+    """``R K_theta^-1 R^T`` by block elimination over the segments (`sccm_jax.structured`).
+
+    geometry: `structured.cable_geometry` at the pose; K_theta uses ``tension_scale`` times its
+    weighted Hessian (0: the passive joint stiffness). rows: R (m, 2N), e.g. the end Jacobian.
+    Same result and flag as `end_compliance(R, joint_stiffness(...))` without any 2N x 2N matrix.
+    """
+    blocks = segment_blocks(arm, tension_scale * geometry.weighted_hessian)
+    k = driving_cable_stiffness(arm).astype(rows.dtype)
+    c, pd = structured.block_compliance(arm, blocks, geometry.gradient, k, rows, factor)
+    return Compliance(jnp.where(pd, c, jnp.nan), pd)
+
+
+def _check_method(method: str) -> None:
+    if method not in METHODS:
+        raise InputError("method", f"must be one of {METHODS}, got {method!r}")
+
+
+def _compliance(arm: Arm, theta, tension, method: str) -> Compliance:
+    """End compliance of the total joint stiffness by `method` ("structured" or "dense")."""
+    _check_method(method)
+    theta = check_theta(arm, theta)
+    jac = end_jacobian(arm, theta)
+    if method == "dense":
+        return end_compliance(jac, joint_stiffness(arm, theta, tension))
+    geometry = structured.cable_geometry(arm, theta, driving_tension(arm, tension))
+    return structured_compliance(arm, geometry, jac)
+
+
+def _stiffness_from_compliance(c: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """(K_e = C^-1, log det K_e = -log det C, singular) of a PSD compliance C.
+
+    C is scaled to unit diagonal (``C = S R S``, which makes the test independent of the mixed
+    units) and R is factored: C is *singular* where a pivot of R is below ``n^2 eps`` (its
+    numerical rank is < n: K_e has no correct digit along some twist) or a diagonal entry of C
+    is zero. There K_e is NaN and log det K_e = +inf (det C -> 0+).
+    """
+    n, eps = c.shape[0], jnp.finfo(c.dtype).eps
+    diag = jnp.diagonal(c)
+    scale = jnp.sqrt(jnp.where(diag > 0, diag, 1.0))
+    r = c / (scale[:, None] * scale[None, :])
+    chol = jnp.linalg.cholesky(jnp.where(jnp.all(diag > 0), r, jnp.eye(n, dtype=c.dtype)))
+    pivots = jnp.diagonal(chol) ** 2
+    singular = ~(jnp.all(diag > 0) & jnp.all(jnp.isfinite(chol)) & jnp.all(pivots > n * n * eps))
+    chol = jnp.where(singular, jnp.eye(n, dtype=c.dtype), chol)
+    r_inv = cho_solve((chol, True), jnp.eye(n, dtype=c.dtype))
+    k_e = r_inv / (scale[:, None] * scale[None, :])
+    log_det = -2.0 * jnp.sum(jnp.log(scale)) - jnp.sum(jnp.log(pivots))
+    return (
+        jnp.where(singular, jnp.nan, 0.5 * (k_e + k_e.T)),
+        jnp.where(singular, jnp.inf, log_det),
+        singular,
+    )
+
+
+def end_stiffness_matrix(jacobian: jax.Array, k_theta: jax.Array):
+    """``(K_e, log det K_e, Compliance)`` of any joint stiffness: K_e = (J K_theta^-1 J^T)^-1.
+
+    The dense building block of `end_stiffness` / `cartesian_stiffness`, for studies that modify
+    K_theta. K_e and log det K_e are NaN where K_theta is not positive definite (see the flag);
+    at a singular pose (J of rank < 6) K_e is NaN and log det K_e = +inf.
+    """
+    comp = end_compliance(jacobian, k_theta)
+    return (*_from_compliance(comp)[:2], comp)
+
+
+def _from_compliance(comp: Compliance):
+    """(K_e, log det K_e, singular) of a `Compliance`, NaN where K_theta is not PD."""
+    pd = comp.positive_definite
+    safe = jnp.where(pd, comp.compliance, jnp.eye(6, dtype=comp.compliance.dtype))
+    k_e, log_sigma, singular = _stiffness_from_compliance(safe)
+    return jnp.where(pd, k_e, jnp.nan), jnp.where(pd, log_sigma, jnp.nan), singular & pd
+
+
+class SlackLimit(NamedTuple):
+    """Where the linear (bilateral) stiffness model stops holding: a driving cable goes slack.
+
+    `passive_stiffness` counts k_y for every driving cable at any tension, i.e. it lets a cable
+    push. Under an end wrench w the tensions change by ``dF = diag(k) G K_theta^-1 J^T w``; cable
+    y slackens where ``F_y + dF_y = 0``. force: the smallest pure end force [N] (any direction,
+    zero moment) that slackens a cable, ``min_y F_y / |dF_y/df|``; force_direction (3,): its
+    unit direction; force_cable: which cable. moment [N m], moment_direction, moment_cable: the
+    same for a pure end moment. 0 where a cable has zero tension; inf where no wrench of that
+    kind changes any tension; NaN where K_theta is not positive definite.
+    sensitivity: dF/dw (W, 6) [N/N | N/(N m)].
+    """
+
+    force: jax.Array
+    force_direction: jax.Array
+    force_cable: jax.Array
+    moment: jax.Array
+    moment_direction: jax.Array
+    moment_cable: jax.Array
+    sensitivity: jax.Array
+
+
+def _slack_limit(force: jax.Array, sensitivity: jax.Array, pd: jax.Array) -> SlackLimit:
+    out = []
+    for part in (sensitivity[:, :3], sensitivity[:, 3:]):
+        norm = jnp.linalg.norm(part, axis=1)
+        ratio = jnp.where(norm > 0, force / jnp.where(norm > 0, norm, 1.0), jnp.inf)
+        y = jnp.argmin(ratio)
+        direction = -part[y] / jnp.where(norm[y] > 0, norm[y], 1.0)
+        out += [jnp.where(pd, ratio[y], jnp.nan), direction, y]
+    return SlackLimit(*out, sensitivity)
 
 
 class EndStiffness(NamedTuple):
@@ -227,6 +343,11 @@ class EndStiffness(NamedTuple):
     mixed as K_e's) of the total and of the passive K_e.
     positive_definite / passive_positive_definite: whether the K_theta used is positive
     definite; where not, the arm has buckled and the matching entries are NaN.
+    singular: the pose is a kinematic singularity (J of rank < 6, e.g. the straight arm, which
+    cannot stretch along nor twist about its axis to first order): K_e is unbounded there, its
+    entries NaN and log sigma +inf; the compliance stays finite and valid.
+    slack: `SlackLimit`, the end force / moment at which the first driving cable slackens
+    (validity range of this linear model).
     """
 
     total: jax.Array
@@ -236,6 +357,8 @@ class EndStiffness(NamedTuple):
     passive_log_sigma: jax.Array
     positive_definite: jax.Array
     passive_positive_definite: jax.Array
+    singular: jax.Array
+    slack: SlackLimit
 
     @property
     def active(self) -> jax.Array:
@@ -246,29 +369,31 @@ class EndStiffness(NamedTuple):
         return jnp.exp(self.log_sigma)
 
 
-def end_stiffness_matrix(jacobian: jax.Array, k_theta: jax.Array):
-    """``(K_e, log det K_e, Compliance)`` of any joint stiffness: K_e = (J K_theta^-1 J^T)^-1.
+def end_stiffness(arm: Arm, theta, tension, method: str = "structured") -> EndStiffness:
+    """K_e = (J K_theta^-1 J^T)^-1 (Eq. 26, compliance form), its passive part, log sigma, flags,
+    and the slack limit. method: "structured" (block elimination, default) or "dense" (the
+    60 x 60 Cholesky reference); both give the same numbers to rounding.
 
-    The building block of `end_stiffness` / `cartesian_stiffness`, for studies that modify
-    K_theta. K_e and log det K_e are NaN where K_theta is not positive definite (see the flag).
+    Never raises for buckling or a singular pose: check the flags (this is the function to vmap).
     """
-    comp = end_compliance(jacobian, k_theta)
-    safe = jnp.where(comp.positive_definite, comp.compliance, jnp.eye(6, dtype=k_theta.dtype))
-    k_e, log_sigma = _stiffness_from_compliance(safe)
-    k_e = jnp.where(comp.positive_definite, k_e, jnp.nan)
-    log_sigma = jnp.where(comp.positive_definite, log_sigma, jnp.nan)
-    return k_e, log_sigma, comp
-
-
-def end_stiffness(arm: Arm, theta, tension) -> EndStiffness:
-    """K_e = (J K_theta^-1 J^T)^-1 (Eq. 26, compliance form), its passive part, log sigma, flags.
-
-    Never raises for buckling: check ``positive_definite`` (this is the function to vmap).
-    """
-    parts = joint_stiffness_parts(arm, theta, tension)
-    jac = end_jacobian(arm, check_theta(arm, theta))
-    k_e, log_sigma, comp = end_stiffness_matrix(jac, parts.total)
-    k_p, log_sigma_p, comp_p = end_stiffness_matrix(jac, after(parts.passive, k_e))
+    _check_method(method)
+    theta = check_theta(arm, theta)
+    force = driving_tension(arm, tension)
+    jac = end_jacobian(arm, theta)
+    if method == "dense":
+        parts = joint_stiffness_parts(arm, theta, force)
+        g = cable_jacobian(arm, theta)
+        wide = end_compliance(jnp.concatenate([jac, g]), parts.total)
+        comp = Compliance(wide.compliance[:6, :6], wide.positive_definite)
+        comp_p = end_compliance(jac, after(parts.passive, wide.compliance))
+    else:
+        geometry = structured.cable_geometry(arm, theta, force)
+        wide = structured_compliance(arm, geometry, jnp.concatenate([jac, geometry.gradient]))
+        comp = Compliance(wide.compliance[:6, :6], wide.positive_definite)
+        comp_p = structured_compliance(arm, geometry, after(jac, wide.compliance), 0.0)
+    k_e, log_sigma, singular = _from_compliance(comp)
+    k_p, log_sigma_p, _ = _from_compliance(Compliance(after(comp_p.compliance, k_e), comp_p[1]))
+    sensitivity = driving_cable_stiffness(arm)[:, None] * wide.compliance[6:, :6]
     return EndStiffness(
         k_e,
         k_p,
@@ -277,36 +402,55 @@ def end_stiffness(arm: Arm, theta, tension) -> EndStiffness:
         log_sigma_p,
         comp.positive_definite,
         comp_p.positive_definite,
+        singular,
+        _slack_limit(force, sensitivity, comp.positive_definite),
     )
 
 
-def _raise_if_buckled(pd, tension, what: str) -> None:
-    if not _is_traced(pd) and not bool(pd):
+def slack_limit(arm: Arm, theta, tension, method: str = "structured") -> SlackLimit:
+    """`SlackLimit` at theta with driving tensions `tension` (scalar or (W,)) [N]."""
+    return end_stiffness(arm, theta, tension, method).slack
+
+
+def _any_traced(*trees) -> bool:
+    return any(_is_traced(x) for x in jax.tree.leaves(trees))
+
+
+def _raise_if_failed(arm, theta, tension, pd, singular, what: str) -> None:
+    """Eager calls only: PhysicalFailure for a buckled arm or a singular pose."""
+    if _any_traced(arm, theta, tension, pd, singular):
+        return  # under jit / vmap / grad: NaN entries (use end_stiffness for the flags)
+    if not bool(pd):
         raise PhysicalFailure(
             f"{what}: K_theta is not positive definite at driving tensions {np.asarray(tension)} N"
             " - the arm has buckled under its cable tension (see critical_tension)"
         )
+    if bool(singular):
+        raise PhysicalFailure(
+            f"{what}: the end Jacobian has rank < 6 at this pose (kinematic singularity, e.g. the"
+            " straight arm cannot stretch along nor twist about its axis to first order): K_e is"
+            " unbounded; end_stiffness(...).compliance is finite and flags it (singular=True)"
+        )
 
 
-def cartesian_stiffness(arm: Arm, theta, tension) -> jax.Array:
+def cartesian_stiffness(arm: Arm, theta, tension, method: str = "structured") -> jax.Array:
     """(6, 6) end stiffness K_e = (J K_theta^-1 J^T)^-1 (Eq. 26) [N/m | N/rad | N m/rad].
 
-    tension: scalar (every driving cable) or (W,) [N]. Eager calls raise `PhysicalFailure` if
-    K_theta is not positive definite (buckled arm); traced calls (jit/vmap) return NaN there -
-    use `end_stiffness` for the flag.
+    tension: scalar (every driving cable) or (W,) [N]. method: "structured" (default) or
+    "dense" (reference). Eager calls raise `PhysicalFailure` if K_theta is not positive definite
+    (buckled arm) or the pose is singular (J of rank < 6); traced calls (jit/vmap/grad) return
+    NaN there - use `end_stiffness` for the flags.
     """
-    theta = check_theta(arm, theta)
-    k_theta = joint_stiffness(arm, theta, tension)
-    k_e, _, comp = end_stiffness_matrix(end_jacobian(arm, theta), k_theta)
-    _raise_if_buckled(comp.positive_definite, driving_tension(arm, tension), "cartesian_stiffness")
+    comp = _compliance(arm, theta, tension, method)
+    k_e, _, singular = _from_compliance(comp)
+    _raise_if_failed(arm, theta, tension, comp.positive_definite, singular, "cartesian_stiffness")
     return k_e
 
 
-def log_stiffness_factor(arm: Arm, theta, tension) -> jax.Array:
-    """log sigma, sigma = det K_e = product of the eigenvalues of K_e (Sec. 5.2); NaN if buckled."""
-    theta = check_theta(arm, theta)
-    k_theta = joint_stiffness(arm, theta, tension)
-    return end_stiffness_matrix(end_jacobian(arm, theta), k_theta)[1]
+def log_stiffness_factor(arm: Arm, theta, tension, method: str = "structured") -> jax.Array:
+    """log sigma, sigma = det K_e = product of the eigenvalues of K_e (Sec. 5.2); NaN if buckled,
+    +inf at a singular pose."""
+    return _from_compliance(_compliance(arm, theta, tension, method))[1]
 
 
 class Principal(NamedTuple):
