@@ -36,6 +36,8 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import sccm_jax as sj  # noqa: E402
+from sccm_jax import stiffness as st  # noqa: E402
+from sccm_jax import structured  # noqa: E402
 from sccm_jax.arm import driving_cable_stiffness, linkage_stiffness  # noqa: E402
 from sccm_jax.studies import sweep  # noqa: E402
 from sccm_jax.studies.paper import CONFIGURATION_EQ33_DEG  # noqa: E402
@@ -205,6 +207,29 @@ def _cartesian(arm, theta, tension):
     return sj.cartesian_stiffness(arm, theta, tension)
 
 
+def _cartesian_dense(arm, theta, tension):
+    return sj.cartesian_stiffness(arm, theta, tension, method="dense")
+
+
+def structured_variant(factor: str):
+    """K_e by the structured path with a given small-factor kernel ("lapack" or "unrolled")."""
+
+    def k_e(arm, theta, tension):
+        geometry = structured.cable_geometry(arm, theta, st.driving_tension(arm, tension))
+        comp = st.structured_compliance(arm, geometry, sj.end_jacobian(arm, theta), factor=factor)
+        return st._from_compliance(comp)[0]
+
+    return k_e
+
+
+VARIANTS = {
+    "structured": _cartesian,
+    "dense": _cartesian_dense,
+    "structured-lapack": structured_variant("lapack"),
+    "structured-unrolled": structured_variant("unrolled"),
+}
+
+
 def cast_arm(arm, dtype):
     return jax.tree.map(lambda x: jnp.asarray(x, dtype=dtype), arm)
 
@@ -246,16 +271,17 @@ def time_numpy(arm, n_samples: int, hessian: str) -> tuple[float, float]:
     return seconds, diff
 
 
-def time_batched(arm, batch: int, chunk: int, repeats: int, dtype) -> float:
-    """Seconds per sample of chunked jit(vmap(cartesian_stiffness)), best of `repeats`."""
+def time_batched(arm, batch: int, chunk: int, repeats: int, dtype, fn=_cartesian) -> float:
+    """Seconds per sample of chunked jit(vmap(fn)) (default `cartesian_stiffness`), best of
+    `repeats`."""
     thetas, tensions = samples(arm, batch, dtype=dtype)
     a = cast_arm(arm, dtype)
-    sweep.chunked_map(_cartesian, a, thetas[:1], tensions[:1], chunk_size=min(batch, chunk))
-    sweep.chunked_map(_cartesian, a, thetas, tensions, chunk_size=chunk)  # compile all sizes
+    sweep.chunked_map(fn, a, thetas[:1], tensions[:1], chunk_size=min(batch, chunk))
+    sweep.chunked_map(fn, a, thetas, tensions, chunk_size=chunk)  # compile all sizes
     best = np.inf
     for _ in range(repeats):
         t0 = time.perf_counter()
-        sweep.chunked_map(_cartesian, a, thetas, tensions, chunk_size=chunk)
+        sweep.chunked_map(fn, a, thetas, tensions, chunk_size=chunk)
         best = min(best, time.perf_counter() - t0)
     return best / batch
 
@@ -301,6 +327,7 @@ def run(
     repeats=2,
     skip_compile=False,
     eigh_batches=(1, 1024),
+    variants=("structured", "dense"),
 ) -> dict:
     arm = sj.load_arm("configs/paper.toml")
     dt = jnp.float32 if dtype == "float32" else jnp.float64
@@ -328,16 +355,21 @@ def run(
         "\n  block = per-crossing 2 x 2 second differences (uses the block structure)"
     )
     print(f"\nbatched cartesian_stiffness (jit + vmap, chunks of {chunk}), {dtype}:")
-    print(f"  {'batch':>7s} {'us/sample':>10s} {'samples/s':>11s} {'x dense':>9s} {'x block':>9s}")
+    print(
+        f"  {'method':30s} {'batch':>7s} {'us/sample':>10s} {'samples/s':>11s}"
+        f" {'x NumPy dense':>14s} {'x NumPy block':>14s}"
+    )
     result["batched"] = {}
     try:
         for b in batches:
-            per = time_batched(arm, b, chunk, repeats, dt)
-            result["batched"][b] = per
-            print(
-                f"  {b:7d} {1e6 * per:10.1f} {1 / per:11.0f} {refs['dense'] / per:9.0f}"
-                f" {refs['block'] / per:9.0f}"
-            )
+            for name in variants:
+                per = time_batched(arm, b, chunk, repeats, dt, VARIANTS[name])
+                result["batched"][(name, b)] = per
+                print(
+                    f"  {name:30s} {b:7d} {1e6 * per:10.1f} {1 / per:11.0f}"
+                    f" {refs['dense'] / per:14.0f} {refs['block'] / per:14.0f}",
+                    flush=True,
+                )
     except TypeError as e:  # float32 through code that builds float64 tangents
         print(f"  {dtype} failed: {str(e).splitlines()[0]}")
         return result
@@ -368,10 +400,25 @@ def main(argv=None) -> int:
         default="1,1024",
         help="batch sizes for natural_frequencies / critical_tension ('' to skip)",
     )
+    ap.add_argument(
+        "--methods",
+        default="structured,dense",
+        help=f"comma-separated K_e variants, of {sorted(VARIANTS)}",
+    )
     args = ap.parse_args(argv)
     batches = [int(b) for b in args.batch.split(",") if b]
     eigh = [int(b) for b in args.eigh_batch.split(",") if b]
-    run(batches, args.dtype, args.numpy_samples, args.chunk, args.repeats, args.skip_compile, eigh)
+    methods = tuple(m for m in args.methods.split(",") if m)
+    run(
+        batches,
+        args.dtype,
+        args.numpy_samples,
+        args.chunk,
+        args.repeats,
+        args.skip_compile,
+        eigh,
+        methods,
+    )
     return 0
 
 

@@ -9,6 +9,7 @@ from conftest import small_dict
 
 import sccm_jax as sj
 from sccm_jax import stiffness as st
+from sccm_jax import structured
 from sccm_jax.arm import driving_cable_stiffness, linkage_stiffness
 from sccm_jax.errors import InputError, PhysicalFailure
 from sccm_jax.studies.paper import CONFIGURATION_EQ33_DEG
@@ -16,7 +17,7 @@ from sccm_jax.studies.paper import CONFIGURATION_EQ33_DEG
 # jit-compiled forms: one compilation each instead of op-by-op dispatch (test time)
 joint_stiffness = jax.jit(sj.joint_stiffness)
 joint_stiffness_parts = jax.jit(sj.joint_stiffness_parts)
-end_stiffness = jax.jit(sj.end_stiffness)
+end_stiffness = jax.jit(sj.end_stiffness, static_argnums=3)
 critical_tension = jax.jit(sj.critical_tension)
 cartesian_stiffness = jax.jit(sj.cartesian_stiffness)
 
@@ -282,3 +283,186 @@ def test_bad_inputs_name_the_argument(paper_arm, eq33):
         sj.cartesian_stiffness(paper_arm, eq33.at[3].set(jnp.nan), 1.0)
     with pytest.raises(InputError, match="direction"):
         sj.critical_tension(paper_arm, eq33, jnp.ones(3))
+
+
+# ------------------------------------------------------------------------------------------
+# Structured K_e (block elimination over the segments) against the dense reference
+# ------------------------------------------------------------------------------------------
+
+
+def _batch_end_stiffness(method, factor=None):
+    def fn(arm, theta, tension):
+        if factor is None:
+            return sj.end_stiffness(arm, theta, tension, method=method)
+        geometry = structured.cable_geometry(arm, theta, st.driving_tension(arm, tension))
+        jac = sj.end_jacobian(arm, theta)
+        comp = st.structured_compliance(arm, geometry, jac, factor=factor)
+        return comp, st._from_compliance(comp)
+
+    return jax.jit(jax.vmap(fn, in_axes=(None, 0, 0)))
+
+
+def _random_poses(arm, rng, n, max_deg=30.0):
+    seg = np.deg2rad(rng.uniform(-max_deg, max_deg, (n, arm.n_segments, 2)))
+    return jax.vmap(lambda s: sj.joint_angles(arm, s))(jnp.asarray(seg))
+
+
+def _cases(arm, rng, n):
+    """Random poses and tension patterns scaled to 0-1.6 x their critical tension."""
+    thetas = _random_poses(arm, rng, n)
+    thetas = thetas + 0.02 * jnp.asarray(rng.standard_normal(thetas.shape))
+    pattern = jnp.asarray(rng.uniform(0.5, 1.0, (n, arm.n_cables)))
+    crit = jax.jit(jax.vmap(sj.critical_tension, in_axes=(None, 0, 0)))(arm, thetas, pattern)
+    return thetas, jnp.asarray(rng.uniform(0.0, 1.6, n))[:, None] * crit[:, None] * pattern
+
+
+@pytest.mark.parametrize("arm_name", ["paper", "two segments x 3"])
+def test_structured_matches_dense(arm_name, paper_arm, rng):
+    """Random poses and tension patterns, buckled and not: every output and flag of the
+    structured path equals the dense 2N x 2N Cholesky reference."""
+    arm = paper_arm if arm_name == "paper" else sj.arm_from_dict(small_dict(2, 3), source="s")
+    n = 24
+    thetas, tensions = _cases(arm, rng, n)
+    tensions = tensions.at[0].set(0.0)  # the sigma(0) baseline: B = K_c is singular there
+    a = _batch_end_stiffness("structured")(arm, thetas, tensions)
+    b = _batch_end_stiffness("dense")(arm, thetas, tensions)
+    pd = np.asarray(b.positive_definite)
+    assert 0 < pd.sum() < n  # both cases present
+    np.testing.assert_array_equal(a.positive_definite, pd)
+    np.testing.assert_array_equal(a.passive_positive_definite, b.passive_positive_definite)
+    np.testing.assert_array_equal(a.singular, b.singular)
+    for name in ("total", "passive", "compliance", "log_sigma", "passive_log_sigma"):
+        x, y = np.asarray(getattr(a, name)), np.asarray(getattr(b, name))
+        np.testing.assert_array_equal(np.isnan(x), np.isnan(y))
+        scale = np.abs(np.where(np.isfinite(y), y, 0)).reshape(n, -1).max(axis=1)
+        scale = np.where(scale > 0, scale, 1.0).reshape((n,) + (1,) * (y.ndim - 1))
+        np.testing.assert_allclose(np.nan_to_num(x / scale), np.nan_to_num(y / scale), atol=1e-11)
+    np.testing.assert_allclose(
+        a.slack.sensitivity[pd], b.slack.sensitivity[pd], rtol=1e-9, atol=1e-9
+    )
+    np.testing.assert_allclose(a.slack.force[pd], b.slack.force[pd], rtol=1e-9)
+    assert np.all(np.isnan(a.slack.force[~pd]))
+
+
+def test_unrolled_factors_match_lapack(paper_arm, rng):
+    """The LAPACK-free small factorization (default off the CPU) gives the same C and flags."""
+    n = 12
+    thetas, tensions = _cases(paper_arm, rng, n)
+    (ca, (ka, la, sa)) = _batch_end_stiffness("structured", "lapack")(paper_arm, thetas, tensions)
+    (cb, (kb, lb, sb)) = _batch_end_stiffness("structured", "unrolled")(paper_arm, thetas, tensions)
+    pd = np.asarray(ca.positive_definite)
+    assert 0 < pd.sum() < n
+    np.testing.assert_array_equal(cb.positive_definite, pd)
+    np.testing.assert_allclose(cb.compliance[pd], ca.compliance[pd], rtol=1e-10, atol=1e-16)
+    np.testing.assert_allclose(kb[pd], ka[pd], rtol=1e-9, atol=1e-9 * np.abs(ka[pd]).max())
+    np.testing.assert_allclose(lb, la, rtol=1e-12)
+
+
+def test_cable_geometry_matches_autodiff(paper_arm, rng):
+    """Closed-form G and sum F H (per-joint trigonometric basis) = nested autodiff of Eq. 1."""
+    thetas = _random_poses(paper_arm, rng, 4, 40.0)
+    force = jnp.asarray(rng.uniform(0, 300, paper_arm.n_cables))
+    for theta in thetas:
+        geo = structured.cable_geometry(paper_arm, theta, force)
+        np.testing.assert_allclose(
+            geo.gradient, sj.cable_jacobian(paper_arm, theta), rtol=0, atol=1e-15
+        )
+        ref = st.active_stiffness(paper_arm, theta, force)
+        np.testing.assert_allclose(st._block_diagonal(geo.weighted_hessian), ref, atol=1e-12)
+
+
+def test_method_is_checked(paper_arm, eq33):
+    with pytest.raises(InputError, match="method"):
+        sj.end_stiffness(paper_arm, eq33, 30.0, method="woodbury")
+
+
+# ------------------------------------------------------------------------------------------
+# Singular pose, buckling under grad, slack limit
+# ------------------------------------------------------------------------------------------
+
+
+def test_straight_pose_is_a_flagged_singularity(paper_arm, rng):
+    """theta = 0: J has rank 4 (no stretch along z, no twist about z to first order), so K_e is
+    unbounded. The compliance stays finite (= the dense reference), the flag says so, log sigma
+    is +inf, eager calls raise; a slightly bent pose is not flagged and is finite."""
+    zero = jnp.zeros(60)
+    for method in st.METHODS:
+        es = end_stiffness(paper_arm, zero, 30.0, method)
+        assert bool(es.positive_definite) and bool(es.singular)
+        assert np.isposinf(float(es.log_sigma)) and np.all(np.isnan(es.total))
+        assert np.all(np.isfinite(es.compliance)) and np.all(np.isfinite(es.slack.force))
+        np.testing.assert_allclose(es.compliance[2], 0.0, atol=1e-20)  # no z displacement
+        np.testing.assert_allclose(es.compliance[5], 0.0, atol=1e-20)  # no twist about z
+    jac = sj.end_jacobian(paper_arm, zero)
+    dense = np.asarray(jac @ np.linalg.solve(joint_stiffness(paper_arm, zero, 30.0), jac.T))
+    np.testing.assert_allclose(es.compliance, dense, rtol=1e-10, atol=1e-14)
+    assert np.linalg.matrix_rank(np.asarray(jac)) == 4
+    with pytest.raises(PhysicalFailure, match="rank < 6"):
+        sj.cartesian_stiffness(paper_arm, zero, 30.0)
+    assert np.all(np.isnan(cartesian_stiffness(paper_arm, zero, 30.0)))
+    bent = jnp.asarray(1e-3 * rng.standard_normal(60))
+    es = end_stiffness(paper_arm, bent, 30.0)
+    assert not bool(es.singular) and np.all(np.isfinite(es.total))
+    ref = end_stiffness(paper_arm, bent, 30.0, "dense")
+    np.testing.assert_allclose(es.total, ref.total, rtol=1e-7, atol=1e-7 * np.abs(ref.total).max())
+
+
+def test_grad_at_buckled_pose_is_nan_not_an_error(paper_arm, eq33):
+    """Eq. 33 at 700 N (above the 614 N critical tension): grad and jit(grad) give NaN, the flag
+    says buckled, and only the eager value call raises."""
+
+    def k_xx(tension):
+        return sj.cartesian_stiffness(paper_arm, eq33, tension)[0, 0]
+
+    assert np.isnan(float(jax.grad(k_xx)(700.0)))
+    assert np.isnan(float(jax.jit(jax.grad(k_xx))(700.0)))
+    assert np.isfinite(float(jax.grad(k_xx)(300.0)))
+    assert not bool(end_stiffness(paper_arm, eq33, 700.0).positive_definite)
+    with pytest.raises(PhysicalFailure, match="buckled"):
+        k_xx(700.0)
+
+
+def test_slack_limit_matches_nonlinear_equilibrium(paper_arm, eq33):
+    """Apply the predicted slack force along its worst direction to the nonlinear static model
+    (cable energy sum F l + 0.5 k (l - l0)^2, linkage energy, preload holding theta0): the
+    named cable's tension F + k (l - l0) reaches zero there, and no other cable is lower."""
+    arm, theta0, tension = paper_arm, eq33, 30.0
+    k = driving_cable_stiffness(arm)
+    rest = sj.cable_lengths(arm, theta0)
+    internal = _cable_energy(arm, tension, rest)
+    linkage = _linkage_energy(arm)
+    preload = jax.jit(jax.grad(lambda t: internal(t) + linkage(t)))(theta0)
+    p0 = sj.end_pose(arm, theta0)[0]
+
+    def potential(theta, f):
+        return (
+            internal(theta)
+            + linkage(theta)
+            - preload @ theta
+            - f @ (sj.end_pose(arm, theta)[0] - p0)
+        )
+
+    grad, hess = jax.jit(jax.grad(potential)), jax.jit(jax.hessian(potential))
+
+    def tensions_under(f):
+        theta = theta0
+        for _ in range(10):
+            theta = theta - jnp.linalg.solve(hess(theta, f), grad(theta, f))
+        assert float(jnp.abs(grad(theta, f)).max()) < 1e-10
+        return np.asarray(tension + k * (sj.cable_lengths(arm, theta) - rest))
+
+    slack = end_stiffness(arm, theta0, tension).slack
+    assert 0.5 < float(slack.force) < 5.0  # ~1.2 N at 30 N per cable
+    assert float(slack.force_direction @ slack.force_direction) == pytest.approx(1.0)
+    y = int(slack.force_cable)
+    at = tensions_under(slack.force * slack.force_direction)
+    assert abs(at[y]) < 1e-3 * tension and at.min() == at[y]
+    below = tensions_under(0.9 * slack.force * slack.force_direction)
+    assert below.min() == pytest.approx(0.1 * tension, rel=1e-2)
+    # another direction of the same magnitude slackens nothing (the limit is the worst case)
+    other = np.cross(np.asarray(slack.force_direction), [0.0, 0.0, 1.0])
+    assert tensions_under(slack.force * other / np.linalg.norm(other)).min() > 0
+    # nearly proportional to the tension (K_theta softens a little with it), and zero at zero
+    # tension: the linear model has no valid range at all there
+    assert 1.95 < float(end_stiffness(arm, theta0, 60.0).slack.force) / float(slack.force) < 2.0
+    assert float(end_stiffness(arm, theta0, 0.0).slack.force) == 0.0
