@@ -37,12 +37,18 @@ from sccm_jax.stiffness import (
     joint_stiffness_parts,
     plane_ellipses,
     principal_stiffness,
+    slack_limit,
 )
 from sccm_jax.studies import paper
 
 EXACT = "exact model"
 FLIPPED = "sign-flipped active term (not physical: what stiffening would require)"
 WRENCH_TWIST = ["v_x", "v_y", "v_z", "w_x", "w_y", "w_z"]
+SLACK_NOTE = (
+    "the stiffness model is bilateral (k_y counted for every driving cable at any tension); "
+    "it holds only while every cable stays taut: K_e at tension F is valid for end forces below "
+    "this limit (linear estimate, any direction), and at 0 N for none"
+)
 
 
 def entry_units() -> np.ndarray:
@@ -144,6 +150,11 @@ def fig7(arm: Arm, out_dir, quick: bool = False) -> dict:
                 for label, v in sets.items()
             },
             "critical_uniform_tension_n": crit,
+            "slack_force_n": es.slack.force,
+            "slack_force_direction": es.slack.force_direction,
+            "slack_moment_nm": es.slack.moment,
+            "slack_cable": es.slack.force_cable,
+            "slack_note": SLACK_NOTE,
             "relative_frobenius_difference": rel_fro,
         },
     )
@@ -184,6 +195,13 @@ def fig7(arm: Arm, out_dir, quick: bool = False) -> dict:
             " ".join(f"{v:.3g}" for v in np.asarray(principal.values)),
             "",
             "eigenvalues of a mixed-unit matrix (the paper's sigma definition)",
+        ),
+        _row(
+            f"validity: smallest end force that slackens a driving cable at {tension[0]:.0f} N [N]",
+            "not discussed",
+            _g(float(es.slack.force), 3),
+            f"moment {_g(float(es.slack.moment), 3)} N m, cable {int(es.slack.force_cable)}",
+            SLACK_NOTE,
         ),
         _row(
             "critical uniform driving tension at Eq. 33 [N] (K_theta loses PD)",
@@ -240,6 +258,12 @@ def _log_sigma_scaled(arm, theta, tension, active_scale):
     return end_stiffness_matrix(end_jacobian(arm, theta), k)[1]
 
 
+def _slack_curve(arm: Arm, theta, tensions):
+    """`SlackLimit` (exact model) at uniform tensions (T,); NaN where buckled."""
+    fn = jax.jit(jax.vmap(lambda f: slack_limit(arm, theta, f)))
+    return jax.tree.map(np.asarray, fn(jnp.asarray(tensions)))
+
+
 def fig8_table3(arm: Arm, out_dir, quick: bool = False) -> dict:
     """sigma(F) / sigma(0) over 0-1000 N at Eq. 33 (Fig. 8) and the Table 3 ratios."""
     out_dir = Path(out_dir)
@@ -251,6 +275,7 @@ def fig8_table3(arm: Arm, out_dir, quick: bool = False) -> dict:
     exact = _log_sigma_curves(arm, theta, grid, 1.0)
     flipped = _log_sigma_curves(arm, theta, grid, -1.0)
     crit = float(jax.jit(critical_tension)(arm, theta, 1.0))
+    slack = _slack_curve(arm, theta, grid)
     at = {float(t): i for i, t in enumerate(grid)}
     ratio = {lab: np.exp(c - c[at[0.0]]) for lab, c in ((EXACT, exact), (FLIPPED, flipped))}
     # diagnostic: how large a (sign-flipped) active term reproduces the paper's 1000 N ratio
@@ -298,6 +323,11 @@ def fig8_table3(arm: Arm, out_dir, quick: bool = False) -> dict:
             "ratio_exact": ratio[EXACT],
             "ratio_sign_flipped": ratio[FLIPPED],
             "critical_uniform_tension_n": crit,
+            "slack_force_n": slack.force,
+            "slack_moment_nm": slack.moment,
+            "slack_force_direction": slack.force_direction,
+            "slack_cable": slack.force_cable,
+            "slack_note": SLACK_NOTE,
             "paper_table3": table,
             "diagnostic_flipped_active_scale_for_paper_1000n": scale,
             "diagnostic_scaled_ratios": scaled,
@@ -324,6 +354,20 @@ def fig8_table3(arm: Arm, out_dir, quick: bool = False) -> dict:
                 f"x{r_flip / table[t]:.3g}",
                 "right direction, but |sum F H| (~F d/2 per cable and joint) is small against "
                 "the passive G^T k G + K_c",
+            )
+        )
+    for t in (0.0, *points):
+        f_s = float(slack.force[at[float(t)]])
+        rows.append(
+            _row(
+                f"validity: smallest end force that slackens a driving cable at {t:.0f} N [N]",
+                "not discussed",
+                _g(f_s, 3) if np.isfinite(f_s) else f"buckled (F > {crit:.0f} N)",
+                ""
+                if not np.isfinite(f_s) or t == 0
+                else f"moment {_g(float(slack.moment[at[float(t)]]), 3)} N m, "
+                f"cable {int(slack.force_cable[at[float(t)]])}",
+                SLACK_NOTE if t == 0 else "as above",
             )
         )
     rows.append(
