@@ -75,7 +75,17 @@ QUICK_SUITE = [
     (200, {"workload": "montecarlo", "samples": 2, "batch": 2, "chunk": 2, "quick": True}),
 ]  # fmt: skip
 
-SUITES = {"gpu": GPU_SUITE, "quick": QUICK_SUITE, "cpu": QUICK_SUITE}
+# K_e methods side by side (issue 18): the default (structured; unrolled small factors off the
+# CPU), structured with LAPACK / cuSOLVER factors, and the dense 2N x 2N Cholesky reference.
+_KE = {"workload": "kernel", "batches": [1, 1024, 65536, 1048576], "chunk": 65536}
+KERNEL_SUITE = [
+    (110, {**_KE, "kernel": "cartesian_stiffness"}),
+    (110, {**_KE, "kernel": "cartesian_stiffness, dense"}),
+    (110, {**_KE, "kernel": "cartesian_stiffness, structured-lapack"}),
+    (90, {**_KE, "kernel": "cartesian_stiffness", "batches": [1048576], "chunk": 262144}),
+]
+
+SUITES = {"gpu": GPU_SUITE, "quick": QUICK_SUITE, "cpu": QUICK_SUITE, "kernels": KERNEL_SUITE}
 
 TARGETS = (
     "issue 8 targets (one H100): >= 1e6 cartesian_stiffness evaluations/s in float64; "
@@ -230,9 +240,19 @@ def ratios(rows: list[dict]) -> list[str]:
         if best:
             out.append(
                 f"cartesian_stiffness {prec}: best {best['rate']:.3g} samples/s "
-                f"(batch {best['batch']}, {best['variant']}); target 1e6/s (float64): "
-                f"{best['rate'] / 1e6:.2f}x"
+                f"(batch {best['batch']}, {best['variant']}); targets (float64) 1e6/s "
+                f"(issue 8): {best['rate'] / 1e6:.2f}x, 1e7/s (issue 18): {best['rate'] / 1e7:.2f}x"
             )
+    for r in (r for r in k_e if r["precision"] == "float64"):
+        for other in measured:
+            if other["workload"].startswith("cartesian_stiffness, ") and (
+                other["batch"],
+                other["precision"],
+            ) == (r["batch"], "float64"):
+                out.append(
+                    f"cartesian_stiffness (structured, {r['variant']}) / {other['workload']} "
+                    f"({other['variant']}), batch {r['batch']}: {r['rate'] / other['rate']:.3g}x"
+                )
     for r in measured:
         if r["workload"] == "trajectory, friction" and r["batch"] == 1024:
             wall = 1024 * 20.0 / r["rate"]

@@ -79,7 +79,10 @@ def _best(repeats: int, fn, *args) -> float:
 # ------------------------------------------------------------------------------------------
 
 KERNELS = {
-    "cartesian_stiffness": sj.cartesian_stiffness,
+    "cartesian_stiffness": sj.cartesian_stiffness,  # structured (the default method)
+    "cartesian_stiffness, structured-lapack": stiffness_bench.VARIANTS["structured-lapack"],
+    "cartesian_stiffness, structured-unrolled": stiffness_bench.VARIANTS["structured-unrolled"],
+    "cartesian_stiffness, dense": stiffness_bench.VARIANTS["dense"],
     "natural_frequencies": sj.natural_frequencies,
 }
 

@@ -29,7 +29,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.scipy.linalg import cho_solve, solve_triangular
+from jax.scipy.linalg import solve_triangular
 
 from sccm_jax import structured
 from sccm_jax.arm import Arm, driving_cable_stiffness, linkage_stiffness
@@ -258,20 +258,21 @@ def _stiffness_from_compliance(c: jax.Array) -> tuple[jax.Array, jax.Array, jax.
     """(K_e = C^-1, log det K_e = -log det C, singular) of a PSD compliance C.
 
     C is scaled to unit diagonal (``C = S R S``, which makes the test independent of the mixed
-    units) and R is factored: C is *singular* where a pivot of R is below ``n^2 eps`` (its
-    numerical rank is < n: K_e has no correct digit along some twist) or a diagonal entry of C
-    is zero. There K_e is NaN and log det K_e = +inf (det C -> 0+).
+    units) and R is factored, ``R = L L^T``, ``X = L^-1``, ``K_e = S^-1 X^T X S^-1``: C is
+    *singular* where a pivot ``L_ii^2`` is below ``n^2 eps`` (numerical rank < n: K_e would
+    have no correct digit along some twist) or a diagonal entry of C is zero. There K_e is NaN
+    and log det K_e = +inf (det C -> 0+).
     """
     n, eps = c.shape[0], jnp.finfo(c.dtype).eps
+    eye = jnp.eye(n, dtype=c.dtype)
     diag = jnp.diagonal(c)
+    positive = jnp.all(diag > 0)
     scale = jnp.sqrt(jnp.where(diag > 0, diag, 1.0))
-    r = c / (scale[:, None] * scale[None, :])
-    chol = jnp.linalg.cholesky(jnp.where(jnp.all(diag > 0), r, jnp.eye(n, dtype=c.dtype)))
-    pivots = jnp.diagonal(chol) ** 2
-    singular = ~(jnp.all(diag > 0) & jnp.all(jnp.isfinite(chol)) & jnp.all(pivots > n * n * eps))
-    chol = jnp.where(singular, jnp.eye(n, dtype=c.dtype), chol)
-    r_inv = cho_solve((chol, True), jnp.eye(n, dtype=c.dtype))
-    k_e = r_inv / (scale[:, None] * scale[None, :])
+    r = jnp.where(positive, c / (scale[:, None] * scale[None, :]), eye)
+    x, ok = structured.factor_solve(r, eye)
+    pivots = 1.0 / jnp.diagonal(x) ** 2
+    singular = ~(positive & ok & jnp.all(jnp.isfinite(x)) & jnp.all(pivots > n * n * eps))
+    k_e = (x.T @ x) / (scale[:, None] * scale[None, :])
     log_det = -2.0 * jnp.sum(jnp.log(scale)) - jnp.sum(jnp.log(pivots))
     return (
         jnp.where(singular, jnp.nan, 0.5 * (k_e + k_e.T)),

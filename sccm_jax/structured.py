@@ -181,13 +181,17 @@ FACTORS = {"lapack": _lapack_factor, "unrolled": _unrolled_factor}
 def factor_solve(a: jax.Array, b: jax.Array, factor: str | None = None):
     """``(L^-1 B, a is PD)`` with ``L L^T = a`` for a small symmetric a.
 
-    factor: "lapack" (jnp.linalg.cholesky + solve_triangular: fastest on the CPU, measured in
-    benchmarks/stiffness.py), "unrolled" (`cholesky` / `forward_substitution`: elementwise work
-    over a batch, no library call), or None: LAPACK on the CPU, unrolled elsewhere.
+    factor: "lapack" (jnp.linalg.cholesky + solve_triangular: LAPACK on the CPU, cuSOLVER /
+    cuBLAS on a GPU), "unrolled" (`cholesky` / `forward_substitution`: elementwise work over a
+    batch, no library call), or None: the default for the backend being traced for
+    (`DEFAULT_FACTOR`, chosen from benchmarks/stiffness.py and benchmarks.run measurements).
     """
-    if factor is not None:
-        return FACTORS[factor](a, b)
-    return jax.lax.platform_dependent(a, b, cpu=_lapack_factor, default=_unrolled_factor)
+    if factor is None:
+        factor = DEFAULT_FACTOR.get(jax.default_backend(), DEFAULT_FACTOR["default"])
+    return FACTORS[factor](a, b)
+
+
+DEFAULT_FACTOR = {"cpu": "lapack", "default": "unrolled"}
 
 
 def block_compliance(
