@@ -278,12 +278,17 @@ def time_batched(arm, batch: int, chunk: int, repeats: int, dtype, fn=_cartesian
     a = cast_arm(arm, dtype)
     sweep.chunked_map(fn, a, thetas[:1], tensions[:1], chunk_size=min(batch, chunk))
     sweep.chunked_map(fn, a, thetas, tensions, chunk_size=chunk)  # compile all sizes
-    best = np.inf
+    best, best_cpu = np.inf, np.inf
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         sweep.chunked_map(fn, a, thetas, tensions, chunk_size=chunk)
         best = min(best, time.perf_counter() - t0)
+        best_cpu = min(best_cpu, time.process_time() - c0)
+    CPU_SECONDS[id(fn), batch] = best_cpu / batch
     return best / batch
+
+
+CPU_SECONDS: dict = {}  # process CPU seconds per sample of the last `time_batched` calls
 
 
 def _frequencies(arm, theta, tension):
@@ -356,7 +361,7 @@ def run(
     )
     print(f"\nbatched cartesian_stiffness (jit + vmap, chunks of {chunk}), {dtype}:")
     print(
-        f"  {'method':30s} {'batch':>7s} {'us/sample':>10s} {'samples/s':>11s}"
+        f"  {'method':22s} {'batch':>7s} {'us/sample':>10s} {'CPU us':>8s} {'samples/s':>11s}"
         f" {'x NumPy dense':>14s} {'x NumPy block':>14s}"
     )
     result["batched"] = {}
@@ -366,7 +371,8 @@ def run(
                 per = time_batched(arm, b, chunk, repeats, dt, VARIANTS[name])
                 result["batched"][(name, b)] = per
                 print(
-                    f"  {name:30s} {b:7d} {1e6 * per:10.1f} {1 / per:11.0f}"
+                    f"  {name:22s} {b:7d} {1e6 * per:10.1f}"
+                    f" {1e6 * CPU_SECONDS[id(VARIANTS[name]), b]:8.1f} {1 / per:11.0f}"
                     f" {refs['dense'] / per:14.0f} {refs['block'] / per:14.0f}",
                     flush=True,
                 )
