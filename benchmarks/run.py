@@ -75,13 +75,13 @@ QUICK_SUITE = [
     (200, {"workload": "montecarlo", "samples": 2, "batch": 2, "chunk": 2, "quick": True}),
 ]  # fmt: skip
 
-# K_e methods side by side (issue 18): the default (structured; unrolled small factors off the
-# CPU), structured with LAPACK / cuSOLVER factors, and the dense 2N x 2N Cholesky reference.
+# K_e methods side by side (issue 18): the default (structured, LAPACK / cuSOLVER small
+# factors), structured with unrolled jnp factors, and the dense 2N x 2N Cholesky reference.
 _KE = {"workload": "kernel", "batches": [1, 1024, 65536, 1048576], "chunk": 65536}
 KERNEL_SUITE = [
     (110, {**_KE, "kernel": "cartesian_stiffness"}),
     (110, {**_KE, "kernel": "cartesian_stiffness, dense"}),
-    (110, {**_KE, "kernel": "cartesian_stiffness, structured-lapack"}),
+    (110, {**_KE, "kernel": "cartesian_stiffness, structured-unrolled"}),
     (90, {**_KE, "kernel": "cartesian_stiffness", "batches": [1048576], "chunk": 262144}),
 ]
 

@@ -224,7 +224,7 @@ def segment_blocks(arm: Arm, weighted_hessian: jax.Array) -> list[jax.Array]:
 
 
 def structured_compliance(
-    arm: Arm, geometry, rows: jax.Array, tension_scale=1.0, factor: str | None = None
+    arm: Arm, geometry, rows: jax.Array, tension_scale=1.0, factor: str = "lapack"
 ) -> Compliance:
     """``R K_theta^-1 R^T`` by block elimination over the segments (`sccm_jax.structured`).
 

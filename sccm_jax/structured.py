@@ -28,8 +28,8 @@ definite iff every K_s is (Sylvester), which their Cholesky factors decide. Cost
 (2 n_s x 2 n_s) factorization and products with at most W + 6 columns, against a 2N x 2N
 factorization; the core shrinks as cables end (15, 12, 9, 6, 3 cables on the paper arm).
 
-Pure jnp, jit/vmap/grad compatible; small Cholesky factors are written out (`cholesky`) so that
-no LAPACK call is made per sample.
+Pure jnp, jit/vmap/grad compatible. The small factorizations use LAPACK (cuSOLVER on a GPU) or,
+with ``factor="unrolled"``, a Cholesky written out in jnp (`cholesky`, no library call).
 """
 
 from __future__ import annotations
@@ -178,20 +178,15 @@ def _unrolled_factor(a: jax.Array, b: jax.Array) -> tuple[jax.Array, jax.Array]:
 FACTORS = {"lapack": _lapack_factor, "unrolled": _unrolled_factor}
 
 
-def factor_solve(a: jax.Array, b: jax.Array, factor: str | None = None):
+def factor_solve(a: jax.Array, b: jax.Array, factor: str = "lapack"):
     """``(L^-1 B, a is PD)`` with ``L L^T = a`` for a small symmetric a.
 
-    factor: "lapack" (jnp.linalg.cholesky + solve_triangular: LAPACK on the CPU, cuSOLVER /
-    cuBLAS on a GPU), "unrolled" (`cholesky` / `forward_substitution`: elementwise work over a
-    batch, no library call), or None: the default for the backend being traced for
-    (`DEFAULT_FACTOR`, chosen from benchmarks/stiffness.py and benchmarks.run measurements).
+    factor: "lapack" (default: jnp.linalg.cholesky + solve_triangular, i.e. LAPACK on the CPU,
+    cuSOLVER / cuBLAS on a GPU; the faster one on the CPU at batches of 1024 and more, measured
+    in benchmarks/stiffness.py) or "unrolled" (`cholesky` / `forward_substitution`: elementwise
+    work over a batch, no library call; a candidate for GPUs, not yet measured there).
     """
-    if factor is None:
-        factor = DEFAULT_FACTOR.get(jax.default_backend(), DEFAULT_FACTOR["default"])
     return FACTORS[factor](a, b)
-
-
-DEFAULT_FACTOR = {"cpu": "lapack", "default": "unrolled"}
 
 
 def block_compliance(
@@ -200,7 +195,7 @@ def block_compliance(
     cable_jacobian: jax.Array,
     cable_stiffness: jax.Array,
     rows: jax.Array,
-    factor: str | None = None,
+    factor: str = "lapack",
 ) -> tuple[jax.Array, jax.Array]:
     """(C = R K_theta^-1 R^T (m, m), positive_definite) by the segment elimination above.
 

@@ -345,7 +345,7 @@ def test_structured_matches_dense(arm_name, paper_arm, rng):
 
 
 def test_unrolled_factors_match_lapack(paper_arm, rng):
-    """The LAPACK-free small factorization (default off the CPU) gives the same C and flags."""
+    """The LAPACK-free small factorization (factor="unrolled") gives the same C and flags."""
     n = 12
     thetas, tensions = _cases(paper_arm, rng, n)
     (ca, (ka, la, sa)) = _batch_end_stiffness("structured", "lapack")(paper_arm, thetas, tensions)
