@@ -29,8 +29,8 @@ import jax.numpy as jnp
 import numpy as np
 
 import sccm_jax as sj
-from sccm_jax import chain, mjcf
-from sccm_jax.chain import recursive
+from sccm_jax.model import chain, mjcf
+from sccm_jax.model.chain import recursive
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -27,8 +27,8 @@ import jax.numpy as jnp
 import numpy as np
 
 import sccm_jax as sj
-from sccm_jax import dynamics as dy
-from sccm_jax import mjcf
+from sccm_jax.model import mjcf
+from sccm_jax.sim import rollout as dy
 
 
 def plan_and_settings(config: str, scenario_path: str):

@@ -56,8 +56,8 @@ def main() -> int:
     import numpy as np
 
     import sccm_jax as sj
-    from sccm_jax.io import versions
-    from sccm_jax.sharding import device_summary, sample_mesh
+    from sccm_jax.app.io import versions
+    from sccm_jax.batch import device_summary, sample_mesh
     from sccm_jax.studies import montecarlo as mc
     from sccm_jax.studies.slit import load_scenario
 

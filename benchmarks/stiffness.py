@@ -36,7 +36,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import sccm_jax as sj  # noqa: E402
-from sccm_jax.arm import driving_cable_stiffness, linkage_stiffness  # noqa: E402
+from sccm_jax.model.arm import driving_cable_stiffness, linkage_stiffness  # noqa: E402
 from sccm_jax.studies import sweep  # noqa: E402
 from sccm_jax.studies.paper import CONFIGURATION_EQ33_DEG  # noqa: E402
 

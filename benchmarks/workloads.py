@@ -29,8 +29,8 @@ import numpy as np
 import sccm_jax as sj
 from benchmarks import chain as chain_bench
 from benchmarks import stiffness as stiffness_bench
-from sccm_jax import dynamics as dy
-from sccm_jax import mjcf
+from sccm_jax.model import mjcf
+from sccm_jax.sim import rollout as dy
 
 CONFIG = "configs/paper.toml"
 TRAJECTORY = "configs/scenarios/paper_trajectory.toml"
@@ -380,7 +380,7 @@ def montecarlo(case: dict) -> Iterator[dict]:
     The first call compiles; a second, timed call runs if the first took under a third of the
     time limit (compile_s = first - second); otherwise the rate includes the compile (noted).
     """
-    from sccm_jax.sharding import sample_mesh
+    from sccm_jax.batch import sample_mesh
     from sccm_jax.studies import montecarlo as mc
     from sccm_jax.studies.slit import load_scenario
 
@@ -440,9 +440,9 @@ def profile(case: dict) -> Iterator[dict]:
     as its own jit(vmap) at `batch`: microseconds per batched call (rate = calls/s)."""
     from jax.scipy.linalg import cho_solve
 
-    from sccm_jax import chain, kinematics, stiffness
-    from sccm_jax.cables import cable_forces
-    from sccm_jax.friction import hole_wrap_angles
+    from sccm_jax.model import chain, kinematics, stiffness
+    from sccm_jax.model.cables import cable_forces
+    from sccm_jax.model.friction import hole_wrap_angles
 
     batch = case["batch"]
     arm = sj.load_arm(CONFIG)

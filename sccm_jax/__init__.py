@@ -14,11 +14,10 @@ import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 
-from sccm_jax.arm import Arm, ConfigError, arm_from_dict, load_arm  # noqa: E402
-from sccm_jax.cables import CableState, cable_energy, cable_forces, cable_state  # noqa: E402
-from sccm_jax.chain import mass_matrix  # noqa: E402
-from sccm_jax.dynamics import Scenario, Settings, load_scenario, simulate, simulate_plan  # noqa: E402
-from sccm_jax.kinematics import (  # noqa: E402
+from sccm_jax.model.arm import Arm, ConfigError, arm_from_dict, load_arm  # noqa: E402
+from sccm_jax.model.cables import CableState, cable_energy, cable_forces, cable_state  # noqa: E402
+from sccm_jax.model.chain import mass_matrix  # noqa: E402
+from sccm_jax.model.kinematics import (  # noqa: E402
     cable_jacobian,
     cable_lengths,
     crossing_lengths,
@@ -28,16 +27,17 @@ from sccm_jax.kinematics import (  # noqa: E402
     link_frames,
     segment_angles,
 )
-from sccm_jax.modal import modes, natural_frequencies  # noqa: E402
-from sccm_jax.planning import Waypoint, plan_trajectory  # noqa: E402
-from sccm_jax.statics import equilibrium, holding_tensions, tangent_stiffness  # noqa: E402
-from sccm_jax.stiffness import (  # noqa: E402
+from sccm_jax.model.modal import modes, natural_frequencies  # noqa: E402
+from sccm_jax.model.statics import equilibrium, holding_tensions, tangent_stiffness  # noqa: E402
+from sccm_jax.model.stiffness import (  # noqa: E402
     cartesian_stiffness,
     critical_tension,
     end_stiffness,
     joint_stiffness,
     joint_stiffness_parts,
 )
+from sccm_jax.sim.planning import Waypoint, plan_trajectory  # noqa: E402
+from sccm_jax.sim.rollout import Scenario, Settings, load_scenario, simulate, simulate_plan  # noqa: E402
 
 __version__ = "0.1.0"
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import sccm_jax as sj
-from sccm_jax.arm import driving_cable_stiffness, linkage_stiffness
+from sccm_jax.model.arm import driving_cable_stiffness, linkage_stiffness
 from tests.conftest import PAPER, paper_dict
 
 

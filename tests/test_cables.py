@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 import sccm_jax as sj
-from sccm_jax.arm import driving_cable_stiffness, linkage_stiffness
-from sccm_jax.cables import rest_lengths
 from sccm_jax.errors import InputError
-from sccm_jax.kinematics import crossing_lengths
+from sccm_jax.model.arm import driving_cable_stiffness, linkage_stiffness
+from sccm_jax.model.cables import rest_lengths
+from sccm_jax.model.kinematics import crossing_lengths
 
 cable_state = jax.jit(sj.cable_state)  # eager dispatch of the many small ops is slow
 cable_forces = jax.jit(sj.cable_forces)
@@ -173,7 +173,7 @@ def test_frictionless_forces_match_mujoco_tendon_springs(small_arm, rng):
     """MuJoCo C: spatial tendons through the exported holes with k_y and rest length l0 + l_m,
     linear linkage springs; equal to our forces while every cable is taut."""
     mujoco = pytest.importorskip("mujoco")
-    from sccm_jax.mjcf import load_mujoco, pretensioned_rest_lengths, qpos_index
+    from sccm_jax.model.mjcf import load_mujoco, pretensioned_rest_lengths, qpos_index
 
     arm = small_arm
     theta = jnp.asarray(rng.normal(0.0, 1e-3, 2 * arm.n_joints))

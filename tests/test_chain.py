@@ -6,8 +6,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from sccm_jax import chain, mjcf
 from sccm_jax.errors import InputError
+from sccm_jax.model import chain, mjcf
 
 GRAVITY = jnp.array([1.5, -2.0, -9.81])
 # compiled once per (arm structure, tool) and shared by the tests

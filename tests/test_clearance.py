@@ -1,11 +1,11 @@
-"""Slit geometry, body clearances and contact detection (`sccm_jax.clearance`, Sec. 5.5)."""
+"""Slit geometry, body clearances and contact detection (`sccm_jax.model.clearance`, Sec. 5.5)."""
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from sccm_jax import clearance as C
+from sccm_jax.model import clearance as C
 
 
 def _sdf_box(p, lo, hi):

@@ -4,7 +4,7 @@ import sys
 
 import mujoco
 
-from sccm_jax.cli import main
+from sccm_jax.app.cli import main
 
 
 def test_kinematics_json(tmp_path, capsys):
@@ -31,7 +31,7 @@ def test_bad_input_is_one_line_error(tmp_path):
         [
             sys.executable,
             "-m",
-            "sccm_jax.cli",
+            "sccm_jax.app.cli",
             "kinematics",
             "--segment-angles-deg",
             "1,2",

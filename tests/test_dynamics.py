@@ -8,11 +8,11 @@ import pytest
 from conftest import small_dict
 
 import sccm_jax as sj
-from sccm_jax import cables, chain, mjcf
-from sccm_jax import dynamics as dy
 from sccm_jax.errors import ConfigError, InputError, PhysicalFailure
-from sccm_jax.planning import Waypoint, motor_at, plan_trajectory
-from sccm_jax.statics import equilibrium
+from sccm_jax.model import cables, chain, mjcf
+from sccm_jax.model.statics import equilibrium
+from sccm_jax.sim import rollout as dy
+from sccm_jax.sim.planning import Waypoint, motor_at, plan_trajectory
 
 SMALL_SCENARIO = "configs/scenarios/small_trajectory.toml"
 
@@ -359,7 +359,7 @@ def test_sccm_simulate_writes_series_summary_and_figures(arm2, tmp_path, capsys)
 
     import tomli_w
 
-    from sccm_jax.cli import main
+    from sccm_jax.app.cli import main
 
     config = tmp_path / "small.toml"
     config.write_text(tomli_w.dumps(small_dict(2, 2)))

@@ -9,9 +9,9 @@ import pytest
 from conftest import small_dict
 
 import sccm_jax as sj
-from sccm_jax import friction
 from sccm_jax.errors import InputError
-from sccm_jax.kinematics import crossing_gradients, crossing_lengths
+from sccm_jax.model import friction
+from sccm_jax.model.kinematics import crossing_gradients, crossing_lengths
 
 cable_state = jax.jit(sj.cable_state)  # eager dispatch of the many small ops is slow
 cable_forces = jax.jit(sj.cable_forces)

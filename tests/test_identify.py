@@ -11,7 +11,7 @@ import tomli_w
 from conftest import small_dict
 
 import sccm_jax as sj
-from sccm_jax.cli import main
+from sccm_jax.app.cli import main
 from sccm_jax.errors import ConfigError
 from sccm_jax.studies import identify as idf
 from sccm_jax.studies import identify_problem as idp

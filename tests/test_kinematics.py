@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import sccm_jax as sj
-from sccm_jax import kinematics as kin
+from sccm_jax.model import kinematics as kin
 from sccm_jax.studies.paper import CONFIGURATION_EQ33_DEG
 
 
@@ -184,7 +184,7 @@ def test_per_joint_jvp_matches_plain_autodiff(paper_arm, rng):
     """The local JVP of `per_joint` (2 seeded passes, then multiply-adds) gives the same first
     and second derivatives as plain autodiff of the same function, in the angles and in the arm
     leaves (hole radii), for the crossing lengths and for the friction wrap angles."""
-    from sccm_jax import friction
+    from sccm_jax.model import friction
 
     arm = paper_arm
     theta = jnp.asarray(rng.uniform(-0.2, 0.2, 2 * arm.n_joints))

@@ -5,7 +5,7 @@ import mujoco
 import numpy as np
 
 import sccm_jax as sj
-from sccm_jax import mjcf
+from sccm_jax.model import mjcf
 
 
 def test_mujoco_frames_and_tendons_match(paper_arm, rng):
@@ -50,7 +50,7 @@ def test_spring_tendons_hold_pretension_at_zero(paper_arm):
     rest = mjcf.pretensioned_rest_lengths(paper_arm)
     model, data = mjcf.load_mujoco(paper_arm, tool=False, springs=True, tendon_rest=rest)
     mujoco.mj_forward(model, data)
-    k = np.asarray(sj.arm.driving_cable_stiffness(paper_arm))
+    k = np.asarray(sj.model.arm.driving_cable_stiffness(paper_arm))
     tension = -k * (rest - data.ten_length[:15])  # spring force magnitude k (L - L_rest)
     np.testing.assert_allclose(tension, 30.0, rtol=1e-9)
     assert model.ntendon == 15 + 2 * 25

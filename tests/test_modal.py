@@ -8,7 +8,7 @@ import pytest
 import scipy.linalg
 
 import sccm_jax as sj
-from sccm_jax import modal
+from sccm_jax.model import modal
 from sccm_jax.studies.paper import CONFIGURATION_EQ33_DEG
 
 modes = jax.jit(sj.modes, static_argnames=("tool", "backend"))

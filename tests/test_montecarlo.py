@@ -22,7 +22,7 @@ from conftest import small_dict
 from test_slit import _scenario_dict
 
 import sccm_jax as sj
-from sccm_jax.cli import main
+from sccm_jax.app.cli import main
 from sccm_jax.errors import ConfigError
 from sccm_jax.studies import montecarlo as MC
 from sccm_jax.studies import slit as S

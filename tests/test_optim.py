@@ -1,4 +1,4 @@
-"""Projected Adam with a barrier safeguard, and the random search (sccm_jax.optim)."""
+"""Projected Adam with a barrier safeguard, and the random search (sccm_jax.sim.optim)."""
 
 import jax
 import jax.numpy as jnp
@@ -7,7 +7,7 @@ import pytest
 
 import sccm_jax  # noqa: F401  (float64)
 from sccm_jax.errors import InputError
-from sccm_jax.optim import adam, log_barrier, random_search
+from sccm_jax.sim.optim import adam, log_barrier, random_search
 
 A = jnp.array([[3.0, 1.0, 0.2], [1.0, 2.0, -0.4], [0.2, -0.4, 1.5]])
 

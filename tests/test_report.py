@@ -1,4 +1,4 @@
-"""`sccm reproduce` (sccm_jax.report): the quick report on a reduced arm, failure handling, the
+"""`sccm reproduce` (sccm_jax.app.report): the quick report on a reduced arm, failure handling, the
 check for paper numbers no study filled, and the assumed values of the paper config."""
 
 import base64
@@ -10,8 +10,8 @@ from pathlib import Path
 import tomli_w
 from conftest import PAPER, small_dict
 
-from sccm_jax import report
-from sccm_jax.cli import main
+from sccm_jax.app import report
+from sccm_jax.app.cli import main
 
 
 def test_quick_report_on_a_reduced_arm(tmp_path):
@@ -49,7 +49,7 @@ def test_quick_report_on_a_reduced_arm(tmp_path):
 def _fake_study(arm, out_dir, quick):
     import matplotlib.pyplot as plt
 
-    from sccm_jax.io import save_figure
+    from sccm_jax.app.io import save_figure
 
     fig, ax = plt.subplots()
     ax.plot([0, 1], [0, quick])

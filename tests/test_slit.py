@@ -11,9 +11,9 @@ from conftest import small_dict
 from test_clearance import straight_arm_slit
 
 import sccm_jax as sj
-from sccm_jax import clearance as C
-from sccm_jax.dynamics import initial_carry
 from sccm_jax.errors import ConfigError
+from sccm_jax.model import clearance as C
+from sccm_jax.sim.rollout import initial_carry
 from sccm_jax.studies import slit as S
 
 _clearances = jax.jit(C.trajectory_clearances)

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 import sccm_jax as sj
-from sccm_jax import statics
 from sccm_jax.errors import InputError, PhysicalFailure
+from sccm_jax.model import statics
 from sccm_jax.studies import hysteresis
 from sccm_jax.studies.paper import CONFIGURATION_EQ33_DEG
 
@@ -60,7 +60,7 @@ def test_holding_tensions_hold_eq33_exactly(held_paper):
 
 def test_end_deflection_matches_cartesian_stiffness(held_paper):
     """delta x = K_e^-1 delta F (Eq. 26) for a small end wrench, to first order in the wrench."""
-    from sccm_jax.stiffness import cartesian_stiffness, joint_stiffness
+    from sccm_jax.model.stiffness import cartesian_stiffness, joint_stiffness
 
     arm, theta, held = held_paper
     k_e = np.asarray(jax.jit(cartesian_stiffness)(arm, theta, held.tension))

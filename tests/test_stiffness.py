@@ -8,9 +8,9 @@ import pytest
 from conftest import small_dict
 
 import sccm_jax as sj
-from sccm_jax import stiffness as st
-from sccm_jax.arm import driving_cable_stiffness, linkage_stiffness
 from sccm_jax.errors import InputError, PhysicalFailure
+from sccm_jax.model import stiffness as st
+from sccm_jax.model.arm import driving_cable_stiffness, linkage_stiffness
 from sccm_jax.studies.paper import CONFIGURATION_EQ33_DEG
 
 # jit-compiled forms: one compilation each instead of op-by-op dispatch (test time)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import sccm_jax as sj
-from sccm_jax.cli import main
+from sccm_jax.app.cli import main
 from sccm_jax.errors import ConfigError
 from sccm_jax.studies import sweep
 from sccm_jax.studies.paper import CONFIGURATION_EQ33_DEG

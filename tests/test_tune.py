@@ -11,9 +11,9 @@ from conftest import small_dict
 from scipy.optimize import brentq
 
 import sccm_jax as sj
-from sccm_jax.cli import main
+from sccm_jax.app.cli import main
 from sccm_jax.errors import ConfigError
-from sccm_jax.stiffness import directional_stiffness, end_stiffness
+from sccm_jax.model.stiffness import directional_stiffness, end_stiffness
 from sccm_jax.studies import tune as T
 
 CONFIG_DEG = [[10.0, 5.0], [-8.0, 3.0]]

@@ -18,10 +18,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sccm_jax.arm import Arm
-from sccm_jax.cables import cable_state
-from sccm_jax.kinematics import cable_lengths, joint_angles, segment_angles
-from sccm_jax.statics import equilibrium
+from sccm_jax.model.arm import Arm
+from sccm_jax.model.cables import cable_state
+from sccm_jax.model.kinematics import cable_lengths, joint_angles, segment_angles
+from sccm_jax.model.statics import equilibrium
 
 # per-joint (N), per-cable (W) and per-crossing (W, N) leaves of the Arm
 _JOINT_FIELDS = ("link_length", "link_mass", "link_com", "link_inertia", "link_diameter")
@@ -162,7 +162,7 @@ def reproduce(arm: Arm, out_dir, quick: bool) -> dict:
     Quick mode uses the first segment alone (its own three cables) and 16 steps per stroke; the
     full mode the whole arm and 40 steps per stroke.
     """
-    from sccm_jax.io import save_figure, write_json
+    from sccm_jax.app.io import save_figure, write_json
 
     out_dir = Path(out_dir)
     model = leading_segments(arm, 1) if quick else arm

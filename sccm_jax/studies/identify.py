@@ -2,7 +2,7 @@
 
 Given parameters p_k (arm leaves such as the disc offset d, the driving-cable area and free
 length, the pretensions, the linkage damping) with bounds ``lower_k <= p_k <= upper_k``, fit them
-in log coordinates ``x_k = ln p_k`` by projected Adam (`sccm_jax.optim.adam`) on
+in log coordinates ``x_k = ln p_k`` by projected Adam (`sccm_jax.sim.optim.adam`) on
 
     J(x) = 1/2 sum_t w_t mean_i r_ti(x)^2
 
@@ -43,14 +43,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sccm_jax import io, plots
-from sccm_jax.arm import Arm
-from sccm_jax.chain import mass_matrix
+from sccm_jax.app import io, plots
 from sccm_jax.errors import ConfigError
-from sccm_jax.kinematics import end_jacobian, joint_angles
-from sccm_jax.modal import generalized_eigh
-from sccm_jax.optim import adam
-from sccm_jax.stiffness import end_stiffness_matrix, joint_stiffness_parts
+from sccm_jax.model.arm import Arm
+from sccm_jax.model.chain import mass_matrix
+from sccm_jax.model.kinematics import end_jacobian, joint_angles
+from sccm_jax.model.modal import generalized_eigh
+from sccm_jax.model.stiffness import end_stiffness_matrix, joint_stiffness_parts
+from sccm_jax.sim.optim import adam
 from sccm_jax.studies import paper
 from sccm_jax.studies.identify_problem import (
     PAPER_TARGETS,

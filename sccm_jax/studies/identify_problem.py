@@ -17,8 +17,8 @@ from typing import Any
 import jax.numpy as jnp
 import numpy as np
 
-from sccm_jax.arm import Arm, read_toml
 from sccm_jax.errors import ConfigError
+from sccm_jax.model.arm import Arm, read_toml
 from sccm_jax.studies import paper
 
 PAPER_TARGETS = "configs/studies/identify_paper.toml"

@@ -5,8 +5,8 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from sccm_jax.arm import Arm
-from sccm_jax.kinematics import cable_lengths, end_pose, joint_angles
+from sccm_jax.model.arm import Arm
+from sccm_jax.model.kinematics import cable_lengths, end_pose, joint_angles
 
 
 def configuration_report(arm: Arm, seg_angles: np.ndarray) -> dict:
@@ -35,8 +35,8 @@ def reproduce(arm: Arm, out_dir, quick: bool) -> dict:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from sccm_jax.io import save_figure, write_json
-    from sccm_jax.kinematics import link_frames
+    from sccm_jax.app.io import save_figure, write_json
+    from sccm_jax.model.kinematics import link_frames
     from sccm_jax.studies.paper import configuration_eq33
 
     seg = configuration_eq33(arm.n_segments)

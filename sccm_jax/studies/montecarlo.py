@@ -42,10 +42,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sccm_jax.arm import Arm, read_toml
-from sccm_jax.clearance import body_names
-from sccm_jax.dynamics import FAILURES, Settings
-from sccm_jax.sharding import device_summary, map_samples, sample_mesh
+from sccm_jax.batch import device_summary, map_samples, sample_mesh
+from sccm_jax.model.arm import Arm, read_toml
+from sccm_jax.model.clearance import body_names
+from sccm_jax.sim.rollout import FAILURES, Settings
 from sccm_jax.studies.slit import (
     Crossing,
     Fields,
@@ -493,7 +493,7 @@ def histograms(res: dict, out_dir: Path, title: str) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from sccm_jax.io import save_figure
+    from sccm_jax.app.io import save_figure
     from sccm_jax.studies.paper import SLIT_AMPLITUDE_MM, SLIT_TOLERANCE_MM
 
     ok = res["failure"] == 0
@@ -532,7 +532,7 @@ def sensitivity_figure(summary: dict, out_dir: Path) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from sccm_jax.io import save_figure
+    from sccm_jax.app.io import save_figure
 
     names = [p for p, s in sens.items() if s["one_sigma_effect_m"] is not None]
     vals = [1e3 * sens[p]["one_sigma_effect_m"] for p in names]
@@ -555,7 +555,7 @@ def run_study(
 ) -> dict:
     """Run the study, write samples.npz, figures and summary.json to `out_dir`; return the
     summary's results."""
-    from sccm_jax import io
+    from sccm_jax.app import io
 
     mesh = sample_mesh() if mesh is None else mesh
     t0 = time.perf_counter()

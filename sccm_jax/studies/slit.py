@@ -1,5 +1,6 @@
 """Slit crossing (paper Sec. 5.5, Fig. 22-23): the scenario, the planned crossing, its
-simulation and clearances (geometry and contact in `sccm_jax.clearance`), the report and figure.
+simulation and clearances (geometry and contact in `sccm_jax.model.clearance`), the report and
+figure.
 """
 
 from __future__ import annotations
@@ -11,8 +12,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sccm_jax.arm import Arm, read_toml
-from sccm_jax.clearance import (
+from sccm_jax.errors import ConfigError, InputError, PhysicalFailure
+from sccm_jax.model.arm import Arm, read_toml
+from sccm_jax.model.clearance import (
     Slit,
     body_names,
     contact_report,
@@ -21,16 +23,15 @@ from sccm_jax.clearance import (
     tool_centre,
     trajectory_clearances,
 )
-from sccm_jax.dynamics import (
+from sccm_jax.model.kinematics import end_pose, joint_angles
+from sccm_jax.model.statics import equilibrium, static_residual
+from sccm_jax.sim.planning import Waypoint, motor_at, plan_trajectory
+from sccm_jax.sim.rollout import (
     FAILURES,
     INTEGRATORS,
     Settings,
     motor_rollout,
 )
-from sccm_jax.errors import ConfigError, InputError, PhysicalFailure
-from sccm_jax.kinematics import end_pose, joint_angles
-from sccm_jax.planning import Waypoint, motor_at, plan_trajectory
-from sccm_jax.statics import equilibrium, static_residual
 
 # ------------------------------------------------------------------------------------------
 # Study files (TOML)
@@ -552,7 +553,7 @@ def crossing_figure(sims: dict[str, dict], scenario: SlitScenario, tool_height: 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from sccm_jax.io import save_figure
+    from sccm_jax.app.io import save_figure
 
     fig, axes = plt.subplots(3, 1, figsize=(10, 11), constrained_layout=True)
     ax = axes[0]
@@ -599,7 +600,7 @@ def run_scenario(arm: Arm, scenario: SlitScenario, out_dir, config: str = "") ->
     """Simulate the crossing, write series.npz, crossing.png and summary.json; return numbers."""
     from pathlib import Path
 
-    from sccm_jax import io
+    from sccm_jax.app import io
 
     out_dir = Path(out_dir)
     sim = simulate_crossing(arm, scenario)
@@ -625,7 +626,7 @@ def run_scenario(arm: Arm, scenario: SlitScenario, out_dir, config: str = "") ->
 def _scaled_to(arm: Arm, scenario: SlitScenario) -> SlitScenario:
     """The paper scenario on another arm (a reduced test arm): the leading segments of its start
     posture, approach and insertion lengths scaled by the arm's length over the paper arm's."""
-    from sccm_jax.arm import DEFAULT_CONFIG, load_arm
+    from sccm_jax.model.arm import DEFAULT_CONFIG, load_arm
 
     reference = float(jnp.sum(load_arm(DEFAULT_CONFIG).link_length))
     share = float(jnp.sum(arm.link_length)) / reference
@@ -647,7 +648,7 @@ def reproduce(arm: Arm, out_dir, quick: bool) -> dict:
     """`sccm reproduce` study slit_crossing (Sec. 5.5, Fig. 22-23), with and without friction."""
     from pathlib import Path
 
-    from sccm_jax import io
+    from sccm_jax.app import io
     from sccm_jax.studies import paper
 
     out_dir = Path(out_dir)

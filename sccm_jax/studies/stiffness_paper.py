@@ -24,12 +24,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sccm_jax import io, plots
-from sccm_jax.arm import Arm
-from sccm_jax.chain import mass_matrix
-from sccm_jax.kinematics import end_jacobian, joint_angles
-from sccm_jax.modal import generalized_eigh, signed_frequency
-from sccm_jax.stiffness import (
+from sccm_jax.app import io, plots
+from sccm_jax.model.arm import Arm
+from sccm_jax.model.chain import mass_matrix
+from sccm_jax.model.kinematics import end_jacobian, joint_angles
+from sccm_jax.model.modal import generalized_eigh, signed_frequency
+from sccm_jax.model.stiffness import (
     PLANES,
     critical_tension,
     end_stiffness,
@@ -503,7 +503,7 @@ def run_experiment(study, name: str, argv=None) -> dict:
     """Parse --config/--out/--quick, run one study, print its paper-vs-model table."""
     import argparse
 
-    from sccm_jax.arm import DEFAULT_CONFIG, load_arm
+    from sccm_jax.model.arm import DEFAULT_CONFIG, load_arm
 
     ap = argparse.ArgumentParser(description=(study.__doc__ or name).splitlines()[0])
     ap.add_argument("--config", default=DEFAULT_CONFIG, help="arm config TOML")

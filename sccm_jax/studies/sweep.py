@@ -24,11 +24,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sccm_jax.arm import Arm, read_toml
 from sccm_jax.errors import ConfigError
-from sccm_jax.kinematics import joint_angles
-from sccm_jax.modal import modes
-from sccm_jax.stiffness import after, critical_tension, directional_stiffness, end_stiffness
+from sccm_jax.model.arm import Arm, read_toml
+from sccm_jax.model.kinematics import joint_angles
+from sccm_jax.model.modal import modes
+from sccm_jax.model.stiffness import after, critical_tension, directional_stiffness, end_stiffness
 
 TENSION_ASSUMPTION = "the same tension in all driving cables (assumed reading of the paper)"
 
@@ -338,7 +338,7 @@ def run_study(arm: Arm, study: Study, out_dir: Path, config: str = "") -> dict:
     """Evaluate `study` on `arm` and write results.npz, results.csv, figures and summary.json."""
     import time
 
-    from sccm_jax import io, plots
+    from sccm_jax.app import io, plots
 
     out_dir = Path(out_dir)
     seg, labels = study.configurations(arm)

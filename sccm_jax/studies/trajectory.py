@@ -13,9 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
-from sccm_jax import dynamics as dy
-from sccm_jax.arm import Arm, resolve_path
-from sccm_jax.io import save_figure, to_jsonable, write_json, write_npz
+from sccm_jax.app.io import save_figure, to_jsonable, write_json, write_npz
+from sccm_jax.model.arm import Arm, resolve_path
+from sccm_jax.sim import rollout as dy
 
 DEFAULT_SCENARIO = "configs/scenarios/paper_trajectory.toml"
 SEGMENTS_SHOWN = (0, 2, 4)  # the paper's 1st, 3rd and 5th segments

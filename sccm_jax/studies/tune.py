@@ -1,6 +1,6 @@
 """Gradient-based tension tuning (`sccm tune --study configs/studies/tune_*.toml`).
 
-Three objectives, each minimized by projected Adam (`sccm_jax.optim.adam`, gradients by
+Three objectives, each minimized by projected Adam (`sccm_jax.sim.optim.adam`, gradients by
 autodiff through the model) and, side by side, by a `vmap` random search with the same number
 of model evaluations (`optim.random_search`):
 
@@ -32,11 +32,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sccm_jax.arm import Arm, read_toml
-from sccm_jax.kinematics import joint_angles
-from sccm_jax.modal import natural_frequencies
-from sccm_jax.optim import adam, log_barrier, random_search
-from sccm_jax.stiffness import critical_tension, directional_stiffness, end_stiffness
+from sccm_jax.model.arm import Arm, read_toml
+from sccm_jax.model.kinematics import joint_angles
+from sccm_jax.model.modal import natural_frequencies
+from sccm_jax.model.stiffness import critical_tension, directional_stiffness, end_stiffness
+from sccm_jax.sim.optim import adam, log_barrier, random_search
 from sccm_jax.studies.slit import (
     Crossing,
     Fields,
@@ -438,7 +438,7 @@ def history_figure(study: TuneStudy, res: dict, out_dir: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from sccm_jax.io import save_figure
+    from sccm_jax.app.io import save_figure
 
     ha = np.asarray(res["adam"].history_value)
     hs = np.minimum.accumulate(np.asarray(res["search"].values))
@@ -462,7 +462,7 @@ def history_figure(study: TuneStudy, res: dict, out_dir: Path) -> Path:
 
 def run_study(study: TuneStudy, arm: Arm, out_dir: Path, config: str = "") -> dict:
     """Run the study; write history.npz, history.png and summary.json; return the results."""
-    from sccm_jax import io
+    from sccm_jax.app import io
     from sccm_jax.errors import InputError
 
     out_dir = Path(out_dir)

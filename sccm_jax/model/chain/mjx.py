@@ -1,6 +1,6 @@
 """Rigid chain model through MuJoCo MJX on the exported MJCF (paper Eq. 28, 36).
 
-The same quantities as `sccm_jax.chain.recursive`, computed by MJX's own tree recursions on
+The same quantities as `sccm_jax.model.chain.recursive`, computed by MJX's own tree recursions on
 ``mjx.put_model(MjModel(mjcf.export_mjcf(arm, tool=tool)))``: the mass matrix from
 ``kinematics -> com_pos -> crb -> full_m`` and the bias forces from
 ``kinematics -> com_pos -> com_vel -> rne`` (MuJoCo's ``qfrc_bias``), permuted from qpos order
@@ -24,9 +24,9 @@ import jax.numpy as jnp
 import mujoco
 from mujoco import mjx
 
-from sccm_jax.arm import Arm
 from sccm_jax.errors import InputError
-from sccm_jax.mjcf import export_mjcf, qpos_index
+from sccm_jax.model.arm import Arm
+from sccm_jax.model.mjcf import export_mjcf, qpos_index
 
 
 @functools.lru_cache(maxsize=8)

@@ -3,7 +3,7 @@
 Small free vibrations about a configuration theta obey ``M(theta) x_dd + K_theta x = 0``, so the
 modes solve the generalized symmetric eigenproblem ``K_theta x = lambda M x`` with
 ``f = sqrt(lambda) / (2 pi)`` [Hz] (Eq. 36 read as an eigenproblem). M comes from the chain model
-(`sccm_jax.chain.mass_matrix`), K_theta from `sccm_jax.stiffness.joint_stiffness`.
+(`sccm_jax.model.chain.mass_matrix`), K_theta from `sccm_jax.model.stiffness.joint_stiffness`.
 
 Solved in JAX by Cholesky reduction: ``M = L L^T``, ``A = L^-1 K L^-T`` (symmetric),
 ``A y = lambda y``, ``x = L^-T y`` (M-orthonormal mode shapes).
@@ -22,9 +22,9 @@ import jax
 import jax.numpy as jnp
 from jax.scipy.linalg import solve_triangular
 
-from sccm_jax.arm import Arm
-from sccm_jax.chain import mass_matrix
-from sccm_jax.stiffness import check_theta, joint_stiffness
+from sccm_jax.model.arm import Arm
+from sccm_jax.model.chain import mass_matrix
+from sccm_jax.model.stiffness import check_theta, joint_stiffness
 
 
 class Modes(NamedTuple):

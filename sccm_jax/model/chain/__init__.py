@@ -2,10 +2,10 @@
 
 Two backends give the same quantities, in theta ordering ``[t1_0, t2_0, t1_1, ...]``:
 
-* ``"recursive"`` (default): pure JAX (`sccm_jax.chain.recursive`), compile time constant in the
-  number of links, differentiable in theta, theta_dot and every arm leaf.
-* ``"mjx"``: MuJoCo MJX on the exported MJCF (`sccm_jax.chain.mjx`); the arm's numbers are read
-  at trace time, so it is not differentiable in arm parameters, and its compile time grows
+* ``"recursive"`` (default): pure JAX (`sccm_jax.model.chain.recursive`), compile time constant
+  in the number of links, differentiable in theta, theta_dot and every arm leaf.
+* ``"mjx"``: MuJoCo MJX on the exported MJCF (`sccm_jax.model.chain.mjx`); the arm's numbers are
+  read at trace time, so it is not differentiable in arm parameters, and its compile time grows
   steeply with the number of links on CPU (see docs/chain.md).
 """
 
@@ -14,9 +14,9 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from sccm_jax.arm import Arm
-from sccm_jax.chain import recursive
 from sccm_jax.errors import InputError
+from sccm_jax.model.arm import Arm
+from sccm_jax.model.chain import recursive
 
 BACKENDS = ("recursive", "mjx")
 
@@ -25,7 +25,7 @@ def _backend(name: str):
     if name == "recursive":
         return recursive
     if name == "mjx":
-        from sccm_jax.chain import mjx  # imports mujoco.mjx only when asked for
+        from sccm_jax.model.chain import mjx  # imports mujoco.mjx only when asked for
 
         return mjx
     raise InputError("backend", f"must be one of {BACKENDS}, got {name!r}")

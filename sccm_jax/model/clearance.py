@@ -23,9 +23,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sccm_jax.arm import Arm
 from sccm_jax.errors import InputError
-from sccm_jax.kinematics import link_frames
+from sccm_jax.model.arm import Arm
+from sccm_jax.model.kinematics import link_frames
 
 
 @dataclasses.dataclass(frozen=True)

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sccm_jax.arm import Arm, driving_cable_stiffness, linkage_stiffness
+from sccm_jax.model.arm import Arm, driving_cable_stiffness, linkage_stiffness
 
 
 def qpos_index(arm: Arm) -> np.ndarray:

@@ -31,9 +31,9 @@ import jax.numpy as jnp
 import numpy as np
 from jax.scipy.linalg import cho_solve, solve_triangular
 
-from sccm_jax.arm import Arm, driving_cable_stiffness, linkage_stiffness
 from sccm_jax.errors import InputError, PhysicalFailure
-from sccm_jax.kinematics import cable_jacobian, crossing_hessians, end_jacobian
+from sccm_jax.model.arm import Arm, driving_cable_stiffness, linkage_stiffness
+from sccm_jax.model.kinematics import cable_jacobian, crossing_hessians, end_jacobian
 
 PLANES = {"XY": (0, 1), "XZ": (0, 2), "YZ": (1, 2)}
 

@@ -16,8 +16,8 @@ import time
 import traceback
 from pathlib import Path
 
-from sccm_jax import io
-from sccm_jax.arm import load_arm, resolve_path
+from sccm_jax.app import io
+from sccm_jax.model.arm import load_arm, resolve_path
 
 # name -> (title, "module:function"), in report order
 STUDIES: dict[str, tuple[str, str]] = {
@@ -257,7 +257,7 @@ def arm_summary(arm) -> list[tuple[str, str]]:
     """(quantity, value) of the arm the report ran on; per-segment values base to tip."""
     import numpy as np
 
-    from sccm_jax.arm import driving_cable_stiffness, linkage_stiffness
+    from sccm_jax.model.arm import driving_cable_stiffness, linkage_stiffness
 
     first = arm.segment_start[:-1]  # first joint of every segment
 

@@ -4,7 +4,7 @@ Driving cable y (Eq. 31-32): elongation ``dl_y = l_y(theta) - l0_y - l_m,y`` wit
 motor take-up (negative = cable reeled in) and ``l0_y = l_y(0) - F0_y / k_y``, so the tension is
 the pretension ``F0 = arm.cable_pretension`` at theta = 0 with zero take-up; the motor-end
 tension is ``F_y = c(k_y dl_y)``, ``k_y = arm.driving_cable_stiffness``. It then decreases (or
-grows) hole by hole towards the anchor by capstan friction (`sccm_jax.friction`, Eq. 30).
+grows) hole by hole towards the anchor by capstan friction (`sccm_jax.model.friction`, Eq. 30).
 
 The zero clamp ``c(x) = s softplus(x / s)`` (s = ``arm.slack_sharpness`` [N]) is smooth; it
 equals x to machine precision once x exceeds ~40 s and vanishes as exp(-|x|/s) below zero. A
@@ -30,15 +30,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sccm_jax.arm import Arm, driving_cable_stiffness
 from sccm_jax.errors import InputError
-from sccm_jax.friction import (
+from sccm_jax.model.arm import Arm, driving_cable_stiffness
+from sccm_jax.model.friction import (
     capstan_factors,
     hole_sliding_velocity,
     hole_wrap_angles,
     sliding_direction,
 )
-from sccm_jax.kinematics import cable_lengths, crossing_gradients
+from sccm_jax.model.kinematics import cable_lengths, crossing_gradients
 
 # Bernoulli numbers B_n (n = 0, 1, 2, 4, ..., 16) for the dilogarithm series in `_softplus_integral`
 _BERNOULLI = (

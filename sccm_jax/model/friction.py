@@ -24,8 +24,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sccm_jax.arm import Arm
-from sccm_jax.kinematics import crossing_vector, joint_pairs, per_joint
+from sccm_jax.model.arm import Arm
+from sccm_jax.model.kinematics import crossing_vector, joint_pairs, per_joint
 
 
 def hole_mask(arm: Arm) -> np.ndarray:

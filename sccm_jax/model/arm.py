@@ -23,7 +23,7 @@ import numpy as np
 
 from sccm_jax.errors import ConfigError
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
+REPO_ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_CONFIG = "configs/paper.toml"
 
 

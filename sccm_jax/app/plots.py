@@ -14,7 +14,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from sccm_jax.io import save_figure  # noqa: E402
+from sccm_jax.app.io import save_figure  # noqa: E402
 
 PLANE_NAMES = ("XY", "XZ", "YZ")
 

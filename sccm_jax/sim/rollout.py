@@ -4,9 +4,9 @@ Equation of motion (Eq. 28), the rigid chain driven by the cable network::
 
     M(theta) theta_dd + bias(theta, theta_dot) = f(theta, theta_dot, t),
 
-M and bias (Coriolis, centrifugal and gravity forces) from `sccm_jax.chain` (the tool fixed to
+M and bias (Coriolis, centrifugal and gravity forces) from `sccm_jax.model.chain` (the tool fixed to
 the last link when asked), f [N m] the generalized applied force: by default the cable network
-of `sccm_jax.cables.cable_forces` (driving cables with capstan friction, Eq. 18, 30-32, and
+of `sccm_jax.model.cables.cable_forces` (driving cables with capstan friction, Eq. 18, 30-32, and
 linkage cables with damping, Eq. 29) at the motor take-up ``l_m(t)`` of the plan.
 
 Integrators (one step of size h from (theta, v) = (theta_n, theta_dot_n); ``g = f - bias``):
@@ -47,12 +47,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sccm_jax.arm import Arm
-from sccm_jax.cables import cable_energy, cable_forces, cable_state
-from sccm_jax.chain import bias_forces, gravity_potential, kinetic_energy, mass_matrix
 from sccm_jax.errors import InputError, PhysicalFailure
-from sccm_jax.kinematics import end_pose
-from sccm_jax.planning import Plan, motor_at
+from sccm_jax.model.arm import Arm
+from sccm_jax.model.cables import cable_energy, cable_forces, cable_state
+from sccm_jax.model.chain import bias_forces, gravity_potential, kinetic_energy, mass_matrix
+from sccm_jax.model.kinematics import end_pose
+from sccm_jax.sim.planning import Plan, motor_at
 
 # integrator name -> gamma of the linearly implicit scheme (None: explicit)
 INTEGRATORS: dict[str, float | None] = {
@@ -552,8 +552,8 @@ def load_scenario(path) -> Scenario:
     """Read and validate a scenario TOML (see configs/scenarios/paper_trajectory.toml)."""
     import tomllib
 
-    from sccm_jax.arm import resolve_path
     from sccm_jax.errors import ConfigError
+    from sccm_jax.model.arm import resolve_path
 
     p = resolve_path(path)
     if not p.exists():
@@ -568,7 +568,7 @@ def load_scenario(path) -> Scenario:
 def scenario_from_dict(data: dict, source: str = "<dict>") -> Scenario:
     """Validate a parsed scenario mapping; ConfigError naming the key and the reason."""
     from sccm_jax.errors import ConfigError
-    from sccm_jax.planning import Waypoint
+    from sccm_jax.sim.planning import Waypoint
 
     def fail(key, reason):
         raise ConfigError(source, key, reason)
@@ -688,7 +688,7 @@ def scenario_from_dict(data: dict, source: str = "<dict>") -> Scenario:
 
 def plan_scenario(arm: Arm, scenario: Scenario) -> Plan:
     """The scenario's plan (`planning.plan_trajectory` with its waypoints and options)."""
-    from sccm_jax.planning import plan_trajectory
+    from sccm_jax.sim.planning import plan_trajectory
 
     return plan_trajectory(
         arm,

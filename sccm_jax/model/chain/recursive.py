@@ -28,8 +28,8 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from sccm_jax.arm import Arm
-from sccm_jax.kinematics import joint_axes, link_frames
+from sccm_jax.model.arm import Arm
+from sccm_jax.model.kinematics import joint_axes, link_frames
 
 
 def _motion_cross(vel: jax.Array, motion: jax.Array) -> jax.Array:

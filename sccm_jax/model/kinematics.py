@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 from jax.custom_derivatives import SymbolicZero
 
-from sccm_jax.arm import Arm
+from sccm_jax.model.arm import Arm
 
 
 def rot_x(angle: jax.Array) -> jax.Array:

@@ -36,9 +36,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sccm_jax.arm import Arm
 from sccm_jax.errors import InputError, PhysicalFailure
-from sccm_jax.kinematics import cable_lengths, end_jacobian, end_pose, joint_angles
+from sccm_jax.model.arm import Arm
+from sccm_jax.model.kinematics import cable_lengths, end_jacobian, end_pose, joint_angles
 
 LEG_SPACES = ("joint", "cartesian")
 

@@ -23,11 +23,16 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sccm_jax.arm import Arm, driving_cable_stiffness
-from sccm_jax.cables import cable_forces, rest_lengths, sliding_array
 from sccm_jax.errors import InputError, PhysicalFailure
-from sccm_jax.friction import capstan_factors, hole_shortening, hole_wrap_angles
-from sccm_jax.kinematics import cable_lengths, crossing_gradients, crossing_lengths, end_jacobian
+from sccm_jax.model.arm import Arm, driving_cable_stiffness
+from sccm_jax.model.cables import cable_forces, rest_lengths, sliding_array
+from sccm_jax.model.friction import capstan_factors, hole_shortening, hole_wrap_angles
+from sccm_jax.model.kinematics import (
+    cable_lengths,
+    crossing_gradients,
+    crossing_lengths,
+    end_jacobian,
+)
 
 
 class Equilibrium(NamedTuple):

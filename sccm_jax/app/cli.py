@@ -1,0 +1,500 @@
+"""`sccm` command line: argument parsing, output folders and summaries; the work is the library's.
+
+Conventions of every command: ``--config`` (default configs/paper.toml), ``--out DIR`` (default
+``out/<command>``) holding ``summary.json`` with the inputs and key numbers, exit code 0 only on
+success, errors as one line unless ``--debug``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from sccm_jax.errors import InputError, SccmError
+from sccm_jax.model.arm import DEFAULT_CONFIG
+
+Handler = Callable[[argparse.Namespace], int]
+_COMMANDS: dict[str, tuple[Callable[[argparse.ArgumentParser], None], Handler, str]] = {}
+
+
+def command(name: str, help: str, args: Callable[[argparse.ArgumentParser], None] | None = None):
+    """Register a handler as ``sccm <name>``; `args` adds the command's own options."""
+
+    def register(handler: Handler) -> Handler:
+        _COMMANDS[name] = (args or (lambda p: None), handler, help)
+        return handler
+
+    return register
+
+
+def parse_floats(text: str, name: str, count: int | None = None) -> np.ndarray:
+    """'1,2,3' -> array; InputError naming the option when malformed or of the wrong length."""
+    try:
+        vals = np.asarray([float(v) for v in text.replace(" ", "").split(",") if v != ""])
+    except ValueError:
+        raise InputError(name, f"expected comma-separated numbers, got {text!r}") from None
+    if count is not None and vals.size != count:
+        raise InputError(name, f"expected {count} numbers, got {vals.size}")
+    if not np.all(np.isfinite(vals)):
+        raise InputError(name, "values must be finite")
+    return vals
+
+
+def out_dir(args: argparse.Namespace) -> Path:
+    return Path(args.out) if args.out else Path("out") / args.command
+
+
+# ------------------------------------------------------------------------------------------
+# sccm kinematics
+# ------------------------------------------------------------------------------------------
+
+
+def _kinematics_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--segment-angles-deg",
+        required=True,
+        help="bending angles per segment, 'alpha_0,beta_0,alpha_1,beta_1,...' [deg]; "
+        "each joint of segment s turns alpha_s/n_s about its y axis and beta_s/n_s about x",
+    )
+    p.add_argument("--json", action="store_true", help="print machine-readable JSON")
+
+
+@command("kinematics", "cable lengths and end pose of one configuration (Sec. 2)", _kinematics_args)
+def cmd_kinematics(args: argparse.Namespace) -> int:
+    import sccm_jax as sj
+    from sccm_jax.studies.kinematics import configuration_report
+
+    arm = sj.load_arm(args.config)
+    seg = parse_floats(args.segment_angles_deg, "--segment-angles-deg", 2 * arm.n_segments)
+    result = configuration_report(arm, np.deg2rad(seg.reshape(-1, 2)))
+    inputs = {"config": args.config, "segment_angles_deg": seg.reshape(-1, 2)}
+    from sccm_jax.app.io import write_summary
+
+    write_summary(out_dir(args), "kinematics", inputs, result)
+    if args.json:
+        from sccm_jax.app.io import to_jsonable
+
+        print(json.dumps(to_jsonable({"inputs": inputs, **result}), indent=2))
+    else:
+        print(f"arm {arm.name}: {arm.n_segments} segments, {arm.n_joints} joints, ", end="")
+        print(f"{arm.n_cables} cables")
+        print("cable length changes from theta = 0 [mm]:")
+        for y, dl in enumerate(result["cable_length_change_m"]):
+            print(f"  cable {y:2d} (segment {arm.cable_segment[y]}): {1e3 * dl:+9.4f}")
+        p = 1e3 * np.asarray(result["end_position_m"])
+        print(f"end position [mm]: x={p[0]:.3f} y={p[1]:.3f} z={p[2]:.3f}")
+        print("end orientation R (columns: end-frame axes in world):")
+        for row in result["end_rotation"]:
+            print("  " + " ".join(f"{v:+.6f}" for v in row))
+        print(f"end z axis tilt from base z [deg]: {result['end_tilt_deg']:.4f}")
+        print(f"summary: {out_dir(args) / 'summary.json'}")
+    return 0
+
+
+# ------------------------------------------------------------------------------------------
+# sccm export-mjcf
+# ------------------------------------------------------------------------------------------
+
+
+def _export_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("-o", "--output", default="arm.xml", help="MJCF file to write (default arm.xml)")
+    p.add_argument("--no-tool", action="store_true", help="leave out the end tool body")
+    p.add_argument(
+        "--springs",
+        action="store_true",
+        help="give the cable tendons their stiffness (driving: k_y [N/m], rest length at the "
+        "configured pretension at theta = 0; linkage: fixed tendons, k_c [N m/rad])",
+    )
+
+
+@command(
+    "export-mjcf", "write a MuJoCo MJCF model (opens in python -m mujoco.viewer)", _export_args
+)
+def cmd_export_mjcf(args: argparse.Namespace) -> int:
+    import mujoco
+
+    import sccm_jax as sj
+    from sccm_jax.app import io
+    from sccm_jax.model import mjcf
+
+    arm = sj.load_arm(args.config)
+    rest = None
+    if args.springs:
+        rest = mjcf.pretensioned_rest_lengths(arm)
+    xml = mjcf.export_mjcf(arm, tool=not args.no_tool, springs=args.springs, tendon_rest=rest)
+    model = mujoco.MjModel.from_xml_string(xml)  # compile before writing: never a broken file
+    io.write_text(Path(args.output), xml)
+    io.write_summary(
+        out_dir(args),
+        "export-mjcf",
+        {"config": args.config, "tool": not args.no_tool, "springs": args.springs},
+        {"file": args.output, "nq": model.nq, "nbody": model.nbody, "ntendon": model.ntendon},
+    )
+    print(
+        f"wrote {args.output}: {model.nbody - 1} bodies, {model.nq} hinges, {model.ntendon} tendons"
+    )
+    return 0
+
+
+# ------------------------------------------------------------------------------------------
+# sccm sweep
+# ------------------------------------------------------------------------------------------
+
+
+def _sweep_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--study",
+        required=True,
+        help="study TOML, e.g. configs/studies/tension_sweep.toml (output: out/<study name>)",
+    )
+
+
+@command(
+    "sweep",
+    "batched end stiffness / frequency sweep over tension and configuration (Sec. 5.2-5.3)",
+    _sweep_args,
+)
+def cmd_sweep(args: argparse.Namespace) -> int:
+    import sccm_jax as sj
+    from sccm_jax.studies.sweep import load_study, run_study
+
+    study = load_study(args.study)
+    arm = sj.load_arm(args.config)
+    out = Path(args.out) if args.out else Path("out") / study.name
+    res = run_study(arm, study, out, config=args.config)
+    print(
+        f"study {study.name}: {res['samples']} samples ({res['configurations']} configurations) "
+        f"in {res['seconds_including_compilation']:.1f} s (compilation included)"
+    )
+    print(
+        f"buckled samples (K_theta not positive definite): {res['buckled_samples']}; "
+        f"critical uniform tension min {res['critical_tension_n']['min']:.1f} N"
+    )
+    print(f"wrote {', '.join(res['files'])} and summary.json to {out}")
+    return 0
+
+
+# ------------------------------------------------------------------------------------------
+# sccm simulate (task-trajectory dynamics, Sec. 5.4)
+# ------------------------------------------------------------------------------------------
+
+
+def _simulate_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--scenario",
+        default="configs/scenarios/paper_trajectory.toml",
+        help="trajectory scenario TOML (waypoints, integrator, step; output: out/simulate)",
+    )
+    p.add_argument("--no-figures", action="store_true", help="skip the Fig. 12-21 figures")
+
+
+@command("simulate", "plan and simulate a task trajectory (Sec. 5.4, Fig. 10-21)", _simulate_args)
+def cmd_simulate(args: argparse.Namespace) -> int:
+    import sccm_jax as sj
+    from sccm_jax.app.io import write_summary
+    from sccm_jax.sim import rollout as dynamics
+    from sccm_jax.studies import trajectory
+
+    arm = sj.load_arm(args.config)
+    scenario = dynamics.load_scenario(args.scenario)
+    out = out_dir(args)
+    res = trajectory.run(
+        arm, scenario, out, progress=dynamics.print_progress, figures_on=not args.no_figures
+    )
+    n = res["numbers"]
+    inputs = {"config": args.config, "scenario": args.scenario}
+    write_summary(out, "simulate", inputs, n | {"files": res["files"] + res["figures"]})
+    s = scenario.settings
+    print(
+        f"scenario {scenario.name}: {n['simulated_s']:.2f} s simulated in {n['wall_s']:.1f} s "
+        f"wall ({s.integrator}, h = {1e3 * s.time_step:g} ms), {n['failure']} failure"
+    )
+    print(
+        f"cable length change max {n['cable_length_change_max_mm']:.1f} mm; driving tension "
+        f"{n['driving_tension_min_n']:.1f}..{n['driving_tension_max_n']:.1f} N (peak at "
+        f"{n['driving_tension_max_time_s']:.1f} s); linkage tension max "
+        f"{n['linkage_tension_max_n']:.1f} N"
+    )
+    print(
+        f"joint deviation from the plan max {n['joint_deviation_max_deg']:.3f} deg; end point "
+        f"deviation max {n['end_deviation_max_mm']:.2f} mm"
+    )
+    print(f"wrote {', '.join(str(f) for f in res['files'])} and summary.json to {out}")
+    return 0
+
+
+# ------------------------------------------------------------------------------------------
+# sccm slit, sccm montecarlo, sccm tune (studies of issue 6)
+# ------------------------------------------------------------------------------------------
+
+
+def _slit_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--scenario",
+        default="configs/scenarios/slit_crossing.toml",
+        help="slit-crossing scenario TOML (output: out/<scenario name>)",
+    )
+    p.add_argument("--quick", action="store_true", help="the scenario's [quick] horizon and step")
+
+
+@command(
+    "slit", "simulate a slit crossing and check the clearances (Sec. 5.5, Fig. 23)", _slit_args
+)
+def cmd_slit(args: argparse.Namespace) -> int:
+    import sccm_jax as sj
+    from sccm_jax.studies.slit import load_scenario, run_scenario
+
+    scenario = load_scenario(args.scenario, quick=args.quick)
+    arm = sj.load_arm(args.config)
+    out = Path(args.out) if args.out else Path("out") / scenario.name
+    res = run_scenario(arm, scenario, out, config=args.config)
+    c = res["contact"]
+    print(
+        f"scenario {scenario.name}: {res['steps']} steps in {res['wall_seconds']:.1f} s, "
+        f"simulation {res['failure']}"
+    )
+    print(
+        f"oscillation amplitude after entry {1e3 * res['amplitude_m']:.2f} mm, largest deviation "
+        f"{1e3 * res['max_deviation_m']:.2f} mm, smallest clearance "
+        f"{1e3 * c['smallest_clearance_m']:.2f} mm ({c['smallest_clearance_body']}, "
+        f"{c['smallest_clearance_surface']} surface, t = {c['smallest_clearance_time_s']:.2f} s)"
+    )
+    first = c["first_contact"]
+    print(
+        "no contact"
+        if first is None
+        else f"CONTACT: {first['body']} touches the {first['surface']} surface at "
+        f"t = {first['time_s']:.2f} s"
+    )
+    print(f"wrote {', '.join(res['files'])} and summary.json to {out}")
+    return 0
+
+
+def _montecarlo_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--study", required=True, help="study TOML, e.g. configs/studies/slit_mc.toml")
+    p.add_argument("--samples", type=int, default=None, help="override the study's samples")
+    p.add_argument("--seed", type=int, default=None, help="override the study's seed")
+    p.add_argument("--chunk", type=int, default=None, help="override samples per compiled call")
+    p.add_argument("--batch", type=int, default=None, help="override samples vmap-ed per device")
+    p.add_argument(
+        "--sensitivity-samples", type=int, default=None, help="override sensitivity_samples"
+    )
+    p.add_argument("--quick", action="store_true", help="use the scenario's [quick] settings")
+    p.add_argument(
+        "--distributed",
+        action="store_true",
+        help="multi-host: call jax.distributed.initialize() first (cluster auto-detection, or "
+        "--coordinator/--num-processes/--process-id); results are gathered, process 0 writes",
+    )
+    p.add_argument("--coordinator", default=None, help="host:port of process 0 (--distributed)")
+    p.add_argument("--num-processes", type=int, default=None, help="processes (--distributed)")
+    p.add_argument("--process-id", type=int, default=None, help="this process (--distributed)")
+
+
+@command(
+    "montecarlo",
+    "Monte-Carlo robustness of the slit crossing, sharded over all devices",
+    _montecarlo_args,
+)
+def cmd_montecarlo(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    import sccm_jax as sj
+    from sccm_jax.studies.montecarlo import load_study, run_study
+
+    if args.distributed:
+        import jax
+
+        jax.distributed.initialize(
+            coordinator_address=args.coordinator,
+            num_processes=args.num_processes,
+            process_id=args.process_id,
+        )
+    arm = sj.load_arm(args.config)
+    study = load_study(args.study, arm)
+    changes = {
+        k: v
+        for k, v in {
+            "samples": args.samples,
+            "seed": args.seed,
+            "chunk": args.chunk,
+            "batch": args.batch,
+            "sensitivity_samples": args.sensitivity_samples,
+        }.items()
+        if v is not None
+    }
+    for k, v in changes.items():
+        if v < (0 if k in ("seed", "sensitivity_samples") else 1):
+            raise InputError(f"--{k.replace('_', '-')}", f"must not be {v}")
+    study = dataclasses.replace(study, quick=study.quick or args.quick, **changes)
+    out = Path(args.out) if args.out else Path("out") / study.name
+
+    def progress(done: int, n: int) -> None:
+        print(f"  {done}/{n} samples", file=sys.stderr, flush=True)
+
+    res = run_study(study, arm, out, config=args.config, progress=progress)
+    lo, hi = res["p_contact_wilson95"]
+    p = res["p_contact"]
+    print(
+        f"study {study.name}: {res['samples']} samples, seed {study.seed}, "
+        f"{res['samples_per_second']:.2f} samples/s"
+    )
+    print(
+        f"P(contact) = {'n/a' if p is None else f'{p:.4f}'} (95 % Wilson [{lo:.4f}, {hi:.4f}]) "
+        f"over {res['simulated']} simulated samples; {res['diverged']} diverged"
+    )
+    a = res["amplitude_m"]
+    if a is not None:
+        print(
+            f"amplitude after entry: median {1e3 * a['median']:.2f} mm, q95 {1e3 * a['q95']:.2f} mm"
+        )
+    print(f"wrote {', '.join(res['files'])} and summary.json to {out}")
+    return 0
+
+
+def _tune_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--study", required=True, help="tuning TOML, e.g. configs/studies/tune_*.toml")
+    p.add_argument("--steps", type=int, default=None, help="override the optimizer's steps")
+    p.add_argument("--seed", type=int, default=None, help="override the random-search seed")
+    p.add_argument("--quick", action="store_true", help="use the scenario's [quick] settings")
+
+
+@command("tune", "gradient-based tension tuning against a random search", _tune_args)
+def cmd_tune(args: argparse.Namespace) -> int:
+    import sccm_jax as sj
+    from sccm_jax.studies.tune import load_study, run_study
+
+    arm = sj.load_arm(args.config)
+    study = load_study(args.study, arm, steps=args.steps, seed=args.seed, quick=args.quick)
+    out = Path(args.out) if args.out else Path("out") / study.name
+    res = run_study(study, arm, out, config=args.config)
+    a, r = res["adam"], res["random_search"]
+    print(f"study {study.name} ({study.objective}): {res['evaluations']} model evaluations each")
+    print(f"  adam:          objective {a['objective']:.6g} in {a['seconds']:.1f} s")
+    print(f"  random search: objective {r['objective']:.6g} in {r['seconds']:.1f} s")
+    for name, c in res["constraints"].items():
+        print(f"  constraint {name}: {c}")
+    print(f"wrote {', '.join(res['files'])} and summary.json to {out}")
+    return 0
+
+
+# ------------------------------------------------------------------------------------------
+# sccm identify
+# ------------------------------------------------------------------------------------------
+
+
+def _identify_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--targets",
+        default="configs/studies/identify_paper.toml",
+        help="parameters (bounds) and target numbers TOML (default: the paper's Eq. 35, "
+        "Table 3, Fig. 9 in configs/studies/identify_paper.toml)",
+    )
+    p.add_argument("--steps", type=int, default=None, help="override the Adam steps")
+    p.add_argument("--quick", action="store_true", help="use the file's [quick] settings")
+
+
+@command(
+    "identify",
+    "fit unstated arm values (disc offset, cable area, ...) to target stiffness / frequencies",
+    _identify_args,
+)
+def cmd_identify(args: argparse.Namespace) -> int:
+    import sccm_jax as sj
+    from sccm_jax.studies.identify import run_identification
+    from sccm_jax.studies.identify_problem import load_problem
+
+    if args.steps is not None and args.steps < 1:
+        raise InputError("--steps", f"must be at least 1, got {args.steps}")
+    arm = sj.load_arm(args.config)
+    problem = load_problem(args.targets, arm, quick=args.quick, steps=args.steps)
+    res = run_identification(arm, problem, out_dir(args), config=args.config)
+    print(
+        f"{problem.name}: objective {res['objective_initial']:.4g} -> "
+        f"{res['objective_fitted']:.4g} in {res['seconds']:.1f} s ({res['start_from']})"
+    )
+    for name, p in res["parameters"].items():
+        value = "no effect on the targets" if p["fitted"] is None else f"{p['fitted']:.4g}"
+        bound = f" (at the {p['at_bound']} bound)" if p["at_bound"] else ""
+        print(f"  {name} [{p['unit']}]: {value}{bound}, bounds [{p['lower']:g}, {p['upper']:g}]")
+    for name, t in res["targets"].items():
+        print(f"  target {name}: rms residual {t['fitted_rms_residual']:.3g}")
+    for line in res["conclusions"]:
+        print(f"  {line}")
+    print(f"wrote {', '.join(res['files'])} and summary.json to {out_dir(args)}")
+    return 0
+
+
+# ------------------------------------------------------------------------------------------
+# sccm reproduce
+# ------------------------------------------------------------------------------------------
+
+
+def _reproduce_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--quick", action="store_true", help="coarser sweeps and shorter horizons")
+    p.add_argument("--only", default="", help="comma-separated study names to run (default: all)")
+
+
+@command("reproduce", "run the paper's studies and write out/report.md", _reproduce_args)
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from sccm_jax.app.report import reproduce
+
+    only = [s for s in args.only.split(",") if s]
+    report = reproduce(args.config, Path(args.out or "out"), quick=args.quick, only=only)
+    return 0 if report["complete"] else 1  # every study ran and filled its paper rows
+
+
+# ------------------------------------------------------------------------------------------
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="sccm", description="Differentiable simulator of cable-driven continuous manipulators"
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name, (add_args, _, help_text) in _COMMANDS.items():
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        p.add_argument(
+            "--config", default=DEFAULT_CONFIG, help=f"arm config TOML (default {DEFAULT_CONFIG})"
+        )
+        p.add_argument("--out", default=None, help=f"output folder (default out/{name})")
+        p.add_argument("--debug", action="store_true", help="show full tracebacks on errors")
+        add_args(p)
+    return parser
+
+
+def _join_negative_values(argv: list[str]) -> list[str]:
+    """'--opt -1,2' -> '--opt=-1,2': argparse would read a leading '-' as an option."""
+    out: list[str] = []
+    for tok in argv:
+        if out and out[-1].startswith("--") and "=" not in out[-1] and re.match(r"^-[\d.]", tok):
+            out[-1] = f"{out[-1]}={tok}"
+        else:
+            out.append(tok)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    args = build_parser().parse_args(_join_negative_values(argv))
+    _, handler, _ = _COMMANDS[args.command]
+    try:
+        return handler(args)
+    except (SccmError, OSError) as e:
+        if args.debug:
+            raise
+        print(f"sccm {args.command}: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"sccm {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Model layer: pure jax.numpy physics over the `Arm` pytree (no I/O)."""

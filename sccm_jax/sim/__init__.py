@@ -1,0 +1,1 @@
+"""Simulation layer: integrators, rollout drivers, planning, optimizers."""
