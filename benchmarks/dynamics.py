@@ -27,13 +27,14 @@ import jax.numpy as jnp
 import numpy as np
 
 import sccm_jax as sj
+from sccm_jax.config.scenario import load_scenario
 from sccm_jax.model import mjcf
 from sccm_jax.sim import rollout as dy
 
 
 def plan_and_settings(config: str, scenario_path: str):
     arm = sj.load_arm(config)
-    scenario = dy.load_scenario(scenario_path)
+    scenario = load_scenario(scenario_path)
     arm = scenario.arm_for(arm)
     start = time.perf_counter()
     plan = dy.plan_scenario(arm, scenario)

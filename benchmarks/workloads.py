@@ -29,6 +29,7 @@ import numpy as np
 import sccm_jax as sj
 from benchmarks import chain as chain_bench
 from benchmarks import stiffness as stiffness_bench
+from sccm_jax.config.scenario import load_scenario
 from sccm_jax.model import mjcf
 from sccm_jax.sim import rollout as dy
 
@@ -218,7 +219,7 @@ def trajectory(case: dict) -> Iterator[dict]:
     Rate = rollouts x simulated seconds per wall second; rollout i has its own pretension.
     """
     arm = sj.load_arm(CONFIG)
-    scenario = dy.load_scenario(TRAJECTORY)
+    scenario = load_scenario(TRAJECTORY)
     arm = scenario.arm_for(arm)
     plan = _block(dy.plan_scenario(arm, scenario))
 
@@ -446,7 +447,7 @@ def profile(case: dict) -> Iterator[dict]:
 
     batch = case["batch"]
     arm = sj.load_arm(CONFIG)
-    scenario = dy.load_scenario(TRAJECTORY)
+    scenario = load_scenario(TRAJECTORY)
     arm = scenario.arm_for(arm)
     rng = np.random.default_rng(0)
     theta = jnp.asarray(rng.uniform(-0.05, 0.05, (batch, 2 * arm.n_joints)))

@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 
 from sccm_jax.app.io import write_summary
-from sccm_jax.model.arm import DEFAULT_CONFIG, load_arm
+from sccm_jax.config.arm import DEFAULT_CONFIG, load_arm
 from sccm_jax.studies.hysteresis import reproduce
 
 

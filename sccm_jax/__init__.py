@@ -14,7 +14,10 @@ import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 
-from sccm_jax.model.arm import Arm, ConfigError, arm_from_dict, load_arm  # noqa: E402
+from sccm_jax.config.arm import arm_from_dict, load_arm  # noqa: E402
+from sccm_jax.config.scenario import load_scenario  # noqa: E402
+from sccm_jax.errors import ConfigError  # noqa: E402
+from sccm_jax.model.arm import Arm  # noqa: E402
 from sccm_jax.model.cables import CableState, cable_energy, cable_forces, cable_state  # noqa: E402
 from sccm_jax.model.chain import mass_matrix  # noqa: E402
 from sccm_jax.model.kinematics import (  # noqa: E402
@@ -37,7 +40,7 @@ from sccm_jax.model.stiffness import (  # noqa: E402
     joint_stiffness_parts,
 )
 from sccm_jax.sim.planning import Waypoint, plan_trajectory  # noqa: E402
-from sccm_jax.sim.rollout import Scenario, Settings, load_scenario, simulate, simulate_plan  # noqa: E402
+from sccm_jax.sim.rollout import Scenario, Settings, simulate, simulate_plan  # noqa: E402
 
 __version__ = "0.1.0"
 

@@ -8,6 +8,7 @@ import pytest
 from conftest import small_dict
 
 import sccm_jax as sj
+from sccm_jax.config.scenario import load_scenario, scenario_from_dict
 from sccm_jax.errors import ConfigError, InputError, PhysicalFailure
 from sccm_jax.model import cables, chain, mjcf
 from sccm_jax.model.statics import equilibrium
@@ -215,7 +216,7 @@ def test_halving_the_step_converges(arm2):
     trajectories at 1 ms and 0.5 ms differ by less than 5e-4 rad (0.6% of the 0.09 rad motion;
     measured 3.5e-4), and by less than 0.7 times the 2 ms - 1 ms difference (measured 6.8e-4:
     first order)."""
-    scenario = dy.load_scenario(SMALL_SCENARIO)
+    scenario = load_scenario(SMALL_SCENARIO)
     plan = dy.plan_scenario(arm2, scenario)
     runs = {}
     for h in (2e-3, 1e-3, 5e-4):
@@ -229,7 +230,7 @@ def test_halving_the_step_converges(arm2):
 
 
 def test_divergence_is_reported_with_its_time(arm2):
-    scenario = dy.load_scenario(SMALL_SCENARIO)
+    scenario = load_scenario(SMALL_SCENARIO)
     plan = dy.plan_scenario(arm2, scenario)
     unstable = dy.Settings(integrator="semi_implicit_euler", time_step=5e-3, output_every=2)
     with pytest.raises(PhysicalFailure, match=r"diverged at t = \d+\.\d+ s"):
@@ -342,7 +343,7 @@ def test_scenario_errors_name_the_key(change, key):
     for table, values in change.items():
         data[table].update(values)
     with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
-        dy.scenario_from_dict(data, "test")
+        scenario_from_dict(data, "test")
 
 
 def test_settings_validation():

@@ -7,9 +7,10 @@ import pytest
 from conftest import small_dict
 
 import sccm_jax as sj
+from sccm_jax.config.scenario import load_scenario
 from sccm_jax.errors import InputError, PhysicalFailure
 from sccm_jax.sim import planning as pl
-from sccm_jax.sim.rollout import load_scenario, plan_scenario
+from sccm_jax.sim.rollout import plan_scenario
 from sccm_jax.studies.paper import CONFIGURATION_EQ33_DEG
 
 

@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from sccm_jax.config.arm import DEFAULT_CONFIG
 from sccm_jax.errors import InputError, SccmError
-from sccm_jax.model.arm import DEFAULT_CONFIG
 
 Handler = Callable[[argparse.Namespace], int]
 _COMMANDS: dict[str, tuple[Callable[[argparse.ArgumentParser], None], Handler, str]] = {}
@@ -202,7 +202,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from sccm_jax.studies import trajectory
 
     arm = sj.load_arm(args.config)
-    scenario = dynamics.load_scenario(args.scenario)
+    scenario = sj.load_scenario(args.scenario)
     out = out_dir(args)
     res = trajectory.run(
         arm, scenario, out, progress=dynamics.print_progress, figures_on=not args.no_figures

@@ -17,7 +17,8 @@ import traceback
 from pathlib import Path
 
 from sccm_jax.app import io
-from sccm_jax.model.arm import load_arm, resolve_path
+from sccm_jax.config.arm import load_arm
+from sccm_jax.config.fields import resolve_path
 
 # name -> (title, "module:function"), in report order
 STUDIES: dict[str, tuple[str, str]] = {

@@ -10,15 +10,15 @@ reason. The fit itself is `sccm_jax.studies.identify`.
 from __future__ import annotations
 
 import dataclasses
-import math
 from pathlib import Path
 from typing import Any
 
 import jax.numpy as jnp
 import numpy as np
 
+from sccm_jax.config.fields import number, read_toml
 from sccm_jax.errors import ConfigError
-from sccm_jax.model.arm import Arm, read_toml
+from sccm_jax.model.arm import Arm
 from sccm_jax.studies import paper
 
 PAPER_TARGETS = "configs/studies/identify_paper.toml"
@@ -161,12 +161,7 @@ def load_problem(
 
 
 def _number(x: Any, src: str, key: str, positive=False, integer=False) -> float:
-    ok = isinstance(x, int) if integer else isinstance(x, int | float)
-    if isinstance(x, bool) or not ok or not math.isfinite(x):
-        raise ConfigError(src, key, f"must be a finite {'integer' if integer else 'number'}")
-    if positive and x <= 0:
-        raise ConfigError(src, key, f"must be positive, got {x}")
-    return x
+    return number(x, src, key, above=0 if positive else None, integer=integer)
 
 
 def _paper_value(x: Any, src: str, key: str):

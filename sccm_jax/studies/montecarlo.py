@@ -43,12 +43,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from sccm_jax.batch import device_summary, map_samples, sample_mesh
-from sccm_jax.model.arm import Arm, read_toml
+from sccm_jax.config.fields import Fields, read_toml
+from sccm_jax.model.arm import Arm
 from sccm_jax.model.clearance import body_names
 from sccm_jax.sim.rollout import FAILURES, Settings
 from sccm_jax.studies.slit import (
     Crossing,
-    Fields,
     crossing_sample,
     load_scenario,
     prepare_crossing,

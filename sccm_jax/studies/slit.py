@@ -12,8 +12,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from sccm_jax.config.fields import Fields, read_toml
 from sccm_jax.errors import ConfigError, InputError, PhysicalFailure
-from sccm_jax.model.arm import Arm, read_toml
+from sccm_jax.model.arm import Arm
 from sccm_jax.model.clearance import (
     Slit,
     body_names,
@@ -36,73 +37,6 @@ from sccm_jax.sim.rollout import (
 # ------------------------------------------------------------------------------------------
 # Study files (TOML)
 # ------------------------------------------------------------------------------------------
-
-
-class Fields:
-    """Typed reads of one TOML table; every error is a ConfigError naming file and key."""
-
-    def __init__(self, data: dict, source: str, prefix: str = "", known: set[str] | None = None):
-        if not isinstance(data, dict):
-            raise ConfigError(source, prefix or "<file>", "must be a table")
-        self.data, self.source, self.prefix = data, source, prefix
-        for key in data:
-            if known is not None and key not in known:
-                raise ConfigError(source, self.key(key), f"unknown key (known: {sorted(known)})")
-
-    def key(self, key: str) -> str:
-        return f"{self.prefix}.{key}" if self.prefix else key
-
-    def error(self, key: str, reason: str) -> ConfigError:
-        return ConfigError(self.source, self.key(key), reason)
-
-    def has(self, key: str) -> bool:
-        return key in self.data
-
-    def _get(self, key: str, default):
-        if key not in self.data:
-            if default is None:
-                raise self.error(key, "missing required key")
-            return default
-        return self.data[key]
-
-    def number(self, key, default=None, lo=None, above=None, integer=False) -> float:
-        """A finite number; `lo`: inclusive lower bound, `above`: exclusive lower bound."""
-        x = self._get(key, default)
-        kinds = int if integer else int | float
-        if isinstance(x, bool) or not isinstance(x, kinds) or not np.isfinite(x):
-            raise self.error(key, f"must be a finite {'integer' if integer else 'number'}")
-        if lo is not None and x < lo:
-            raise self.error(key, f"must be >= {lo}, got {x}")
-        if above is not None and x <= above:
-            raise self.error(key, f"must be > {above}, got {x}")
-        return int(x) if integer else float(x)
-
-    def array(self, key, shape: tuple, default=None) -> np.ndarray:
-        x = self._get(key, default)
-        try:
-            arr = np.asarray(x, dtype=float)
-        except (TypeError, ValueError):
-            raise self.error(key, f"must be numbers of shape {shape}") from None
-        if arr.shape != tuple(shape) or not np.all(np.isfinite(arr)):
-            raise self.error(key, f"must be finite numbers of shape {shape}, got {arr.shape}")
-        return arr
-
-    def string(self, key, default=None, choices=None) -> str:
-        x = self._get(key, default)
-        if not isinstance(x, str) or (choices is not None and x not in choices):
-            raise self.error(key, f"must be one of {list(choices)}" if choices else "a string")
-        return x
-
-    def boolean(self, key, default=None) -> bool:
-        x = self._get(key, default)
-        if not isinstance(x, bool):
-            raise self.error(key, "must be true or false")
-        return x
-
-    def table(self, key, known: set[str] | None = None, required: bool = False) -> Fields:
-        if required and key not in self.data:
-            raise self.error(key, "missing required table")
-        return Fields(self.data.get(key, {}), self.source, self.key(key), known)
 
 
 # ------------------------------------------------------------------------------------------
@@ -186,7 +120,7 @@ def scenario_from_dict(data: dict, source: str = "<dict>", quick: bool = False) 
     try:
         settings = Settings(
             integrator=sim.string("integrator", "linear_implicit_euler", tuple(INTEGRATORS)),
-            time_step=timed(sim, "time_step_s", default=2e-3, above=0.0),
+            time_step=timed(sim, "time_step_s", default=Settings.time_step, above=0.0),
             output_every=timed(sim, "output_every", default=10, lo=1, integer=True),
             jacobian_every=timed(sim, "jacobian_every", default=1, lo=1, integer=True),
             tool=sim.boolean("tool", True),
@@ -626,7 +560,7 @@ def run_scenario(arm: Arm, scenario: SlitScenario, out_dir, config: str = "") ->
 def _scaled_to(arm: Arm, scenario: SlitScenario) -> SlitScenario:
     """The paper scenario on another arm (a reduced test arm): the leading segments of its start
     posture, approach and insertion lengths scaled by the arm's length over the paper arm's."""
-    from sccm_jax.model.arm import DEFAULT_CONFIG, load_arm
+    from sccm_jax.config.arm import DEFAULT_CONFIG, load_arm
 
     reference = float(jnp.sum(load_arm(DEFAULT_CONFIG).link_length))
     share = float(jnp.sum(arm.link_length)) / reference

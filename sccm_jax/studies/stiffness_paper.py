@@ -503,7 +503,7 @@ def run_experiment(study, name: str, argv=None) -> dict:
     """Parse --config/--out/--quick, run one study, print its paper-vs-model table."""
     import argparse
 
-    from sccm_jax.model.arm import DEFAULT_CONFIG, load_arm
+    from sccm_jax.config.arm import DEFAULT_CONFIG, load_arm
 
     ap = argparse.ArgumentParser(description=(study.__doc__ or name).splitlines()[0])
     ap.add_argument("--config", default=DEFAULT_CONFIG, help="arm config TOML")

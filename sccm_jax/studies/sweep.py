@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import math
 from pathlib import Path
 from typing import Any
 
@@ -24,8 +23,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from sccm_jax.config.fields import number, read_toml
 from sccm_jax.errors import ConfigError
-from sccm_jax.model.arm import Arm, read_toml
+from sccm_jax.model.arm import Arm
 from sccm_jax.model.kinematics import joint_angles
 from sccm_jax.model.modal import modes
 from sccm_jax.model.stiffness import after, critical_tension, directional_stiffness, end_stiffness
@@ -193,15 +193,7 @@ def study_from_dict(data: dict, source: str = "<dict>") -> Study:
             if default is None:
                 raise ConfigError(source, where, "missing required key")
             return default
-        x = table[key]
-        ok = isinstance(x, int) if integer else isinstance(x, int | float)
-        if isinstance(x, bool) or not ok or not math.isfinite(x):
-            raise ConfigError(
-                source, where, f"must be a finite {'integer' if integer else 'number'}"
-            )
-        if lo is not None and x < lo:
-            raise ConfigError(source, where, f"must be >= {lo}, got {x}")
-        return x
+        return number(table[key], source, where, lo=lo, integer=integer)
 
     name = data.get("name")
     if (

@@ -14,7 +14,9 @@ from pathlib import Path
 import numpy as np
 
 from sccm_jax.app.io import save_figure, to_jsonable, write_json, write_npz
-from sccm_jax.model.arm import Arm, resolve_path
+from sccm_jax.config.fields import resolve_path
+from sccm_jax.config.scenario import load_scenario
+from sccm_jax.model.arm import Arm
 from sccm_jax.sim import rollout as dy
 
 DEFAULT_SCENARIO = "configs/scenarios/paper_trajectory.toml"
@@ -192,7 +194,7 @@ def run(
     ``trajectory.npz`` and (figures_on) the figures into `out_dir`; returns numbers, files and
     figure paths."""
     if not isinstance(scenario, dy.Scenario):
-        scenario = dy.load_scenario(scenario)
+        scenario = load_scenario(scenario)
     plan, sim = dy.simulate(arm, scenario, progress=progress, raise_on_failure=raise_on_failure)
     out_dir = Path(out_dir)
     npz = save_npz(out_dir / "trajectory.npz", scenario.arm_for(arm), scenario, plan, sim)
@@ -294,7 +296,7 @@ def reproduce(arm: Arm, out_dir, quick: bool) -> dict:
     """
     import dataclasses
 
-    scenario = dy.load_scenario(DEFAULT_SCENARIO).for_segments(arm.n_segments)
+    scenario = load_scenario(DEFAULT_SCENARIO).for_segments(arm.n_segments)
     if quick:
         settings = dataclasses.replace(
             scenario.settings, time_step=5e-3, output_every=2, jacobian_every=10

@@ -32,14 +32,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sccm_jax.model.arm import Arm, read_toml
+from sccm_jax.config.fields import Fields, read_toml
+from sccm_jax.model.arm import Arm
 from sccm_jax.model.kinematics import joint_angles
 from sccm_jax.model.modal import natural_frequencies
 from sccm_jax.model.stiffness import critical_tension, directional_stiffness, end_stiffness
 from sccm_jax.sim.optim import adam, log_barrier, random_search
 from sccm_jax.studies.slit import (
     Crossing,
-    Fields,
     crossing_sample,
     load_scenario,
     prepare_crossing,
