@@ -12,6 +12,8 @@ from conftest import PAPER, small_dict
 
 from sccm_jax.app import report
 from sccm_jax.app.cli import main
+from sccm_jax.studies import paper
+from sccm_jax.studies.base import PaperStudy, paper_row
 
 
 def test_quick_report_on_a_reduced_arm(tmp_path):
@@ -54,7 +56,7 @@ def _fake_study(arm, out_dir, quick):
     fig, ax = plt.subplots()
     ax.plot([0, 1], [0, quick])
     path = save_figure(fig, Path(out_dir) / "fake.png")
-    row = {"quantity": "slit tolerance | width [mm]", "paper": 6.0, "model": "6.0"}
+    row = paper_row("slit tolerance | width [mm]", 6.0, "6.0", key=paper.KEY_FIG23_TOLERANCE)
     return {"rows": [row], "figures": [path], "notes": ["a note"]}
 
 
@@ -68,9 +70,12 @@ def _no_figure_study(arm, out_dir, quick):
 
 def test_failed_study_is_reported_and_others_run(tmp_path, monkeypatch, capsys):
     studies = {
-        "broken": ("Broken", f"{__name__}:_broken_study"),
-        "slit_crossing": ("Fake slit", f"{__name__}:_fake_study"),
-        "no_figure": ("No figure", f"{__name__}:_no_figure_study"),
+        s.name: s
+        for s in (
+            PaperStudy("broken", "Broken", _broken_study),
+            PaperStudy("slit_crossing", "Fake slit", _fake_study),
+            PaperStudy("no_figure", "No figure", _no_figure_study),
+        )
     }
     monkeypatch.setattr(report, "STUDIES", studies)
     rep = report.reproduce(str(PAPER), tmp_path, quick=True)
@@ -96,7 +101,7 @@ def test_failed_study_is_reported_and_others_run(tmp_path, monkeypatch, capsys):
     assert not list(tmp_path.glob(".*.tmp"))  # atomic writes leave no temporary files
 
 
-def test_every_paper_number_has_a_pattern():
+def test_every_paper_number_has_a_row_key():
     numbers = report.paper_numbers()
     # Eq. 35 diagonal (6), Table 3 (3), Fig. 9 (3), trajectory (5), slit (2), capstan (1)
     assert len(numbers) == 20

@@ -1,15 +1,17 @@
 """`sccm reproduce`: run every study of the paper and write out/report.md and out/report.html.
 
-Each study is a function ``reproduce(arm, out_dir, quick) -> {"rows": [...], "figures": [...]}``;
-a row is one number the paper reports (``quantity, paper, model, difference, cause``). A failed
-study is recorded in the report and the others still run. Files are written atomically.
+Each study is a `studies.base.Study` (here a `PaperStudy` around a function
+``reproduce(arm, out_dir, quick) -> StudyResult``, imported directly); a row is a
+`studies.base.PaperRow` (``quantity, paper, model, difference, cause`` and, for a number the
+paper reports, a ``key`` of `studies.paper`). A failed study is recorded in the report and the
+others still run. This runner owns the timing, the progress lines and the report files (written
+atomically); each study writes its figures under ``<out>/<study name>/``.
 """
 
 from __future__ import annotations
 
 import base64
 import html
-import importlib
 import os
 import re
 import time
@@ -19,108 +21,140 @@ from pathlib import Path
 from sccm_jax.app import io
 from sccm_jax.config.arm import load_arm
 from sccm_jax.config.fields import resolve_path
+from sccm_jax.studies import (
+    hysteresis,
+    identify,
+    kinematics,
+    paper,
+    slit,
+    stiffness_paper,
+    trajectory,
+)
+from sccm_jax.studies.base import ROW_KEYS, PaperStudy
 
-# name -> (title, "module:function"), in report order
-STUDIES: dict[str, tuple[str, str]] = {
-    "kinematics": (
-        "Kinematics of the paper configuration (Sec. 2, Eq. 33)",
-        "sccm_jax.studies.kinematics:reproduce",
-    ),
-    "fig7": (
-        "End stiffness at the Eq. 33 configuration (Sec. 5.1, Eq. 35, Fig. 7)",
-        "sccm_jax.studies.stiffness_paper:fig7",
-    ),
-    "fig8_table3": (
-        "Stiffness factor against driving tension (Sec. 5.2, Fig. 8, Table 3)",
-        "sccm_jax.studies.stiffness_paper:fig8_table3",
-    ),
-    "fig9": (
-        "Natural frequencies against driving tension (Sec. 5.3, Eq. 36, Fig. 9)",
-        "sccm_jax.studies.stiffness_paper:fig9",
-    ),
-    "capstan_hysteresis": (
-        "Capstan friction hysteresis of a bend-and-return cycle (Sec. 4.1, Eq. 30)",
-        "sccm_jax.studies.hysteresis:reproduce",
-    ),
-    "trajectory": (
-        "Task-trajectory dynamics: cable lengths, joint angles, tensions (Sec. 5.4, Fig. 12-21)",
-        "sccm_jax.studies.trajectory:reproduce",
-    ),
-    "slit_crossing": (
-        "Slit crossing: end trajectory against the safety lines (Sec. 5.5, Fig. 22-23)",
-        "sccm_jax.studies.slit:reproduce",
-    ),
-    "identify": (
-        "Identification of the unstated values against Eq. 35, Table 3 and Fig. 9 (sccm identify)",
-        "sccm_jax.studies.identify:reproduce",
-    ),
+# the studies of the report, in report order (name: output folder and report.json key)
+STUDIES: dict[str, PaperStudy] = {
+    s.name: s
+    for s in (
+        PaperStudy(
+            "kinematics",
+            "Kinematics of the paper configuration (Sec. 2, Eq. 33)",
+            kinematics.reproduce,
+        ),
+        PaperStudy(
+            "fig7",
+            "End stiffness at the Eq. 33 configuration (Sec. 5.1, Eq. 35, Fig. 7)",
+            stiffness_paper.fig7,
+        ),
+        PaperStudy(
+            "fig8_table3",
+            "Stiffness factor against driving tension (Sec. 5.2, Fig. 8, Table 3)",
+            stiffness_paper.fig8_table3,
+        ),
+        PaperStudy(
+            "fig9",
+            "Natural frequencies against driving tension (Sec. 5.3, Eq. 36, Fig. 9)",
+            stiffness_paper.fig9,
+        ),
+        PaperStudy(
+            "capstan_hysteresis",
+            "Capstan friction hysteresis of a bend-and-return cycle (Sec. 4.1, Eq. 30)",
+            hysteresis.reproduce,
+        ),
+        PaperStudy(
+            "trajectory",
+            "Task-trajectory dynamics: cable lengths, joint angles, tensions "
+            "(Sec. 5.4, Fig. 12-21)",
+            trajectory.reproduce,
+        ),
+        PaperStudy(
+            "slit_crossing",
+            "Slit crossing: end trajectory against the safety lines (Sec. 5.5, Fig. 22-23)",
+            slit.reproduce,
+        ),
+        PaperStudy(
+            "identify",
+            "Identification of the unstated values against Eq. 35, Table 3 and Fig. 9 "
+            "(sccm identify)",
+            identify.reproduce,
+        ),
+    )
 }
-
-ROW_KEYS = ("quantity", "paper", "model", "difference", "cause")
 
 
 def paper_numbers() -> list[tuple[str, tuple[str, ...], str]]:
-    """Every number the paper reports: (what, studies that report it, regex on a row's quantity).
+    """Every number the paper reports: (what, studies that report it, row key).
 
-    `missing_rows` lists those no study filled; the values are read from `studies.paper`.
+    A row fills the number when its ``key`` (a ``KEY_*`` constant of `studies.paper`, set by the
+    study through `studies.base.PaperRow`) matches; `missing_rows` lists those no study filled.
     """
-    from sccm_jax.studies import paper
-
     k = paper.END_STIFFNESS_EQ35
     rows = [
-        (f"Eq. 35: K_e[{i + 1},{i + 1}] = {k[i, i]:g}", ("fig7",), rf"K_e\[{i + 1},{i + 1}\]")
+        (
+            f"Eq. 35: K_e[{i + 1},{i + 1}] = {k[i, i]:g}",
+            ("fig7",),
+            paper.KEY_EQ35_DIAGONAL.format(i=i + 1),
+        )
         for i in range(6)
     ]
     rows += [
-        (f"Table 3: sigma({f:g} N) / sigma(0 N) > {r:g}", ("fig8_table3",), rf"sigma\({f:g} N\)")
+        (
+            f"Table 3: sigma({f:g} N) / sigma(0 N) > {r:g}",
+            ("fig8_table3",),
+            paper.KEY_TABLE3_RATIO.format(tension=f),
+        )
         for f, r in paper.STIFFNESS_FACTOR_RATIO_TABLE3.items()
     ]
     rows += [
-        (f"Fig. 9: first-order frequency {v:g} Hz at {f:g} N", ("fig9",), rf"1st.*at {f:g} N")
+        (
+            f"Fig. 9: first-order frequency {v:g} Hz at {f:g} N",
+            ("fig9",),
+            paper.KEY_FIG9_FIRST_FREQUENCY.format(tension=f),
+        )
         for f, v in paper.FIRST_FREQUENCY_FIG9_HZ.items()
     ]
-    traj = ("trajectory",)
+    traj, slit_ = ("trajectory",), ("slit_crossing",)
     rows += [
         (
             f"Fig. 12: driving-cable length change < {paper.TRAJECTORY_CABLE_CHANGE_MAX_MM:g} mm",
             traj,
-            r"cable length change",
+            paper.KEY_FIG12_CABLE_CHANGE,
         ),
         (
             f"Fig. 16-18: driving-tension peak about {paper.TRAJECTORY_DRIVING_PEAK_N:g} N",
             traj,
-            r"driving-tension peak",
+            paper.KEY_FIG16_DRIVING_PEAK,
         ),
         (
             "Fig. 16-18: driving tension mostly below "
             f"{paper.TRAJECTORY_DRIVING_MOSTLY_BELOW_N:g} N",
             traj,
-            rf"< {paper.TRAJECTORY_DRIVING_MOSTLY_BELOW_N:g} N",
+            paper.KEY_FIG16_DRIVING_MOSTLY_BELOW,
         ),
         (
             f"Fig. 19-21: linkage tension < {paper.TRAJECTORY_LINKAGE_MAX_N:g} N",
             traj,
-            r"linkage-tension peak",
+            paper.KEY_FIG19_LINKAGE_PEAK,
         ),
         (
             f"Fig. 13-15: joint jitter at about {paper.TRAJECTORY_JUMP_TIME_S:g} s",
             traj,
-            r"joint deviation",
+            paper.KEY_FIG13_JOINT_JITTER,
         ),
         (
             f"Fig. 23: slit tolerance {paper.SLIT_TOLERANCE_MM:g} mm",
-            ("slit_crossing",),
-            r"tolerance",
+            slit_,
+            paper.KEY_FIG23_TOLERANCE,
         ),
         (
             f"Fig. 23: oscillation amplitude {paper.SLIT_AMPLITUDE_MM:g} mm after the slit entry",
-            ("slit_crossing",),
-            r"oscillation amplitude",
+            slit_,
+            paper.KEY_FIG23_AMPLITUDE,
         ),
         (
             "Sec. 4.1: capstan friction mu = 0.309 and its hysteresis",
             ("capstan_hysteresis",),
-            r"friction coefficient",
+            paper.KEY_SEC41_FRICTION,
         ),
     ]
     return rows
@@ -130,20 +164,12 @@ def missing_rows(results: dict) -> list[str]:
     """The paper numbers (`paper_numbers`) of the studies run that no row with a model value
     fills (a failed study fills none)."""
     missing = []
-    for what, studies, pattern in paper_numbers():
+    for what, studies, key in paper_numbers():
         ran = [n for n in studies if n in results]
         rows = [r for n in ran for r in results[n]["rows"]]
-        if ran and not any(
-            re.search(pattern, str(r.get("quantity", ""))) and _fmt(r.get("model")) != ""
-            for r in rows
-        ):
+        if ran and not any(r.get("key") == key and _fmt(r.get("model")) != "" for r in rows):
             missing.append(f"{what} (study {', '.join(ran)})")
     return missing
-
-
-def _load(target: str):
-    module, func = target.split(":")
-    return getattr(importlib.import_module(module), func)
 
 
 # Measured wall time of the whole report on configs/paper.toml, 2-core development CPU shared
@@ -176,11 +202,11 @@ def reproduce(
     print(f"sccm reproduce ({mode} mode, expected: {_expected(quick)})", flush=True)
     results, t_all = {}, time.perf_counter()
     for i, name in enumerate(names, 1):
-        title, target = STUDIES[name]
-        print(f"[{i}/{len(names)}] {name}: {title} ...", flush=True)
+        study = STUDIES[name]
+        print(f"[{i}/{len(names)}] {name}: {study.title} ...", flush=True)
         t0 = time.perf_counter()
         try:
-            res = _checked(_load(target)(arm, out_dir / name, quick))
+            res = _checked(study.reproduce(arm, out_dir / name, quick))
             res["status"] = "ok"
         except Exception as e:  # a failed study is reported, the others still run
             res = {
@@ -339,7 +365,7 @@ def _document(report: dict, arm) -> list[tuple]:
         doc.append(("p", "None: every number the paper reports (of the studies run) has a row."))
     for name, res in report["studies"].items():
         doc += [
-            ("h", 2, STUDIES[name][0]),
+            ("h", 2, STUDIES[name].title),
             ("p", f"Study {name}: {res['status']} ({res['seconds']:.1f} s)."),
         ]
         if res["status"] != "ok":

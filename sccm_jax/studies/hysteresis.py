@@ -22,6 +22,7 @@ from sccm_jax.model.arm import Arm
 from sccm_jax.model.cables import cable_state
 from sccm_jax.model.kinematics import cable_lengths, joint_angles, segment_angles
 from sccm_jax.model.statics import equilibrium
+from sccm_jax.studies.paper import KEY_SEC41_FRICTION
 
 # per-joint (N), per-cable (W) and per-crossing (W, N) leaves of the Arm
 _JOINT_FIELDS = ("link_length", "link_mass", "link_com", "link_inertia", "link_diameter")
@@ -193,6 +194,7 @@ def reproduce(arm: Arm, out_dir, quick: bool) -> dict:
             "model": f"{mu:g}",
             "difference": "none",
             "cause": "taken from the paper",
+            "key": KEY_SEC41_FRICTION,
         },
         {
             "quantity": "work dissipated per cycle, mu = 0 / configured mu [mJ]",

@@ -61,3 +61,17 @@ TRAJECTORY_DRIVING_PEAK_N = 70.0
 TRAJECTORY_DRIVING_MOSTLY_BELOW_N = 50.0
 TRAJECTORY_JUMP_TIME_S = 10.0
 TRAJECTORY_LINKAGE_MAX_N = 80.0
+
+# Keys of the report rows that fill a paper number (`studies.base.PaperRow.key`); the report
+# (`app.report.paper_numbers`) finds a row by its key, never by its label.
+KEY_EQ35_DIAGONAL = "eq35_end_stiffness_{i}{i}"  # .format(i=1..6)
+KEY_TABLE3_RATIO = "table3_stiffness_factor_ratio_{tension:g}n"  # .format(tension=...)
+KEY_FIG9_FIRST_FREQUENCY = "fig9_first_frequency_{tension:g}n"  # .format(tension=...)
+KEY_FIG12_CABLE_CHANGE = "fig12_cable_length_change_max"
+KEY_FIG16_DRIVING_PEAK = "fig16_driving_tension_peak"
+KEY_FIG16_DRIVING_MOSTLY_BELOW = "fig16_driving_tension_mostly_below"
+KEY_FIG19_LINKAGE_PEAK = "fig19_linkage_tension_peak"
+KEY_FIG13_JOINT_JITTER = "fig13_joint_jitter"
+KEY_FIG23_TOLERANCE = "fig23_slit_tolerance"
+KEY_FIG23_AMPLITUDE = "fig23_oscillation_amplitude"
+KEY_SEC41_FRICTION = "sec41_capstan_friction"

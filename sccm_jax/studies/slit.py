@@ -614,6 +614,7 @@ def reproduce(arm: Arm, out_dir, quick: bool) -> dict:
             "model": round(1e3 * tol, 2),
             "difference": round(1e3 * tol - paper.SLIT_TOLERANCE_MM, 2) + 0.0,
             "cause": "",
+            "key": paper.KEY_FIG23_TOLERANCE,
         },
         {
             "quantity": "largest oscillation amplitude after entry [mm] (half peak-to-peak)",
@@ -621,6 +622,7 @@ def reproduce(arm: Arm, out_dir, quick: bool) -> dict:
             "model": round(1e3 * fric["amplitude_m"], 2),
             "difference": round(1e3 * fric["amplitude_m"] - paper.SLIT_AMPLITUDE_MM, 2),
             "cause": cause_amp,
+            "key": paper.KEY_FIG23_AMPLITUDE,
         },
         {
             "quantity": "same without friction (mu = 0) [mm]",

@@ -39,6 +39,7 @@ from sccm_jax.model.stiffness import (
     principal_stiffness,
 )
 from sccm_jax.studies import paper
+from sccm_jax.studies.base import paper_row as _row
 
 EXACT = "exact model"
 FLIPPED = "sign-flipped active term (not physical: what stiffening would require)"
@@ -59,16 +60,6 @@ def eq33_theta(arm: Arm) -> jax.Array:
     A reduced arm gets the leading segments of Eq. 33 (`paper.configuration_eq33`).
     """
     return joint_angles(arm, jnp.asarray(paper.configuration_eq33(arm.n_segments)))
-
-
-def _row(quantity, paper_value, model, difference="", cause="") -> dict:
-    return {
-        "quantity": quantity,
-        "paper": paper_value,
-        "model": model,
-        "difference": difference,
-        "cause": cause,
-    }
 
 
 def _g(x: float, digits: int = 4) -> str:
@@ -161,6 +152,7 @@ def fig7(arm: Arm, out_dir, quick: bool = False) -> dict:
                 f"{k_model[i, i]:.1f}",
                 f"x{k_model[i, i] / k_paper[i, i]:.2f}",
                 cause_diag if i == 0 else "as above",
+                key=paper.KEY_EQ35_DIAGONAL.format(i=i + 1),
             )
         )
     rows += [
@@ -314,6 +306,7 @@ def fig8_table3(arm: Arm, out_dir, quick: bool = False) -> dict:
                 exact_txt,
                 f"x{r_exact / table[t]:.3g}" if np.isfinite(r_exact) else "",
                 "exact H_y < 0: tension softens, sigma falls; the paper reports a rise",
+                key=paper.KEY_TABLE3_RATIO.format(tension=float(t)),
             )
         )
         rows.append(
@@ -324,6 +317,7 @@ def fig8_table3(arm: Arm, out_dir, quick: bool = False) -> dict:
                 f"x{r_flip / table[t]:.3g}",
                 "right direction, but |sum F H| (~F d/2 per cable and joint) is small against "
                 "the passive G^T k G + K_c",
+                key=paper.KEY_TABLE3_RATIO.format(tension=float(t)),
             )
         )
     rows.append(
@@ -452,6 +446,7 @@ def fig9(arm: Arm, out_dir, quick: bool = False) -> dict:
                 "rises ~sqrt(F)); the model's passive stiffness alone is far above the paper's"
                 if f_e > 0
                 else f"K_theta not positive definite above {crit:.0f} N: {n_b} buckled modes",
+                key=paper.KEY_FIG9_FIRST_FREQUENCY.format(tension=float(t)),
             )
         )
         rows.append(
@@ -463,6 +458,7 @@ def fig9(arm: Arm, out_dir, quick: bool = False) -> dict:
                 "the tool lowers f1 but does not close the gap"
                 if f_t > 0
                 else f"buckled (K_theta not positive definite above {crit:.0f} N)",
+                key=paper.KEY_FIG9_FIRST_FREQUENCY.format(tension=float(t)),
             )
         )
         rows.append(
@@ -473,6 +469,7 @@ def fig9(arm: Arm, out_dir, quick: bool = False) -> dict:
                 f"x{f_f / first[t]:.3g}",
                 "rises with tension as the paper's, but far less: |sum F H| is small against the "
                 "passive G^T k G + K_c",
+                key=paper.KEY_FIG9_FIRST_FREQUENCY.format(tension=float(t)),
             )
         )
     rows.append(

@@ -18,6 +18,7 @@ from sccm_jax.config.fields import resolve_path
 from sccm_jax.config.scenario import load_scenario
 from sccm_jax.model.arm import Arm
 from sccm_jax.sim import rollout as dy
+from sccm_jax.studies.base import paper_row as _row
 
 DEFAULT_SCENARIO = "configs/scenarios/paper_trajectory.toml"
 SEGMENTS_SHOWN = (0, 2, 4)  # the paper's 1st, 3rd and 5th segments
@@ -202,16 +203,6 @@ def run(
     return {"numbers": summary_numbers(arm, plan, sim), "files": [npz], "figures": figs}
 
 
-def _row(quantity, paper, model, difference="", cause=""):
-    return {
-        "quantity": quantity,
-        "paper": paper,
-        "model": model,
-        "difference": difference,
-        "cause": cause,
-    }
-
-
 def comparison_rows(numbers: dict) -> list[dict]:
     """The paper's Sec. 5.4 statements beside our numbers."""
     from sccm_jax.studies import paper
@@ -228,6 +219,7 @@ def comparison_rows(numbers: dict) -> list[dict]:
             if n["cable_length_change_max_mm"] < paper.TRAJECTORY_CABLE_CHANGE_MAX_MM
             else "exceeds",
             "assumed trajectory (bends of Eq. 33, at most 15 deg per segment)",
+            key=paper.KEY_FIG12_CABLE_CHANGE,
         ),
         _row(
             "length change by segment, base to tip [mm]",
@@ -243,6 +235,7 @@ def comparison_rows(numbers: dict) -> list[dict]:
             f"{n['driving_tension_max_n']:.1f} at {n['driving_tension_max_time_s']:.1f} s",
             f"{n['driving_tension_max_n'] - paper.TRAJECTORY_DRIVING_PEAK_N:+.1f}",
             assumed,
+            key=paper.KEY_FIG16_DRIVING_PEAK,
         ),
         _row(
             "time with every driving tension < 50 N",
@@ -250,6 +243,7 @@ def comparison_rows(numbers: dict) -> list[dict]:
             f"{100 * n['driving_below_50n_fraction']:.0f}%",
             "",
             assumed,
+            key=paper.KEY_FIG16_DRIVING_MOSTLY_BELOW,
         ),
         _row(
             "smallest driving tension [N]",
@@ -264,6 +258,7 @@ def comparison_rows(numbers: dict) -> list[dict]:
             f"{n['linkage_tension_max_n']:.1f}",
             "within" if n["linkage_tension_max_n"] < paper.TRAJECTORY_LINKAGE_MAX_N else "exceeds",
             "linkage pretension 40 N assumed",
+            key=paper.KEY_FIG19_LINKAGE_PEAK,
         ),
         _row(
             "largest joint deviation from the plan [deg] (Fig. 13-15)",
@@ -271,6 +266,7 @@ def comparison_rows(numbers: dict) -> list[dict]:
             f"{n['joint_deviation_max_deg']:.3f} at {n['joint_deviation_max_time_s']:.1f} s",
             "no jitter reproduced",
             "assumed legs of 10 s start and stop with zero acceleration (minimum jerk)",
+            key=paper.KEY_FIG13_JOINT_JITTER,
         ),
         _row(
             "largest spread of joint angles within a segment [deg]",

@@ -1,0 +1,76 @@
+"""What every study is: the `Study` protocol, its result and its typed paper rows.
+
+A study is a config plus a batched computation over `sim/` and `model/`. The report runner
+(`app.report.reproduce`) owns the timing, the progress lines and the report files; a study
+computes, draws its figures into the folder it is given and returns a `StudyResult`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, NamedTuple, Protocol, TypedDict, runtime_checkable
+
+from sccm_jax.model.arm import Arm
+
+ROW_KEYS = ("quantity", "paper", "model", "difference", "cause")
+
+
+class PaperRow(NamedTuple):
+    """One number set against the paper (a row of the report).
+
+    key: a ``KEY_*`` constant of `studies.paper` when the row fills a number the paper reports
+    (the report checks it by key), "" otherwise; quantity: label with unit; paper / model: the
+    two values as printed; difference: model against paper; cause: why they differ.
+    """
+
+    key: str
+    quantity: str
+    paper: Any
+    model: Any
+    difference: str = ""
+    cause: str = ""
+
+    def as_dict(self) -> dict:
+        """The row as the report stores it (``key`` only when set)."""
+        row = {k: getattr(self, k) for k in ROW_KEYS}
+        return row | {"key": self.key} if self.key else row
+
+
+def paper_row(quantity, paper, model, difference="", cause="", key: str = "") -> dict:
+    """`PaperRow(...).as_dict()`: the one constructor of report rows."""
+    return PaperRow(key, quantity, paper, model, difference, cause).as_dict()
+
+
+class StudyResult(TypedDict, total=False):
+    """What a study returns to the report runner.
+
+    rows: `PaperRow.as_dict()` rows (required); figures: paths of the figures it drew (each
+    must exist and be non-empty); notes: lines of prose for the report; further keys are the
+    study's own numbers (kept in report.json).
+    """
+
+    rows: list[dict]
+    figures: list[Path]
+    notes: list[str]
+
+
+@runtime_checkable
+class Study(Protocol):
+    """A study of the report: a name (its output folder), a title and its computation."""
+
+    name: str
+    title: str
+
+    def reproduce(self, arm: Arm, out_dir: Path, quick: bool) -> StudyResult: ...
+
+
+class PaperStudy(NamedTuple):
+    """A `Study` made of a function ``run(arm, out_dir, quick) -> StudyResult``."""
+
+    name: str
+    title: str
+    run: Callable[[Arm, Path, bool], StudyResult]
+
+    def reproduce(self, arm: Arm, out_dir: Path, quick: bool) -> StudyResult:
+        return self.run(arm, out_dir, quick)
