@@ -151,7 +151,7 @@ def _sweep_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--study",
         required=True,
-        help="study TOML, e.g. configs/studies/tension_sweep.toml (output: out/<study name>)",
+        help="study TOML, e.g. configs/studies/tension_sweep.toml (output: out/sweep)",
     )
 
 
@@ -166,7 +166,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
     study = load_study(args.study)
     arm = sj.load_arm(args.config)
-    out = Path(args.out) if args.out else Path("out") / study.name
+    out = out_dir(args)
     res = run_study(arm, study, out, config=args.config)
     print(
         f"study {study.name}: {res['samples']} samples ({res['configurations']} configurations) "
@@ -238,7 +238,7 @@ def _slit_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--scenario",
         default="configs/scenarios/slit_crossing.toml",
-        help="slit-crossing scenario TOML (output: out/<scenario name>)",
+        help="slit-crossing scenario TOML (output: out/slit)",
     )
     p.add_argument("--quick", action="store_true", help="the scenario's [quick] horizon and step")
 
@@ -252,7 +252,7 @@ def cmd_slit(args: argparse.Namespace) -> int:
 
     scenario = load_scenario(args.scenario, quick=args.quick)
     arm = sj.load_arm(args.config)
-    out = Path(args.out) if args.out else Path("out") / scenario.name
+    out = out_dir(args)
     res = run_scenario(arm, scenario, out, config=args.config)
     c = res["contact"]
     print(
@@ -333,7 +333,7 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
         if v < (0 if k in ("seed", "sensitivity_samples") else 1):
             raise InputError(f"--{k.replace('_', '-')}", f"must not be {v}")
     study = dataclasses.replace(study, quick=study.quick or args.quick, **changes)
-    out = Path(args.out) if args.out else Path("out") / study.name
+    out = out_dir(args)
 
     def progress(done: int, n: int) -> None:
         print(f"  {done}/{n} samples", file=sys.stderr, flush=True)
@@ -372,7 +372,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
 
     arm = sj.load_arm(args.config)
     study = load_study(args.study, arm, steps=args.steps, seed=args.seed, quick=args.quick)
-    out = Path(args.out) if args.out else Path("out") / study.name
+    out = out_dir(args)
     res = run_study(study, arm, out, config=args.config)
     a, r = res["adam"], res["random_search"]
     print(f"study {study.name} ({study.objective}): {res['evaluations']} model evaluations each")
@@ -441,12 +441,12 @@ def _reproduce_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--only", default="", help="comma-separated study names to run (default: all)")
 
 
-@command("reproduce", "run the paper's studies and write out/report.md", _reproduce_args)
+@command("reproduce", "run the paper's studies and write out/reproduce/report.md", _reproduce_args)
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from sccm_jax.app.report import reproduce
 
     only = [s for s in args.only.split(",") if s]
-    report = reproduce(args.config, Path(args.out or "out"), quick=args.quick, only=only)
+    report = reproduce(args.config, out_dir(args), quick=args.quick, only=only)
     return 0 if report["complete"] else 1  # every study ran and filled its paper rows
 
 

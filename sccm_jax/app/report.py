@@ -1,4 +1,4 @@
-"""`sccm reproduce`: run every study of the paper and write out/report.md and out/report.html.
+"""`sccm reproduce`: run every study of the paper; write the report to out/reproduce/ (--out).
 
 Each study is a `studies.base.Study` (here a `PaperStudy` around a function
 ``reproduce(arm, out_dir, quick) -> StudyResult``, imported directly); a row is a
@@ -19,7 +19,7 @@ import traceback
 from pathlib import Path
 
 from sccm_jax.app import io
-from sccm_jax.config.arm import load_arm
+from sccm_jax.config.arm import DEFAULT_CONFIG, load_arm
 from sccm_jax.config.fields import resolve_path
 from sccm_jax.studies import (
     hysteresis,
@@ -31,6 +31,12 @@ from sccm_jax.studies import (
     trajectory,
 )
 from sccm_jax.studies.base import ROW_KEYS, PaperStudy
+
+
+def _slit_on_paper_scale(arm, out_dir: Path, quick: bool):
+    """The slit study with its scenario scaled from the paper arm (read here, in the app)."""
+    return slit.reproduce(arm, out_dir, quick, reference=load_arm(DEFAULT_CONFIG))
+
 
 # the studies of the report, in report order (name: output folder and report.json key)
 STUDIES: dict[str, PaperStudy] = {
@@ -70,7 +76,7 @@ STUDIES: dict[str, PaperStudy] = {
         PaperStudy(
             "slit_crossing",
             "Slit crossing: end trajectory against the safety lines (Sec. 5.5, Fig. 22-23)",
-            slit.reproduce,
+            _slit_on_paper_scale,
         ),
         PaperStudy(
             "identify",

@@ -557,13 +557,11 @@ def run_scenario(arm: Arm, scenario: SlitScenario, out_dir, config: str = "") ->
     return results
 
 
-def _scaled_to(arm: Arm, scenario: SlitScenario) -> SlitScenario:
-    """The paper scenario on another arm (a reduced test arm): the leading segments of its start
-    posture, approach and insertion lengths scaled by the arm's length over the paper arm's."""
-    from sccm_jax.config.arm import DEFAULT_CONFIG, load_arm
-
-    reference = float(jnp.sum(load_arm(DEFAULT_CONFIG).link_length))
-    share = float(jnp.sum(arm.link_length)) / reference
+def _scaled_to(arm: Arm, scenario: SlitScenario, reference: Arm) -> SlitScenario:
+    """The scenario of the `reference` arm (the paper's) on another arm (a reduced test arm): the
+    leading segments of its start posture, approach and insertion lengths scaled by the arm's
+    length over the reference arm's."""
+    share = float(jnp.sum(arm.link_length)) / float(jnp.sum(reference.link_length))
     n_start = len(scenario.start_segment_angles)
     if arm.n_segments == n_start and abs(share - 1.0) < 1e-9:
         return scenario
@@ -578,8 +576,12 @@ def _scaled_to(arm: Arm, scenario: SlitScenario) -> SlitScenario:
     )
 
 
-def reproduce(arm: Arm, out_dir, quick: bool) -> dict:
-    """`sccm reproduce` study slit_crossing (Sec. 5.5, Fig. 22-23), with and without friction."""
+def reproduce(arm: Arm, out_dir, quick: bool, reference: Arm | None = None) -> dict:
+    """`sccm reproduce` study slit_crossing (Sec. 5.5, Fig. 22-23), with and without friction.
+
+    reference: the arm the scenario file was written for (the paper arm, configs/paper.toml;
+    None: `arm` itself); on another arm the scenario is scaled (`_scaled_to`).
+    """
     from pathlib import Path
 
     from sccm_jax.app import io
@@ -587,7 +589,7 @@ def reproduce(arm: Arm, out_dir, quick: bool) -> dict:
 
     out_dir = Path(out_dir)
     scenario = load_scenario("configs/scenarios/slit_crossing.toml", quick=quick)
-    scenario = _scaled_to(arm, scenario)
+    scenario = _scaled_to(arm, scenario, arm if reference is None else reference)
     crossing = prepare_crossing(arm, scenario)
     sims = {
         f"mu = {float(arm.hole_mu):.3f}": simulate_crossing(arm, scenario, crossing),
