@@ -197,15 +197,14 @@ def _simulate_args(p: argparse.ArgumentParser) -> None:
 @command("simulate", "plan and simulate a task trajectory (Sec. 5.4, Fig. 10-21)", _simulate_args)
 def cmd_simulate(args: argparse.Namespace) -> int:
     import sccm_jax as sj
-    from sccm_jax.app.io import write_summary
-    from sccm_jax.sim import rollout as dynamics
+    from sccm_jax.app.io import print_progress, write_summary
     from sccm_jax.studies import trajectory
 
     arm = sj.load_arm(args.config)
     scenario = sj.load_scenario(args.scenario)
     out = out_dir(args)
     res = trajectory.run(
-        arm, scenario, out, progress=dynamics.print_progress, figures_on=not args.no_figures
+        arm, scenario, out, progress=print_progress, figures_on=not args.no_figures
     )
     n = res["numbers"]
     inputs = {"config": args.config, "scenario": args.scenario}

@@ -43,6 +43,14 @@ def _atomic(path: Path, write) -> Path:
     return path
 
 
+def print_progress(line: str) -> None:
+    """Progress reporter for long runs (`sim.rollout.simulate_plan`'s `progress`): one line on
+    stderr. The simulation layer only calls the callback it is given; printing happens here."""
+    import sys
+
+    print(f"  simulate: {line}", file=sys.stderr, flush=True)
+
+
 def to_jsonable(obj: Any) -> Any:
     """Arrays and NumPy scalars to lists and floats; non-finite floats to strings."""
     if isinstance(obj, dict):

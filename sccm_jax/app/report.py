@@ -11,6 +11,7 @@ atomically); each study writes its figures under ``<out>/<study name>/``.
 from __future__ import annotations
 
 import base64
+import functools
 import html
 import os
 import re
@@ -71,7 +72,7 @@ STUDIES: dict[str, PaperStudy] = {
             "trajectory",
             "Task-trajectory dynamics: cable lengths, joint angles, tensions "
             "(Sec. 5.4, Fig. 12-21)",
-            trajectory.reproduce,
+            functools.partial(trajectory.reproduce, progress=io.print_progress),
         ),
         PaperStudy(
             "slit_crossing",

@@ -105,9 +105,15 @@ def rest_lengths(arm: Arm) -> jax.Array:
     return cable_lengths(arm, zero) - arm.cable_pretension / driving_cable_stiffness(arm)
 
 
-def driving_elongation(arm: Arm, theta: jax.Array, motor: jax.Array) -> jax.Array:
-    """(W,) total deformation ``l(theta) - l0 - l_m`` of every driving cable (Eq. 32) [m]."""
-    return cable_lengths(arm, theta) - rest_lengths(arm) - motor
+def driving_elongation(
+    arm: Arm, theta: jax.Array, motor: jax.Array, rest: jax.Array | None = None
+) -> jax.Array:
+    """(W,) total deformation ``l(theta) - l0 - l_m`` of every driving cable (Eq. 32) [m].
+
+    rest: `rest_lengths(arm)` when the caller computed it once for the arm (a rollout), else None.
+    """
+    rest = rest_lengths(arm) if rest is None else rest
+    return cable_lengths(arm, theta) - rest - motor
 
 
 def _linkage_geometry(arm: Arm, theta: jax.Array, theta_dot: jax.Array):
@@ -172,13 +178,13 @@ def _check_inputs(arm: Arm, theta, theta_dot, motor, sliding):
     return theta, theta_dot, motor, sliding
 
 
-def _state_and_gradients(arm, theta, theta_dot, motor, sliding):
+def _state_and_gradients(arm, theta, theta_dot, motor, sliding, rest=None):
     theta, theta_dot, motor, sliding = _check_inputs(arm, theta, theta_dot, motor, sliding)
     grads = crossing_gradients(arm, theta)
     wrap = hole_wrap_angles(arm, theta)
     if sliding is None:
         sliding = sliding_direction(arm, hole_sliding_velocity(arm, grads, theta_dot))
-    elongation = driving_elongation(arm, theta, motor)
+    elongation = driving_elongation(arm, theta, motor, rest)
     elastic = driving_cable_stiffness(arm) * elongation
     motor_tension = smooth_tension(arm, elastic)
     tension = motor_tension[:, None] * capstan_factors(arm, wrap, sliding)
@@ -221,15 +227,17 @@ def cable_forces(
     theta_dot: jax.Array | None,
     motor: jax.Array,
     sliding: jax.Array | None = None,
+    rest: jax.Array | None = None,
 ) -> jax.Array:
     """(2N,) generalized force of the cable network on the joints [N m] (Eq. 18, 29, 30).
 
     ``tau = -sum_y sum_j T_yj dl_yj/dtheta - sum_linkage T dstretch/dtheta``: driving cables with
     the local (capstan-reduced) tension of each crossing, linkage cables with elasticity and
     damping C_c. Arguments as `cable_state`. Without friction (mu = 0 or kappa = 0) this is
-    ``-grad cable_energy``.
+    ``-grad cable_energy``. rest: the arm-only `rest_lengths(arm)`, computed once per arm by a
+    rollout (None: computed here).
     """
-    state, grads, radius = _state_and_gradients(arm, theta, theta_dot, motor, sliding)
+    state, grads, radius = _state_and_gradients(arm, theta, theta_dot, motor, sliding, rest)
     driving = -jnp.einsum("wn,wnk->nk", state.driving_tension, grads)
     pair_torque = -radius * (state.linkage_tension[..., 0] - state.linkage_tension[..., 1])
     pairs = arm.linkage_pairs

@@ -38,7 +38,6 @@ is frozen at the last good one; `simulate` then raises `PhysicalFailure` naming 
 from __future__ import annotations
 
 import dataclasses
-import sys
 import time as _time
 from collections.abc import Callable
 from typing import NamedTuple
@@ -49,7 +48,7 @@ import numpy as np
 
 from sccm_jax.errors import InputError, PhysicalFailure
 from sccm_jax.model.arm import Arm
-from sccm_jax.model.cables import cable_energy, cable_forces, cable_state
+from sccm_jax.model.cables import cable_energy, cable_forces, cable_state, rest_lengths
 from sccm_jax.model.chain import bias_forces, gravity_potential, kinetic_energy, mass_matrix
 from sccm_jax.model.kinematics import end_pose
 from sccm_jax.sim.planning import Plan, motor_at
@@ -281,10 +280,12 @@ def advance(
 
 def cable_force_fn(arm: Arm, plan_time: jax.Array, motor: jax.Array) -> ForceFn:
     """f(theta, theta_dot, t) of the cable network (`cables.cable_forces`) driven by the motor
-    take-up knots `motor` (K, W) [m] at `plan_time` (K,) [s], linear in between (`motor_at`)."""
+    take-up knots `motor` (K, W) [m] at `plan_time` (K,) [s], linear in between (`motor_at`).
+    The arm-only rest lengths l0 (Eq. 32) are computed once here, not in every force call."""
+    rest = rest_lengths(arm)
 
     def force(theta, theta_dot, t):
-        return cable_forces(arm, theta, theta_dot, motor_at(plan_time, motor, t))
+        return cable_forces(arm, theta, theta_dot, motor_at(plan_time, motor, t), rest=rest)
 
     return force
 
@@ -456,11 +457,6 @@ def simulate_plan(
         failure_time=failure_time,
         wall_time=wall,
     )
-
-
-def print_progress(line: str) -> None:
-    """Progress reporter for long runs: one line on stderr."""
-    print(f"  simulate: {line}", file=sys.stderr, flush=True)
 
 
 # ------------------------------------------------------------------------------------------

@@ -285,8 +285,10 @@ def comparison_rows(numbers: dict) -> list[dict]:
     ]
 
 
-def reproduce(arm: Arm, out_dir, quick: bool) -> dict:
+def reproduce(arm: Arm, out_dir, quick: bool, progress=None) -> dict:
     """`sccm reproduce` study: the assumed paper trajectory (Sec. 5.4, Fig. 12-21).
+
+    progress: callback of one progress line (the app's printer; None: silent).
 
     quick: the same trajectory at a 5 ms step (Jacobian every 10 steps) instead of 2 ms.
     """
@@ -298,7 +300,7 @@ def reproduce(arm: Arm, out_dir, quick: bool) -> dict:
             scenario.settings, time_step=5e-3, output_every=2, jacobian_every=10
         )
         scenario = dataclasses.replace(scenario, settings=settings)
-    result = run(arm, scenario, Path(out_dir), progress=dy.print_progress)
+    result = run(arm, scenario, Path(out_dir), progress=progress)
     numbers = result["numbers"]
     write_json(Path(out_dir) / "trajectory.json", numbers)
     s = scenario.settings
