@@ -6,7 +6,9 @@ Every leaf of the two JSON trees is compared at the same path. Numbers are compa
 strings are split into the numbers they contain (each compared as a number) and the text between
 them (compared exactly). Not compared: the wall-clock fields (``seconds``, ``expected``), the
 wall-clock times quoted in notes (`WALL_CLOCK`) and the output folder at the start of figure
-paths. Prints one line per difference and a count; exits 1 when any number or text differs.
+paths. A field present only in AFTER (a new key, e.g. a row's ``key``) is listed as ADDED and
+is not a difference; a field only in BEFORE is. Prints one line per difference and a count;
+exits 1 when any number or text differs or a field is removed.
 """
 
 from __future__ import annotations
@@ -45,13 +47,11 @@ def compare(before, after, root_before: str, root_after: str, rtol: float, atol:
             for key in sorted(set(a) | set(b)):
                 if key in SKIPPED_KEYS:
                     continue
-                if key not in a or key not in b:
-                    yield (
-                        path + "/" + key,
-                        "missing",
-                        a.get(key, "<absent>"),
-                        b.get(key, "<absent>"),
-                    )
+                if key not in b:
+                    yield path + "/" + key, "removed", a[key], "<absent>"
+                    continue
+                if key not in a:
+                    yield path + "/" + key, "added", "<absent>", b[key]
                     continue
                 yield from walk(a[key], b[key], path + "/" + key)
         elif isinstance(a, list) and isinstance(b, list):
@@ -95,14 +95,19 @@ def main(argv=None) -> int:
     diffs, stats = compare(
         before, after, str(args.before.parent), str(args.after.parent), args.rtol, args.atol
     )
-    n = 0
+    n = added = 0
     for path, what, a, b in diffs:
+        if what == "added":
+            added += 1
+            print(f"ADDED {path}: {b!r}")
+            continue
         n += 1
         print(f"DIFF {what} {path}: {a!r} -> {b!r}")
     studies = len(after.get("studies", {}))
     print(
         f"{args.before} vs {args.after}: {stats['numbers']} numbers in {studies} studies compared, "
-        f"{n} differences (rtol={args.rtol}, atol={args.atol}; skipped: {sorted(SKIPPED_KEYS)})"
+        f"{n} differences, {added} fields added "
+        f"(rtol={args.rtol}, atol={args.atol}; skipped: {sorted(SKIPPED_KEYS)})"
     )
     return 1 if n else 0
 
