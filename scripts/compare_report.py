@@ -22,6 +22,8 @@ from pathlib import Path
 
 NUMBER = re.compile(r"[-+]?(?:\d+\.\d*|\.\d+|\d+)(?:[eE][-+]?\d+)?")
 SKIPPED_KEYS = {"seconds", "expected"}
+# a file the report lists (a figure): only <study folder>/<file> is compared, not the output root
+OUTPUT_FILE = re.compile(r"^\S*/([^/\s]+/[^/\s]+\.\w+)$")
 # wall-clock times quoted in the notes (they change from run to run; not model numbers)
 WALL_CLOCK = re.compile(
     r"\d+(?:\.\d+)? s wall|steps in \d+(?:\.\d+)? s\b|random samples; \d+(?:\.\d+)? s\)"
@@ -67,8 +69,12 @@ def compare(before, after, root_before: str, root_after: str, rtol: float, atol:
             if not _close(float(a), float(b), rtol, atol):
                 yield path, "number", a, b
         elif isinstance(a, str) and isinstance(b, str):
-            a_s = WALL_CLOCK.sub("<wall>", a.replace(root_before, "<out>"))
-            b_s = WALL_CLOCK.sub("<wall>", b.replace(root_after, "<out>"))
+            a_s = WALL_CLOCK.sub(
+                "<wall>", OUTPUT_FILE.sub(r"<out>/\1", a.replace(root_before, "<out>"))
+            )
+            b_s = WALL_CLOCK.sub(
+                "<wall>", OUTPUT_FILE.sub(r"<out>/\1", b.replace(root_after, "<out>"))
+            )
             (na, ta), (nb, tb) = _split(a_s), _split(b_s)
             if ta != tb or len(na) != len(nb):
                 yield path, "text", a, b
