@@ -36,9 +36,9 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import sccm_jax as sj  # noqa: E402
-from sccm_jax import stiffness as st  # noqa: E402
-from sccm_jax import structured  # noqa: E402
-from sccm_jax.arm import driving_cable_stiffness, linkage_stiffness  # noqa: E402
+from sccm_jax.model import stiffness as st  # noqa: E402
+from sccm_jax.model import structured  # noqa: E402
+from sccm_jax.model.arm import driving_cable_stiffness, linkage_stiffness  # noqa: E402
 from sccm_jax.studies import sweep  # noqa: E402
 from sccm_jax.studies.paper import CONFIGURATION_EQ33_DEG  # noqa: E402
 

@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import sccm_jax as sj
-from sccm_jax.arm import DEFAULT_CONFIG
+from sccm_jax.config.arm import DEFAULT_CONFIG
 from sccm_jax.studies.stiffness_paper import eq33_theta
 
 

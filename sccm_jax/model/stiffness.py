@@ -31,10 +31,10 @@ import jax.numpy as jnp
 import numpy as np
 from jax.scipy.linalg import solve_triangular
 
-from sccm_jax import structured
-from sccm_jax.arm import Arm, driving_cable_stiffness, linkage_stiffness
 from sccm_jax.errors import InputError, PhysicalFailure
-from sccm_jax.kinematics import cable_jacobian, crossing_hessians, end_jacobian
+from sccm_jax.model import structured
+from sccm_jax.model.arm import Arm, driving_cable_stiffness, linkage_stiffness
+from sccm_jax.model.kinematics import cable_jacobian, crossing_hessians, end_jacobian
 
 PLANES = {"XY": (0, 1), "XZ": (0, 2), "YZ": (1, 2)}
 
@@ -226,7 +226,7 @@ def segment_blocks(arm: Arm, weighted_hessian: jax.Array) -> list[jax.Array]:
 def structured_compliance(
     arm: Arm, geometry, rows: jax.Array, tension_scale=1.0, factor: str = "lapack"
 ) -> Compliance:
-    """``R K_theta^-1 R^T`` by block elimination over the segments (`sccm_jax.structured`).
+    """``R K_theta^-1 R^T`` by block elimination over the segments (`sccm_jax.model.structured`).
 
     geometry: `structured.cable_geometry` at the pose; K_theta uses ``tension_scale`` times its
     weighted Hessian (0: the passive joint stiffness). rows: R (m, 2N), e.g. the end Jacobian.

@@ -41,8 +41,8 @@ import jax.numpy as jnp
 import numpy as np
 from jax.scipy.linalg import solve_triangular
 
-from sccm_jax.arm import Arm
-from sccm_jax.kinematics import joint_pairs
+from sccm_jax.model.arm import Arm
+from sccm_jax.model.kinematics import joint_pairs
 
 # Per-joint trigonometric basis of the crossing geometry, and each crossing term's coefficients
 # on it: rows q, q_1, q_2, q_11, q_12, q_22; columns c1, s1, c2, s2, c2c1, c2s1, s2c1, s2s1,
