@@ -122,7 +122,9 @@ def _linkage_geometry(arm: Arm, theta: jax.Array, theta_dot: jax.Array):
     return radius, axial, diff, rate
 
 
-_SIDES = jnp.array([1.0, -1.0])  # side +: stretch +r (t_j - t_(j+1)); side -: the opposite
+# NumPy, not jnp: a jnp constant at import would start the JAX backend before
+# jax.distributed.initialize can run.
+_SIDES = np.array([1.0, -1.0])  # side +: stretch +r (t_j - t_(j+1)); side -: the opposite
 
 
 def _linkage_forces(arm: Arm, theta: jax.Array, theta_dot: jax.Array):

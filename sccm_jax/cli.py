@@ -147,11 +147,14 @@ def cmd_export_mjcf(args: argparse.Namespace) -> int:
 
 
 def _sweep_args(p: argparse.ArgumentParser) -> None:
+    from sccm_jax import distributed
+
     p.add_argument(
         "--study",
         required=True,
         help="study TOML, e.g. configs/studies/tension_sweep.toml (output: out/<study name>)",
     )
+    distributed.add_arguments(p)
 
 
 @command(
@@ -161,12 +164,16 @@ def _sweep_args(p: argparse.ArgumentParser) -> None:
 )
 def cmd_sweep(args: argparse.Namespace) -> int:
     import sccm_jax as sj
+    from sccm_jax import distributed
     from sccm_jax.studies.sweep import load_study, run_study
 
+    distributed.initialize_from_args(args)
     study = load_study(args.study)
     arm = sj.load_arm(args.config)
     out = Path(args.out) if args.out else Path("out") / study.name
     res = run_study(arm, study, out, config=args.config)
+    if not distributed.is_writer():
+        return 0
     print(
         f"study {study.name}: {res['samples']} samples ({res['configurations']} configurations) "
         f"in {res['seconds_including_compilation']:.1f} s (compilation included)"
@@ -285,15 +292,9 @@ def _montecarlo_args(p: argparse.ArgumentParser) -> None:
         "--sensitivity-samples", type=int, default=None, help="override sensitivity_samples"
     )
     p.add_argument("--quick", action="store_true", help="use the scenario's [quick] settings")
-    p.add_argument(
-        "--distributed",
-        action="store_true",
-        help="multi-host: call jax.distributed.initialize() first (cluster auto-detection, or "
-        "--coordinator/--num-processes/--process-id); results are gathered, process 0 writes",
-    )
-    p.add_argument("--coordinator", default=None, help="host:port of process 0 (--distributed)")
-    p.add_argument("--num-processes", type=int, default=None, help="processes (--distributed)")
-    p.add_argument("--process-id", type=int, default=None, help="this process (--distributed)")
+    from sccm_jax import distributed
+
+    distributed.add_arguments(p)
 
 
 @command(
@@ -305,16 +306,10 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     import dataclasses
 
     import sccm_jax as sj
+    from sccm_jax import distributed
     from sccm_jax.studies.montecarlo import load_study, run_study
 
-    if args.distributed:
-        import jax
-
-        jax.distributed.initialize(
-            coordinator_address=args.coordinator,
-            num_processes=args.num_processes,
-            process_id=args.process_id,
-        )
+    distributed.initialize_from_args(args)
     arm = sj.load_arm(args.config)
     study = load_study(args.study, arm)
     changes = {
@@ -337,7 +332,10 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     def progress(done: int, n: int) -> None:
         print(f"  {done}/{n} samples", file=sys.stderr, flush=True)
 
-    res = run_study(study, arm, out, config=args.config, progress=progress)
+    writer = distributed.is_writer()
+    res = run_study(study, arm, out, config=args.config, progress=progress if writer else None)
+    if not writer:
+        return 0
     lo, hi = res["p_contact_wilson95"]
     p = res["p_contact"]
     print(
@@ -464,6 +462,12 @@ def build_parser() -> argparse.ArgumentParser:
         )
         p.add_argument("--out", default=None, help=f"output folder (default out/{name})")
         p.add_argument("--debug", action="store_true", help="show full tracebacks on errors")
+        p.add_argument(
+            "--no-cache",
+            action="store_true",
+            help="no persistent compilation cache (default: on, in $XDG_CACHE_HOME/sccm_jax/jax "
+            "or ~/.cache/sccm_jax/jax; SCCM_NO_CACHE=1 also turns it off)",
+        )
         add_args(p)
     return parser
 
@@ -483,6 +487,9 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     args = build_parser().parse_args(_join_negative_values(argv))
     _, handler, _ = _COMMANDS[args.command]
+    from sccm_jax import compile_cache
+
+    compile_cache.setup(no_cache=args.no_cache)
     try:
         return handler(args)
     except (SccmError, OSError) as e:

@@ -1,4 +1,5 @@
 import copy
+import os
 import tomllib
 from pathlib import Path
 
@@ -6,6 +7,10 @@ import numpy as np
 import pytest
 
 import sccm_jax as sj
+
+# No persistent compilation cache in the tests' `sccm` calls (in-process or child processes):
+# they must not fill the user's cache folder (tests/test_compile_cache.py tests the cache).
+os.environ.setdefault("SCCM_NO_CACHE", "1")
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER = ROOT / "configs" / "paper.toml"

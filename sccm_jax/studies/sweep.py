@@ -24,6 +24,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from sccm_jax import distributed
 from sccm_jax.arm import Arm, read_toml
 from sccm_jax.errors import ConfigError
 from sccm_jax.kinematics import joint_angles
@@ -58,15 +59,17 @@ def chunked_map(fn, arm: Arm, *batched, chunk_size: int = 1024) -> Any:
         raise ValueError(f"batched inputs differ in length: {[b.shape[0] for b in batched]}")
     size = min(chunk_size, n)
     f = _batched(fn, len(batched))
+    n_chunks = -(-n // size)
     parts = []
-    for start in range(0, n, size):
-        chunk = [b[start : start + size] for b in batched]
+    for k in distributed.own_chunks(n_chunks):  # all chunks, unless several processes share
+        chunk = [b[k * size : (k + 1) * size] for b in batched]
         short = size - chunk[0].shape[0]
         if short:
             chunk = [jnp.concatenate([c, jnp.repeat(c[:1], short, axis=0)]) for c in chunk]
-        out = jax.device_get(f(arm, *chunk))
-        parts.append(jax.tree.map(lambda x, k=size - short: np.asarray(x)[:k], out))
-    return jax.tree.map(lambda *xs: np.concatenate(xs, axis=0), *parts)
+        parts.append(jax.tree.map(np.asarray, jax.device_get(f(arm, *chunk))))
+    shapes = lambda: jax.eval_shape(f, arm, *[b[:size] for b in batched])  # noqa: E731
+    parts = distributed.gather_chunks(parts, n_chunks, shapes)
+    return jax.tree.map(lambda *xs: np.concatenate(xs, axis=0)[:n], *parts)
 
 
 # ------------------------------------------------------------------------------------------
@@ -345,10 +348,6 @@ def run_study(arm: Arm, study: Study, out_dir: Path, config: str = "") -> dict:
     t0 = time.perf_counter()
     res = evaluate(arm, seg, study.tensions_n, study.n_modes, study.tool, study.chunk_size)
     seconds = time.perf_counter() - t0
-    io.write_npz(out_dir / "results.npz", **res, labels=np.asarray(labels))
-    header, rows = _csv_rows(res)
-    io.write_csv(out_dir / "results.csv", header, rows)
-    figures = plots.sweep_figures(res, labels, out_dir, f"{study.name}: {TENSION_ASSUMPTION}")
     n_samples = seg.shape[0] * study.tensions_n.shape[0]
     results = {
         "samples": n_samples,
@@ -359,8 +358,16 @@ def run_study(arm: Arm, study: Study, out_dir: Path, config: str = "") -> dict:
             "min": float(np.min(res["critical_tension_n"])),
             "median": float(np.median(res["critical_tension_n"])),
         },
-        "files": ["results.npz", "results.csv", *[Path(f).name for f in figures]],
     }
-    inputs = io.study_inputs(study, config, arm, tension_pattern=TENSION_ASSUMPTION)
+    if not distributed.is_writer():  # several processes: every one holds the results, one writes
+        return results
+    io.write_npz(out_dir / "results.npz", **res, labels=np.asarray(labels))
+    header, rows = _csv_rows(res)
+    io.write_csv(out_dir / "results.csv", header, rows)
+    figures = plots.sweep_figures(res, labels, out_dir, f"{study.name}: {TENSION_ASSUMPTION}")
+    results["files"] = ["results.npz", "results.csv", *[Path(f).name for f in figures]]
+    inputs = io.study_inputs(
+        study, config, arm, tension_pattern=TENSION_ASSUMPTION, processes=jax.process_count()
+    )
     io.write_summary(out_dir, "sweep", inputs, results)
     return results
