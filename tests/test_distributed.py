@@ -13,10 +13,15 @@ import numpy as np
 import pytest
 import tomli_w
 from conftest import small_dict
+from test_montecarlo import _arm_dict, _study_dict
+from test_slit import _scenario_dict
 
+import sccm_jax as sj
 from sccm_jax import distributed
 from sccm_jax.cli import main
 from sccm_jax.errors import InputError
+from sccm_jax.sharding import map_samples
+from sccm_jax.studies import montecarlo as MC
 
 ROOT = Path(__file__).resolve().parent.parent
 TIMINGS = {  # wall-clock fields of the summaries: the only ones allowed to differ
@@ -63,6 +68,36 @@ def _run_processes(argv: list[str], outs: list[Path], timeout: float = 600) -> l
     for p, (_, err) in zip(procs, results, strict=True):
         assert p.returncode == 0, err[-3000:]
     return [out for out, _ in results]
+
+
+def _run_script(code: str, n: int, timeout: float = 300) -> None:
+    """`code` as n processes (2 host devices each); it finds the process id in sys.argv[1]
+    and the coordinator port in sys.argv[2]."""
+    env = dict(
+        os.environ,
+        PYTHONPATH=f"{ROOT}{os.pathsep}{ROOT / 'tests'}",
+        XLA_FLAGS="--xla_force_host_platform_device_count=2",
+        JAX_PLATFORMS="cpu",
+    )
+    port = str(_free_port())
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", code, str(i), port],
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for i in range(n)
+    ]
+    try:
+        errs = [p.communicate(timeout=timeout)[1] for p in procs]
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+    for p, err in zip(procs, errs, strict=True):
+        assert p.returncode == 0, err[-3000:]
 
 
 def _assert_same(a, b, where=""):
@@ -137,6 +172,49 @@ def test_one_process_owns_every_chunk_and_gathers_nothing():
     assert distributed.gather_chunks(parts, 5, never) == parts
 
 
+def draws(static, data, index):
+    """A cheap per-sample function for `map_samples`: the Monte-Carlo draw of sample `index`."""
+    dist, arm = data
+    d = MC.draw(dist, arm, index)
+    return {"values": d.values, "hole_radial": d.hole_radial, "index": index}
+
+
+MAP_SAMPLES = """
+import sys
+import jax
+from sccm_jax import distributed
+distributed.initialize(f"localhost:{sys.argv[2]}", 2, int(sys.argv[1]))
+import numpy as np
+import sccm_jax as sj
+from conftest import small_dict
+from test_distributed import draws
+from test_montecarlo import _study_dict
+from sccm_jax.sharding import map_samples
+from sccm_jax.studies import montecarlo as MC
+assert jax.process_count() == 2 and len(jax.devices()) == 4 and len(jax.local_devices()) == 2
+arm = sj.arm_from_dict(small_dict(3, 2))
+dist = MC.distributions(MC.study_from_dict(_study_dict(), arm))
+res = map_samples(draws, 21, chunk=8, data=(dist, arm), batch=2)
+if distributed.is_writer():
+    np.savez(OUT, **res)
+"""
+
+
+def test_map_samples_on_two_processes_equals_one(tmp_path):
+    """The Monte-Carlo mapper over a mesh of 2 processes x 2 devices: each process computes the
+    indices of its own shards; the gathered draws equal one process's (21 samples: 3 chunks of
+    8, the last one padded)."""
+    out = tmp_path / "two.npz"
+    _run_script(MAP_SAMPLES.replace("OUT", repr(str(out))), 2)
+    arm = sj.arm_from_dict(small_dict(3, 2))
+    dist = MC.distributions(MC.study_from_dict(_study_dict(), arm))
+    one = map_samples(draws, 21, chunk=8, data=(dist, arm), batch=2)
+    two = np.load(out)
+    assert np.array_equal(two["index"], np.arange(21))
+    for key in one:
+        assert np.array_equal(one[key], two[key]), key
+
+
 SWEEP = {
     "name": "tiny",
     "seed": 3,
@@ -169,9 +247,6 @@ def test_sweep_on_two_processes_equals_one(tmp_path):
 
 
 def _montecarlo_files(tmp_path):
-    from test_montecarlo import _arm_dict, _study_dict
-    from test_slit import _scenario_dict
-
     cfg, scen, study = tmp_path / "arm.toml", tmp_path / "scenario.toml", tmp_path / "mc.toml"
     cfg.write_text(tomli_w.dumps(_arm_dict()))
     scen.write_text(tomli_w.dumps(_scenario_dict()))
@@ -179,6 +254,7 @@ def _montecarlo_files(tmp_path):
     return ["montecarlo", "--config", str(cfg), "--study", str(study), "--samples", "5"]
 
 
+@pytest.mark.slow  # ~5 min on the loaded 2-core machine: both processes compile the rollout
 def test_montecarlo_on_two_processes_equals_one(tmp_path):
     """5 samples, batch 2: one process, one device runs 3 vmaps of 2; two processes of two
     devices each run one chunk of 8 indices over the 4-device mesh (each process draws and

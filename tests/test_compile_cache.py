@@ -1,0 +1,76 @@
+"""The persistent compilation cache of the `sccm` commands: folder, switches, and that a warm
+cache gives the same numbers. The commands run in child processes (jax's cache is process-wide
+configuration) with a temporary XDG_CACHE_HOME."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import tomli_w
+from conftest import small_dict
+
+from sccm_jax import compile_cache
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def test_cache_folder_follows_xdg_cache_home(tmp_path):
+    home = Path.home()
+    assert compile_cache.cache_dir({}) == home / ".cache" / "sccm_jax" / "jax"
+    assert compile_cache.cache_dir({"XDG_CACHE_HOME": ""}) == home / ".cache" / "sccm_jax" / "jax"
+    assert compile_cache.cache_dir({"XDG_CACHE_HOME": str(tmp_path)}) == tmp_path / "sccm_jax/jax"
+
+
+def test_environment_switch():
+    for off in ("1", "true", "YES", "on"):
+        assert compile_cache.disabled_by_env({"SCCM_NO_CACHE": off})
+    for on in ("", "0", "false", "No"):
+        assert not compile_cache.disabled_by_env({"SCCM_NO_CACHE": on})
+    assert not compile_cache.disabled_by_env({})
+
+
+def _kinematics(tmp_path: Path, cache_home: Path, *extra: str, env_off: bool = False):
+    """`sccm kinematics` on a 2 x 2-joint arm, started (not waited for); its summary's path."""
+    cfg = tmp_path / "arm.toml"
+    cfg.write_text(tomli_w.dumps(small_dict(2, 2)))
+    env = {k: v for k, v in os.environ.items() if k != "SCCM_NO_CACHE"}
+    env |= {"PYTHONPATH": str(ROOT), "XDG_CACHE_HOME": str(cache_home), "JAX_PLATFORMS": "cpu"}
+    if env_off:
+        env["SCCM_NO_CACHE"] = "1"
+    out = cache_home.with_name(cache_home.name + "_out")
+    argv = ["kinematics", "--config", str(cfg), "--segment-angles-deg", "10,-5,20,3"]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "sccm_jax.cli", *argv, "--out", str(out), *extra],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    return proc, out / "summary.json"
+
+
+def _results(started) -> dict:
+    proc, summary = started
+    _, err = proc.communicate(timeout=600)
+    assert proc.returncode == 0, err[-2000:]
+    return json.loads(summary.read_text())["results"]
+
+
+def _entries(cache_home: Path) -> list[Path]:
+    folder = cache_home / "sccm_jax" / "jax"
+    return sorted(folder.iterdir()) if folder.exists() else []
+
+
+def test_commands_fill_the_cache_unless_turned_off(tmp_path):
+    on, flag, env = tmp_path / "on", tmp_path / "flag", tmp_path / "env"
+    first = _results(_kinematics(tmp_path, on))
+    stored = _entries(on)
+    assert stored, "no compiled program was stored"
+    again = _results(_kinematics(tmp_path, on))  # from the cache: same programs, same numbers
+    assert again == first
+    assert _entries(on) == stored  # nothing compiled afresh
+    runs = [_kinematics(tmp_path, flag, "--no-cache"), _kinematics(tmp_path, env, env_off=True)]
+    assert [_results(r) for r in runs] == [first, first]
+    assert _entries(flag) == [] and _entries(env) == []
