@@ -89,9 +89,13 @@ def initialize(
         raise InputError(
             "--coordinator", "the JAX backend already started: initialize before any JAX work"
         )
-    jax.distributed.initialize(
-        coordinator_address=coordinator, num_processes=num_processes, process_id=process_id
-    )
+    try:
+        jax.distributed.initialize(
+            coordinator_address=coordinator, num_processes=num_processes, process_id=process_id
+        )
+    except (ValueError, RuntimeError) as e:  # nothing detected, or no coordinator answered
+        option = "--distributed" if auto and coordinator is None else "--coordinator"
+        raise InputError(option, f"jax.distributed.initialize failed: {e}") from e
     return True
 
 

@@ -163,6 +163,15 @@ def test_cli_reports_bad_options_as_one_line(tmp_path, capsys):
     rc = main(["sweep", "--study", "x.toml", "--num-processes", "2", "--out", str(tmp_path)])
     assert rc == 2
     assert "--coordinator" in capsys.readouterr().err
+    # --distributed outside a cluster: nothing to detect, one line naming the option
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("SLURM_", "OMPI_", "JAX_CO"))}
+    env |= {"PYTHONPATH": str(ROOT), "JAX_PLATFORMS": "cpu"}
+    argv = ["sweep", "--study", "x.toml", "--distributed", "--out", str(tmp_path)]
+    run = subprocess.run(
+        [sys.executable, "-m", "sccm_jax.cli", *argv], env=env, capture_output=True, text=True
+    )
+    assert run.returncode == 2, run.stderr[-2000:]
+    assert run.stderr.strip().splitlines()[-1].startswith("sccm sweep: error: --distributed")
 
 
 def test_one_process_owns_every_chunk_and_gathers_nothing():
