@@ -83,17 +83,12 @@ def initialize(
         raise InputError("--process-id", f"must be >= 0, got {process_id}")
     if None not in (process_id, num_processes) and process_id >= num_processes:
         raise InputError("--process-id", f"must be below --num-processes {num_processes}")
-    from jax._src import xla_bridge
-
-    if xla_bridge.backends_are_initialized():
-        raise InputError(
-            "--coordinator", "the JAX backend already started: initialize before any JAX work"
-        )
     try:
         jax.distributed.initialize(
             coordinator_address=coordinator, num_processes=num_processes, process_id=process_id
         )
-    except (ValueError, RuntimeError) as e:  # nothing detected, or no coordinator answered
+    # nothing detected, no coordinator answered, or the backend already started
+    except (ValueError, RuntimeError) as e:
         option = "--distributed" if auto and coordinator is None else "--coordinator"
         raise InputError(option, f"jax.distributed.initialize failed: {e}") from e
     return True

@@ -9,6 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import jax
 import numpy as np
 import pytest
 import tomli_w
@@ -157,6 +158,9 @@ def test_options_are_checked_before_connecting():
         distributed.initialize("localhost:1234", 2, 2)
     with pytest.raises(InputError, match="--process-id.*>= 0"):
         distributed.initialize("[::1]:1234", 2, -1)
+    jax.devices()  # the backend runs: too late to connect, said as such
+    with pytest.raises(InputError, match="--coordinator.*before any JAX"):
+        distributed.initialize("localhost:1234", 2, 0)
 
 
 def test_cli_reports_bad_options_as_one_line(tmp_path, capsys):
