@@ -29,8 +29,9 @@ import numpy as np
 import sccm_jax as sj
 from benchmarks import chain as chain_bench
 from benchmarks import stiffness as stiffness_bench
-from sccm_jax import dynamics as dy
-from sccm_jax import mjcf
+from sccm_jax.config.scenario import load_scenario
+from sccm_jax.model import mjcf
+from sccm_jax.sim import rollout as dy
 
 CONFIG = "configs/paper.toml"
 TRAJECTORY = "configs/scenarios/paper_trajectory.toml"
@@ -218,7 +219,7 @@ def trajectory(case: dict) -> Iterator[dict]:
     Rate = rollouts x simulated seconds per wall second; rollout i has its own pretension.
     """
     arm = sj.load_arm(CONFIG)
-    scenario = dy.load_scenario(TRAJECTORY)
+    scenario = load_scenario(TRAJECTORY)
     arm = scenario.arm_for(arm)
     plan = _block(dy.plan_scenario(arm, scenario))
 
@@ -380,7 +381,7 @@ def montecarlo(case: dict) -> Iterator[dict]:
     The first call compiles; a second, timed call runs if the first took under a third of the
     time limit (compile_s = first - second); otherwise the rate includes the compile (noted).
     """
-    from sccm_jax.sharding import sample_mesh
+    from sccm_jax.batch import sample_mesh
     from sccm_jax.studies import montecarlo as mc
     from sccm_jax.studies.slit import load_scenario
 
@@ -440,13 +441,13 @@ def profile(case: dict) -> Iterator[dict]:
     as its own jit(vmap) at `batch`: microseconds per batched call (rate = calls/s)."""
     from jax.scipy.linalg import cho_solve
 
-    from sccm_jax import chain, kinematics, stiffness
-    from sccm_jax.cables import cable_forces
-    from sccm_jax.friction import hole_wrap_angles
+    from sccm_jax.model import chain, kinematics, stiffness
+    from sccm_jax.model.cables import cable_forces
+    from sccm_jax.model.friction import hole_wrap_angles
 
     batch = case["batch"]
     arm = sj.load_arm(CONFIG)
-    scenario = dy.load_scenario(TRAJECTORY)
+    scenario = load_scenario(TRAJECTORY)
     arm = scenario.arm_for(arm)
     rng = np.random.default_rng(0)
     theta = jnp.asarray(rng.uniform(-0.05, 0.05, (batch, 2 * arm.n_joints)))

@@ -11,7 +11,7 @@ from pathlib import Path
 import tomli_w
 from conftest import small_dict
 
-from sccm_jax import compile_cache
+from sccm_jax.app import compile_cache
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -18,10 +18,11 @@ from test_montecarlo import _arm_dict, _study_dict
 from test_slit import _scenario_dict
 
 import sccm_jax as sj
-from sccm_jax import distributed
-from sccm_jax.cli import main
+from sccm_jax import batch
+from sccm_jax.app import distributed
+from sccm_jax.app.cli import main
+from sccm_jax.batch import map_samples
 from sccm_jax.errors import InputError
-from sccm_jax.sharding import map_samples
 from sccm_jax.studies import montecarlo as MC
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -133,7 +134,7 @@ def _assert_same_arrays(a_path: Path, b_path: Path, atol: dict | None = None):
 def test_importing_the_package_does_not_start_jax():
     """jax.distributed.initialize must come before the backend starts: no import may start it."""
     code = (
-        "import sccm_jax, sccm_jax.cli, sccm_jax.report\n"
+        "import sccm_jax, sccm_jax.cli, sccm_jax.app.cli, sccm_jax.app.report\n"
         "from sccm_jax.studies import montecarlo, sweep, slit\n"
         "from jax._src import xla_bridge\n"
         "assert not xla_bridge.backends_are_initialized()\n"
@@ -179,10 +180,10 @@ def test_cli_reports_bad_options_as_one_line(tmp_path, capsys):
 
 
 def test_one_process_owns_every_chunk_and_gathers_nothing():
-    assert list(distributed.own_chunks(5)) == [0, 1, 2, 3, 4]
+    assert list(batch.own_chunks(5)) == [0, 1, 2, 3, 4]
     parts = [{"x": np.arange(3) + 3 * k} for k in range(5)]
     never = lambda: pytest.fail("no template needed with one process")  # noqa: E731
-    assert distributed.gather_chunks(parts, 5, never) == parts
+    assert batch.gather_chunks(parts, 5, never) == parts
 
 
 def draws(static, data, index):
@@ -195,20 +196,20 @@ def draws(static, data, index):
 MAP_SAMPLES = """
 import sys
 import jax
-from sccm_jax import distributed
+from sccm_jax.app import distributed
 distributed.initialize(f"localhost:{sys.argv[2]}", 2, int(sys.argv[1]))
 import numpy as np
 import sccm_jax as sj
 from conftest import small_dict
 from test_distributed import draws
 from test_montecarlo import _study_dict
-from sccm_jax.sharding import map_samples
+from sccm_jax.batch import is_writer, map_samples
 from sccm_jax.studies import montecarlo as MC
 assert jax.process_count() == 2 and len(jax.devices()) == 4 and len(jax.local_devices()) == 2
 arm = sj.arm_from_dict(small_dict(3, 2))
 dist = MC.distributions(MC.study_from_dict(_study_dict(), arm))
 res = map_samples(draws, 21, chunk=8, data=(dist, arm), batch=2)
-if distributed.is_writer():
+if is_writer():
     np.savez(OUT, **res)
 """
 

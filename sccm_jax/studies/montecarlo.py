@@ -22,7 +22,7 @@ Parameters (each optional; absent = nominal):
 Sample i draws from ``fold_in(fold_in(PRNGKey(seed), i), parameter index)``: its parameters
 depend on (seed, i) only, not on the chunk size, the device count or the number of samples (the
 first 100 samples of a 1000-sample run are those of the 100-sample run); results agree to
-round-off across chunkings and devices (`sharding.map_samples`).
+round-off across chunkings, devices and processes (`batch.map_samples`).
 
 Sensitivities: ``d min_clearance / d p`` by reverse-mode autodiff through the whole rollout
 for the first `sensitivity_samples` samples, per parameter p of the scalar vector below (for
@@ -42,13 +42,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sccm_jax.arm import Arm, read_toml
-from sccm_jax.clearance import body_names
-from sccm_jax.dynamics import FAILURES, Settings
-from sccm_jax.sharding import device_summary, map_samples, sample_mesh
+from sccm_jax.batch import device_summary, is_writer, map_samples, sample_mesh
+from sccm_jax.config.fields import Fields, read_toml
+from sccm_jax.model.arm import Arm
+from sccm_jax.model.clearance import body_names
+from sccm_jax.sim.rollout import FAILURES, Settings
 from sccm_jax.studies.slit import (
     Crossing,
-    Fields,
     crossing_sample,
     load_scenario,
     prepare_crossing,
@@ -359,7 +359,7 @@ class Setup:
 
 
 def _sample(settings: Settings, data, index):
-    """Per-sample model for `sharding.map_samples`: (Draw.values, CrossingMetrics) of sample i."""
+    """Per-sample model for `batch.map_samples`: (Draw.values, CrossingMetrics) of sample i."""
     dist, arm, crossing = data
     d = draw(dist, arm, index)
     return d.values, crossing_sample(perturbed_arm(arm, d.values, d), crossing, settings)
@@ -493,7 +493,7 @@ def histograms(res: dict, out_dir: Path, title: str) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from sccm_jax.io import save_figure
+    from sccm_jax.app.io import save_figure
     from sccm_jax.studies.paper import SLIT_AMPLITUDE_MM, SLIT_TOLERANCE_MM
 
     ok = res["failure"] == 0
@@ -532,7 +532,7 @@ def sensitivity_figure(summary: dict, out_dir: Path) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from sccm_jax.io import save_figure
+    from sccm_jax.app.io import save_figure
 
     names = [p for p, s in sens.items() if s["one_sigma_effect_m"] is not None]
     vals = [1e3 * sens[p]["one_sigma_effect_m"] for p in names]
@@ -555,7 +555,7 @@ def run_study(
 ) -> dict:
     """Run the study, write samples.npz, figures and summary.json to `out_dir`; return the
     summary's results."""
-    from sccm_jax import io
+    from sccm_jax.app import io
 
     mesh = sample_mesh() if mesh is None else mesh
     t0 = time.perf_counter()
@@ -584,7 +584,7 @@ def run_study(
     if len(stamps) > 1:  # the chunks after the first (compiled) one
         (n1, t1), (n2, t2) = stamps[0], stamps[-1]
         summary["samples_per_second_after_first_chunk"] = (n2 - n1) / (t2 - t1)
-    if jax.process_index() != 0:  # multi-host: every process holds the results, one writes
+    if not is_writer():  # several processes: every one holds the results, one writes
         return summary
     out_dir = Path(out_dir)
     io.write_npz(

@@ -1,5 +1,6 @@
 """Slit crossing (paper Sec. 5.5, Fig. 22-23): the scenario, the planned crossing, its
-simulation and clearances (geometry and contact in `sccm_jax.clearance`), the report and figure.
+simulation and clearances (geometry and contact in `sccm_jax.model.clearance`), the report and
+figure.
 """
 
 from __future__ import annotations
@@ -11,8 +12,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sccm_jax.arm import Arm, read_toml
-from sccm_jax.clearance import (
+from sccm_jax.config.fields import Fields, read_toml
+from sccm_jax.errors import ConfigError, InputError, PhysicalFailure
+from sccm_jax.model.arm import Arm
+from sccm_jax.model.clearance import (
     Slit,
     body_names,
     contact_report,
@@ -21,87 +24,19 @@ from sccm_jax.clearance import (
     tool_centre,
     trajectory_clearances,
 )
-from sccm_jax.dynamics import (
+from sccm_jax.model.kinematics import end_pose, joint_angles
+from sccm_jax.model.statics import equilibrium, static_residual
+from sccm_jax.sim.planning import Waypoint, motor_at, plan_trajectory
+from sccm_jax.sim.rollout import (
     FAILURES,
     INTEGRATORS,
     Settings,
     motor_rollout,
 )
-from sccm_jax.errors import ConfigError, InputError, PhysicalFailure
-from sccm_jax.kinematics import end_pose, joint_angles
-from sccm_jax.planning import Waypoint, motor_at, plan_trajectory
-from sccm_jax.statics import equilibrium, static_residual
 
 # ------------------------------------------------------------------------------------------
 # Study files (TOML)
 # ------------------------------------------------------------------------------------------
-
-
-class Fields:
-    """Typed reads of one TOML table; every error is a ConfigError naming file and key."""
-
-    def __init__(self, data: dict, source: str, prefix: str = "", known: set[str] | None = None):
-        if not isinstance(data, dict):
-            raise ConfigError(source, prefix or "<file>", "must be a table")
-        self.data, self.source, self.prefix = data, source, prefix
-        for key in data:
-            if known is not None and key not in known:
-                raise ConfigError(source, self.key(key), f"unknown key (known: {sorted(known)})")
-
-    def key(self, key: str) -> str:
-        return f"{self.prefix}.{key}" if self.prefix else key
-
-    def error(self, key: str, reason: str) -> ConfigError:
-        return ConfigError(self.source, self.key(key), reason)
-
-    def has(self, key: str) -> bool:
-        return key in self.data
-
-    def _get(self, key: str, default):
-        if key not in self.data:
-            if default is None:
-                raise self.error(key, "missing required key")
-            return default
-        return self.data[key]
-
-    def number(self, key, default=None, lo=None, above=None, integer=False) -> float:
-        """A finite number; `lo`: inclusive lower bound, `above`: exclusive lower bound."""
-        x = self._get(key, default)
-        kinds = int if integer else int | float
-        if isinstance(x, bool) or not isinstance(x, kinds) or not np.isfinite(x):
-            raise self.error(key, f"must be a finite {'integer' if integer else 'number'}")
-        if lo is not None and x < lo:
-            raise self.error(key, f"must be >= {lo}, got {x}")
-        if above is not None and x <= above:
-            raise self.error(key, f"must be > {above}, got {x}")
-        return int(x) if integer else float(x)
-
-    def array(self, key, shape: tuple, default=None) -> np.ndarray:
-        x = self._get(key, default)
-        try:
-            arr = np.asarray(x, dtype=float)
-        except (TypeError, ValueError):
-            raise self.error(key, f"must be numbers of shape {shape}") from None
-        if arr.shape != tuple(shape) or not np.all(np.isfinite(arr)):
-            raise self.error(key, f"must be finite numbers of shape {shape}, got {arr.shape}")
-        return arr
-
-    def string(self, key, default=None, choices=None) -> str:
-        x = self._get(key, default)
-        if not isinstance(x, str) or (choices is not None and x not in choices):
-            raise self.error(key, f"must be one of {list(choices)}" if choices else "a string")
-        return x
-
-    def boolean(self, key, default=None) -> bool:
-        x = self._get(key, default)
-        if not isinstance(x, bool):
-            raise self.error(key, "must be true or false")
-        return x
-
-    def table(self, key, known: set[str] | None = None, required: bool = False) -> Fields:
-        if required and key not in self.data:
-            raise self.error(key, "missing required table")
-        return Fields(self.data.get(key, {}), self.source, self.key(key), known)
 
 
 # ------------------------------------------------------------------------------------------
@@ -185,7 +120,7 @@ def scenario_from_dict(data: dict, source: str = "<dict>", quick: bool = False) 
     try:
         settings = Settings(
             integrator=sim.string("integrator", "linear_implicit_euler", tuple(INTEGRATORS)),
-            time_step=timed(sim, "time_step_s", default=2e-3, above=0.0),
+            time_step=timed(sim, "time_step_s", default=Settings.time_step, above=0.0),
             output_every=timed(sim, "output_every", default=10, lo=1, integer=True),
             jacobian_every=timed(sim, "jacobian_every", default=1, lo=1, integer=True),
             tool=sim.boolean("tool", True),
@@ -552,7 +487,7 @@ def crossing_figure(sims: dict[str, dict], scenario: SlitScenario, tool_height: 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from sccm_jax.io import save_figure
+    from sccm_jax.app.io import save_figure
 
     fig, axes = plt.subplots(3, 1, figsize=(10, 11), constrained_layout=True)
     ax = axes[0]
@@ -599,7 +534,7 @@ def run_scenario(arm: Arm, scenario: SlitScenario, out_dir, config: str = "") ->
     """Simulate the crossing, write series.npz, crossing.png and summary.json; return numbers."""
     from pathlib import Path
 
-    from sccm_jax import io
+    from sccm_jax.app import io
 
     out_dir = Path(out_dir)
     sim = simulate_crossing(arm, scenario)
@@ -622,13 +557,11 @@ def run_scenario(arm: Arm, scenario: SlitScenario, out_dir, config: str = "") ->
     return results
 
 
-def _scaled_to(arm: Arm, scenario: SlitScenario) -> SlitScenario:
-    """The paper scenario on another arm (a reduced test arm): the leading segments of its start
-    posture, approach and insertion lengths scaled by the arm's length over the paper arm's."""
-    from sccm_jax.arm import DEFAULT_CONFIG, load_arm
-
-    reference = float(jnp.sum(load_arm(DEFAULT_CONFIG).link_length))
-    share = float(jnp.sum(arm.link_length)) / reference
+def _scaled_to(arm: Arm, scenario: SlitScenario, reference: Arm) -> SlitScenario:
+    """The scenario of the `reference` arm (the paper's) on another arm (a reduced test arm): the
+    leading segments of its start posture, approach and insertion lengths scaled by the arm's
+    length over the reference arm's."""
+    share = float(jnp.sum(arm.link_length)) / float(jnp.sum(reference.link_length))
     n_start = len(scenario.start_segment_angles)
     if arm.n_segments == n_start and abs(share - 1.0) < 1e-9:
         return scenario
@@ -643,16 +576,20 @@ def _scaled_to(arm: Arm, scenario: SlitScenario) -> SlitScenario:
     )
 
 
-def reproduce(arm: Arm, out_dir, quick: bool) -> dict:
-    """`sccm reproduce` study slit_crossing (Sec. 5.5, Fig. 22-23), with and without friction."""
+def reproduce(arm: Arm, out_dir, quick: bool, reference: Arm | None = None) -> dict:
+    """`sccm reproduce` study slit_crossing (Sec. 5.5, Fig. 22-23), with and without friction.
+
+    reference: the arm the scenario file was written for (the paper arm, configs/paper.toml;
+    None: `arm` itself); on another arm the scenario is scaled (`_scaled_to`).
+    """
     from pathlib import Path
 
-    from sccm_jax import io
+    from sccm_jax.app import io
     from sccm_jax.studies import paper
 
     out_dir = Path(out_dir)
     scenario = load_scenario("configs/scenarios/slit_crossing.toml", quick=quick)
-    scenario = _scaled_to(arm, scenario)
+    scenario = _scaled_to(arm, scenario, arm if reference is None else reference)
     crossing = prepare_crossing(arm, scenario)
     sims = {
         f"mu = {float(arm.hole_mu):.3f}": simulate_crossing(arm, scenario, crossing),
@@ -679,6 +616,7 @@ def reproduce(arm: Arm, out_dir, quick: bool) -> dict:
             "model": round(1e3 * tol, 2),
             "difference": round(1e3 * tol - paper.SLIT_TOLERANCE_MM, 2) + 0.0,
             "cause": "",
+            "key": paper.KEY_FIG23_TOLERANCE,
         },
         {
             "quantity": "largest oscillation amplitude after entry [mm] (half peak-to-peak)",
@@ -686,6 +624,7 @@ def reproduce(arm: Arm, out_dir, quick: bool) -> dict:
             "model": round(1e3 * fric["amplitude_m"], 2),
             "difference": round(1e3 * fric["amplitude_m"] - paper.SLIT_AMPLITUDE_MM, 2),
             "cause": cause_amp,
+            "key": paper.KEY_FIG23_AMPLITUDE,
         },
         {
             "quantity": "same without friction (mu = 0) [mm]",

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import math
 from pathlib import Path
 from typing import Any
 
@@ -24,12 +23,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sccm_jax import distributed
-from sccm_jax.arm import Arm, read_toml
+from sccm_jax import batch
+from sccm_jax.config.fields import number, read_toml
 from sccm_jax.errors import ConfigError
-from sccm_jax.kinematics import joint_angles
-from sccm_jax.modal import modes
-from sccm_jax.stiffness import after, critical_tension, directional_stiffness, end_stiffness
+from sccm_jax.model.arm import Arm
+from sccm_jax.model.kinematics import joint_angles
+from sccm_jax.model.modal import modes
+from sccm_jax.model.stiffness import after, critical_tension, directional_stiffness, end_stiffness
 
 TENSION_ASSUMPTION = "the same tension in all driving cables (assumed reading of the paper)"
 
@@ -61,14 +61,14 @@ def chunked_map(fn, arm: Arm, *batched, chunk_size: int = 1024) -> Any:
     f = _batched(fn, len(batched))
     n_chunks = -(-n // size)
     parts = []
-    for k in distributed.own_chunks(n_chunks):  # all chunks, unless several processes share
+    for k in batch.own_chunks(n_chunks):  # all chunks, unless several processes share
         chunk = [b[k * size : (k + 1) * size] for b in batched]
         short = size - chunk[0].shape[0]
         if short:
             chunk = [jnp.concatenate([c, jnp.repeat(c[:1], short, axis=0)]) for c in chunk]
         parts.append(jax.tree.map(np.asarray, jax.device_get(f(arm, *chunk))))
     shapes = lambda: jax.eval_shape(f, arm, *[b[:size] for b in batched])  # noqa: E731
-    parts = distributed.gather_chunks(parts, n_chunks, shapes)
+    parts = batch.gather_chunks(parts, n_chunks, shapes)
     return jax.tree.map(lambda *xs: np.concatenate(xs, axis=0)[:n], *parts)
 
 
@@ -196,15 +196,7 @@ def study_from_dict(data: dict, source: str = "<dict>") -> Study:
             if default is None:
                 raise ConfigError(source, where, "missing required key")
             return default
-        x = table[key]
-        ok = isinstance(x, int) if integer else isinstance(x, int | float)
-        if isinstance(x, bool) or not ok or not math.isfinite(x):
-            raise ConfigError(
-                source, where, f"must be a finite {'integer' if integer else 'number'}"
-            )
-        if lo is not None and x < lo:
-            raise ConfigError(source, where, f"must be >= {lo}, got {x}")
-        return x
+        return number(table[key], source, where, lo=lo, integer=integer)
 
     name = data.get("name")
     if (
@@ -341,7 +333,7 @@ def run_study(arm: Arm, study: Study, out_dir: Path, config: str = "") -> dict:
     """Evaluate `study` on `arm` and write results.npz, results.csv, figures and summary.json."""
     import time
 
-    from sccm_jax import io, plots
+    from sccm_jax.app import io, plots
 
     out_dir = Path(out_dir)
     seg, labels = study.configurations(arm)
@@ -359,7 +351,7 @@ def run_study(arm: Arm, study: Study, out_dir: Path, config: str = "") -> dict:
             "median": float(np.median(res["critical_tension_n"])),
         },
     }
-    if not distributed.is_writer():  # several processes: every one holds the results, one writes
+    if not batch.is_writer():  # several processes: every one holds the results, one writes
         return results
     io.write_npz(out_dir / "results.npz", **res, labels=np.asarray(labels))
     header, rows = _csv_rows(res)

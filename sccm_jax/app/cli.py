@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sccm_jax.arm import DEFAULT_CONFIG
+from sccm_jax.config.arm import DEFAULT_CONFIG
 from sccm_jax.errors import InputError, SccmError
 
 Handler = Callable[[argparse.Namespace], int]
@@ -74,11 +74,11 @@ def cmd_kinematics(args: argparse.Namespace) -> int:
     seg = parse_floats(args.segment_angles_deg, "--segment-angles-deg", 2 * arm.n_segments)
     result = configuration_report(arm, np.deg2rad(seg.reshape(-1, 2)))
     inputs = {"config": args.config, "segment_angles_deg": seg.reshape(-1, 2)}
-    from sccm_jax.io import write_summary
+    from sccm_jax.app.io import write_summary
 
     write_summary(out_dir(args), "kinematics", inputs, result)
     if args.json:
-        from sccm_jax.io import to_jsonable
+        from sccm_jax.app.io import to_jsonable
 
         print(json.dumps(to_jsonable({"inputs": inputs, **result}), indent=2))
     else:
@@ -120,7 +120,8 @@ def cmd_export_mjcf(args: argparse.Namespace) -> int:
     import mujoco
 
     import sccm_jax as sj
-    from sccm_jax import io, mjcf
+    from sccm_jax.app import io
+    from sccm_jax.model import mjcf
 
     arm = sj.load_arm(args.config)
     rest = None
@@ -147,12 +148,12 @@ def cmd_export_mjcf(args: argparse.Namespace) -> int:
 
 
 def _sweep_args(p: argparse.ArgumentParser) -> None:
-    from sccm_jax import distributed
+    from sccm_jax.app import distributed
 
     p.add_argument(
         "--study",
         required=True,
-        help="study TOML, e.g. configs/studies/tension_sweep.toml (output: out/<study name>)",
+        help="study TOML, e.g. configs/studies/tension_sweep.toml (output: out/sweep)",
     )
     distributed.add_arguments(p)
 
@@ -164,15 +165,16 @@ def _sweep_args(p: argparse.ArgumentParser) -> None:
 )
 def cmd_sweep(args: argparse.Namespace) -> int:
     import sccm_jax as sj
-    from sccm_jax import distributed
+    from sccm_jax.app import distributed
+    from sccm_jax.batch import is_writer
     from sccm_jax.studies.sweep import load_study, run_study
 
     distributed.initialize_from_args(args)
     study = load_study(args.study)
     arm = sj.load_arm(args.config)
-    out = Path(args.out) if args.out else Path("out") / study.name
+    out = out_dir(args)
     res = run_study(arm, study, out, config=args.config)
-    if not distributed.is_writer():
+    if not is_writer():
         return 0
     print(
         f"study {study.name}: {res['samples']} samples ({res['configurations']} configurations) "
@@ -203,15 +205,14 @@ def _simulate_args(p: argparse.ArgumentParser) -> None:
 @command("simulate", "plan and simulate a task trajectory (Sec. 5.4, Fig. 10-21)", _simulate_args)
 def cmd_simulate(args: argparse.Namespace) -> int:
     import sccm_jax as sj
-    from sccm_jax import dynamics
-    from sccm_jax.io import write_summary
+    from sccm_jax.app.io import print_progress, write_summary
     from sccm_jax.studies import trajectory
 
     arm = sj.load_arm(args.config)
-    scenario = dynamics.load_scenario(args.scenario)
+    scenario = sj.load_scenario(args.scenario)
     out = out_dir(args)
     res = trajectory.run(
-        arm, scenario, out, progress=dynamics.print_progress, figures_on=not args.no_figures
+        arm, scenario, out, progress=print_progress, figures_on=not args.no_figures
     )
     n = res["numbers"]
     inputs = {"config": args.config, "scenario": args.scenario}
@@ -244,7 +245,7 @@ def _slit_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--scenario",
         default="configs/scenarios/slit_crossing.toml",
-        help="slit-crossing scenario TOML (output: out/<scenario name>)",
+        help="slit-crossing scenario TOML (output: out/slit)",
     )
     p.add_argument("--quick", action="store_true", help="the scenario's [quick] horizon and step")
 
@@ -258,7 +259,7 @@ def cmd_slit(args: argparse.Namespace) -> int:
 
     scenario = load_scenario(args.scenario, quick=args.quick)
     arm = sj.load_arm(args.config)
-    out = Path(args.out) if args.out else Path("out") / scenario.name
+    out = out_dir(args)
     res = run_scenario(arm, scenario, out, config=args.config)
     c = res["contact"]
     print(
@@ -292,7 +293,7 @@ def _montecarlo_args(p: argparse.ArgumentParser) -> None:
         "--sensitivity-samples", type=int, default=None, help="override sensitivity_samples"
     )
     p.add_argument("--quick", action="store_true", help="use the scenario's [quick] settings")
-    from sccm_jax import distributed
+    from sccm_jax.app import distributed
 
     distributed.add_arguments(p)
 
@@ -306,7 +307,8 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     import dataclasses
 
     import sccm_jax as sj
-    from sccm_jax import distributed
+    from sccm_jax.app import distributed
+    from sccm_jax.batch import is_writer
     from sccm_jax.studies.montecarlo import load_study, run_study
 
     distributed.initialize_from_args(args)
@@ -327,12 +329,12 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
         if v < (0 if k in ("seed", "sensitivity_samples") else 1):
             raise InputError(f"--{k.replace('_', '-')}", f"must not be {v}")
     study = dataclasses.replace(study, quick=study.quick or args.quick, **changes)
-    out = Path(args.out) if args.out else Path("out") / study.name
+    out = out_dir(args)
 
     def progress(done: int, n: int) -> None:
         print(f"  {done}/{n} samples", file=sys.stderr, flush=True)
 
-    writer = distributed.is_writer()
+    writer = is_writer()
     res = run_study(study, arm, out, config=args.config, progress=progress if writer else None)
     if not writer:
         return 0
@@ -369,7 +371,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
 
     arm = sj.load_arm(args.config)
     study = load_study(args.study, arm, steps=args.steps, seed=args.seed, quick=args.quick)
-    out = Path(args.out) if args.out else Path("out") / study.name
+    out = out_dir(args)
     res = run_study(study, arm, out, config=args.config)
     a, r = res["adam"], res["random_search"]
     print(f"study {study.name} ({study.objective}): {res['evaluations']} model evaluations each")
@@ -438,12 +440,12 @@ def _reproduce_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--only", default="", help="comma-separated study names to run (default: all)")
 
 
-@command("reproduce", "run the paper's studies and write out/report.md", _reproduce_args)
+@command("reproduce", "run the paper's studies and write out/reproduce/report.md", _reproduce_args)
 def cmd_reproduce(args: argparse.Namespace) -> int:
-    from sccm_jax.report import reproduce
+    from sccm_jax.app.report import reproduce
 
     only = [s for s in args.only.split(",") if s]
-    report = reproduce(args.config, Path(args.out or "out"), quick=args.quick, only=only)
+    report = reproduce(args.config, out_dir(args), quick=args.quick, only=only)
     return 0 if report["complete"] else 1  # every study ran and filled its paper rows
 
 
@@ -487,7 +489,7 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     args = build_parser().parse_args(_join_negative_values(argv))
     _, handler, _ = _COMMANDS[args.command]
-    from sccm_jax import compile_cache
+    from sccm_jax.app import compile_cache
 
     compile_cache.setup(no_cache=args.no_cache)
     try:

@@ -1,4 +1,4 @@
-"""One study over several processes (hosts), on JAX's own multi-process runtime.
+"""Process setup of a study over several processes (hosts), on JAX's own multi-process runtime.
 
 Every process runs the same command with its own process id. `initialize` connects them through
 `jax.distributed.initialize` (a coordinator at HOST:PORT, the process count and this process's
@@ -7,27 +7,25 @@ id; or, with ``auto=True``, what jax detects from the cluster: Slurm, Open MPI, 
 starts the JAX backend (importing `sccm_jax` does not). After it, `jax.devices()` lists every
 device of every process, and:
 
-* `sharding.map_samples` (Monte Carlo) builds its one-axis mesh over all of them: each process
+* `batch.map_samples` (Monte Carlo) builds its one-axis mesh over all of them: each process
   creates the global sample indices of its own devices' shards only (so it draws and runs only
   those samples: a contiguous block of every chunk), and every chunk's results are all-gathered
   (`multihost_utils.process_allgather`);
 * a chunked map over host arrays (the sweep) gives process p the chunks p, p + P, p + 2P, ...
-  (`own_chunks`), run on its own devices, and `gather_chunks` all-gathers them once.
+  (`batch.own_chunks`), run on its own devices, and `batch.gather_chunks` all-gathers them once.
 
 A sample's inputs depend on (seed, global index) only and every chunk is computed by the same
 program whatever the process count, so the results do not depend on it. Every process ends with
-all results; only process 0 (`is_writer`) writes files. On CPUs the cross-process collectives are
-gloo (jax's default ``jax_cpu_collectives_implementation`` since 0.4.3x; nothing to set).
+all results; only process 0 (`batch.is_writer`) writes files. On CPUs the cross-process
+collectives are gloo (jax's default ``jax_cpu_collectives_implementation``; nothing to set).
 """
 
 from __future__ import annotations
 
 import argparse
 import re
-from collections.abc import Callable, Sequence
 
 import jax
-import numpy as np
 
 from sccm_jax.errors import InputError
 
@@ -97,37 +95,3 @@ def initialize(
 def initialize_from_args(args: argparse.Namespace) -> bool:
     """`initialize` from the options of `add_arguments`."""
     return initialize(args.coordinator, args.num_processes, args.process_id, args.distributed)
-
-
-def is_writer() -> bool:
-    """True on the process that writes the output (process 0; the only one when alone)."""
-    return jax.process_index() == 0
-
-
-def own_chunks(n_chunks: int) -> range:
-    """Chunk numbers of this process: p, p + P, p + 2P, ... (all of them for one process)."""
-    return range(jax.process_index(), n_chunks, jax.process_count())
-
-
-def gather_chunks(parts: Sequence, n_chunks: int, template: Callable[[], object]) -> list:
-    """All `n_chunks` chunk results in chunk order, on every process.
-
-    parts: this process's results (pytrees of host arrays) of `own_chunks(n_chunks)`, in order;
-    template: returns the shapes and dtypes of one chunk's result (e.g. `jax.eval_shape`),
-    called only with several processes (to pad a process that has fewer chunks than others).
-    """
-    parts = list(parts)
-    n_proc = jax.process_count()
-    if n_proc == 1:
-        return parts
-    from jax.experimental import multihost_utils
-
-    per_process = -(-n_chunks // n_proc)
-    zeros = jax.tree.map(lambda s: np.zeros(s.shape, s.dtype), template())
-    parts += [zeros] * (per_process - len(parts))
-    stacked = jax.tree.map(lambda *xs: np.stack([np.asarray(x) for x in xs]), *parts)
-    every = multihost_utils.process_allgather(stacked, tiled=False)  # (P, per_process, ...)
-    return [
-        jax.tree.map(lambda g, c=c: np.asarray(g[c % n_proc, c // n_proc]), every)
-        for c in range(n_chunks)
-    ]
