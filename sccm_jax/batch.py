@@ -10,11 +10,13 @@ goes through a vmap of the same width whatever the chunk size and the device cou
 agree to round-off (XLA promises no bit-identity between differently shaped programs; a vmap of
 another width rounds differently, and stiff friction dynamics can amplify a last-bit difference).
 
-Multi-host: start every process with ``jax.distributed.initialize()`` (coordinator address,
-process count and id from the arguments or the cluster's environment) before anything else;
-``jax.devices()`` then lists every device of every host, each process builds the global index
-array for its own shards (`jax.make_array_from_callback`) and the results are gathered to every
-process (`multihost_utils.process_allgather`). See docs/studies.md for the command lines.
+Several processes (hosts): every process calls ``jax.distributed.initialize`` before anything
+else (`app.distributed`); ``jax.devices()`` then lists every device of every process, each
+process builds the global index array for its own shards only (`jax.make_array_from_callback`:
+it draws and runs only those samples) and the results are gathered to every process
+(`multihost_utils.process_allgather`). A chunked map over host arrays (the sweep) takes its
+chunks from `own_chunks` and gathers them with `gather_chunks`; only `is_writer` writes files.
+Command lines: docs/user-guide.md.
 """
 
 from __future__ import annotations
@@ -125,3 +127,42 @@ def device_summary(mesh: Mesh) -> dict:
         "devices": [str(d) for d in devs],
         "process_count": jax.process_count(),
     }
+
+
+# ------------------------------------------------------------------------------------------
+# Several processes (jax.distributed; connected by app/distributed.py)
+# ------------------------------------------------------------------------------------------
+
+
+def is_writer() -> bool:
+    """True on the process that writes the output (process 0; the only one when alone)."""
+    return jax.process_index() == 0
+
+
+def own_chunks(n_chunks: int) -> range:
+    """Chunk numbers of this process: p, p + P, p + 2P, ... (all of them for one process)."""
+    return range(jax.process_index(), n_chunks, jax.process_count())
+
+
+def gather_chunks(parts: Sequence, n_chunks: int, template: Callable[[], object]) -> list:
+    """All `n_chunks` chunk results in chunk order, on every process.
+
+    parts: this process's results (pytrees of host arrays) of `own_chunks(n_chunks)`, in order;
+    template: returns the shapes and dtypes of one chunk's result (e.g. `jax.eval_shape`),
+    called only with several processes (to pad a process that has fewer chunks than others).
+    """
+    parts = list(parts)
+    n_proc = jax.process_count()
+    if n_proc == 1:
+        return parts
+    from jax.experimental import multihost_utils
+
+    per_process = -(-n_chunks // n_proc)
+    zeros = jax.tree.map(lambda s: np.zeros(s.shape, s.dtype), template())
+    parts += [zeros] * (per_process - len(parts))
+    stacked = jax.tree.map(lambda *xs: np.stack([np.asarray(x) for x in xs]), *parts)
+    every = multihost_utils.process_allgather(stacked, tiled=False)  # (P, per_process, ...)
+    return [
+        jax.tree.map(lambda g, c=c: np.asarray(g[c % n_proc, c // n_proc]), every)
+        for c in range(n_chunks)
+    ]

@@ -22,7 +22,7 @@ Parameters (each optional; absent = nominal):
 Sample i draws from ``fold_in(fold_in(PRNGKey(seed), i), parameter index)``: its parameters
 depend on (seed, i) only, not on the chunk size, the device count or the number of samples (the
 first 100 samples of a 1000-sample run are those of the 100-sample run); results agree to
-round-off across chunkings and devices (`sharding.map_samples`).
+round-off across chunkings, devices and processes (`batch.map_samples`).
 
 Sensitivities: ``d min_clearance / d p`` by reverse-mode autodiff through the whole rollout
 for the first `sensitivity_samples` samples, per parameter p of the scalar vector below (for
@@ -42,7 +42,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sccm_jax.batch import device_summary, map_samples, sample_mesh
+from sccm_jax.batch import device_summary, is_writer, map_samples, sample_mesh
 from sccm_jax.config.fields import Fields, read_toml
 from sccm_jax.model.arm import Arm
 from sccm_jax.model.clearance import body_names
@@ -359,7 +359,7 @@ class Setup:
 
 
 def _sample(settings: Settings, data, index):
-    """Per-sample model for `sharding.map_samples`: (Draw.values, CrossingMetrics) of sample i."""
+    """Per-sample model for `batch.map_samples`: (Draw.values, CrossingMetrics) of sample i."""
     dist, arm, crossing = data
     d = draw(dist, arm, index)
     return d.values, crossing_sample(perturbed_arm(arm, d.values, d), crossing, settings)
@@ -584,7 +584,7 @@ def run_study(
     if len(stamps) > 1:  # the chunks after the first (compiled) one
         (n1, t1), (n2, t2) = stamps[0], stamps[-1]
         summary["samples_per_second_after_first_chunk"] = (n2 - n1) / (t2 - t1)
-    if jax.process_index() != 0:  # multi-host: every process holds the results, one writes
+    if not is_writer():  # several processes: every one holds the results, one writes
         return summary
     out_dir = Path(out_dir)
     io.write_npz(
