@@ -123,20 +123,25 @@ def cmd_export_mjcf(args: argparse.Namespace) -> int:
     from sccm_jax import io, mjcf
 
     arm = sj.load_arm(args.config)
-    rest = None
-    if args.springs:
-        rest = mjcf.pretensioned_rest_lengths(arm)
-    xml = mjcf.export_mjcf(arm, tool=not args.no_tool, springs=args.springs, tendon_rest=rest)
+    xml = mjcf.export_mjcf(arm, tool=not args.no_tool, springs=args.springs)
     model = mujoco.MjModel.from_xml_string(xml)  # compile before writing: never a broken file
     io.write_text(Path(args.output), xml)
     io.write_summary(
         out_dir(args),
         "export-mjcf",
         {"config": args.config, "tool": not args.no_tool, "springs": args.springs},
-        {"file": args.output, "nq": model.nq, "nbody": model.nbody, "ntendon": model.ntendon},
+        {
+            "file": args.output,
+            "nq": model.nq,
+            "nbody": model.nbody,
+            "ntendon": model.ntendon,
+            "nu": model.nu,
+            "timestep_s": model.opt.timestep,
+        },
     )
     print(
-        f"wrote {args.output}: {model.nbody - 1} bodies, {model.nq} hinges, {model.ntendon} tendons"
+        f"wrote {args.output}: {model.nbody - 1} bodies, {model.nq} hinges, {model.ntendon} "
+        f"tendons, {model.nu} motors, step {1e3 * model.opt.timestep:g} ms"
     )
     return 0
 
