@@ -4,11 +4,18 @@ Float64 is the default precision: importing the package enables ``jax_enable_x64
 """
 
 import os
+import sys
 
 # jaxlib's CPU LAPACK kernels (Cholesky, trsm, eigh) call OpenBLAS, which loads at the first
 # linear-algebra call; its own threads oversubscribe the cores XLA already uses (on the 2-core
 # machine a 60 x 60 triangular solve ran ~40x slower under load). Set before that first call.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+# MuJoCo picks its OpenGL platform when it is imported: without a display, the offscreen
+# renderer (sccm_jax.render) needs EGL (an explicit MUJOCO_GL is kept; no GL: matplotlib fallback).
+if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")) and sys.platform.startswith(
+    "linux"
+):
+    os.environ.setdefault("MUJOCO_GL", "egl")
 
 import jax  # noqa: E402
 

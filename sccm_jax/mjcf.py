@@ -77,7 +77,7 @@ def _scene(length: float, scene: bool) -> tuple[list[str], list[str]]:
             ' rgb2="0.05 0.05 0.1" width="256" height="256"/>',
             '    <texture name="grid" type="2d" builtin="checker" rgb1="0.3 0.32 0.35"'
             ' rgb2="0.22 0.24 0.27" width="256" height="256"/>',
-            '    <material name="grid" texture="grid" texrepeat="8 8" reflectance="0.05"/>',
+            '    <material name="grid" texture="grid" texrepeat="8 8"/>',
             "  </asset>",
         ]
         world.append(
