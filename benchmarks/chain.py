@@ -36,7 +36,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def arm_with(joints_per_segment: int) -> sj.Arm:
-    data = tomllib.loads((ROOT / "configs" / "paper.toml").read_text())
+    data = tomllib.loads((ROOT / "sccm_jax" / "configs" / "paper.toml").read_text())
     data["structure"]["joints_per_segment"] = [joints_per_segment] * 5
     data["name"] = f"paper{5 * joints_per_segment}"
     return sj.arm_from_dict(data)

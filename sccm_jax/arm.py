@@ -209,10 +209,17 @@ _TOP_LEVEL = {"name"}
 
 
 def resolve_path(path: str | Path) -> Path:
-    """A path as given, or else relative to the repository root (for the shipped configs)."""
+    """A path as given when it exists, else the packaged config of that name
+    (`sccm_jax.resources.packaged_path`: ``paper``, ``configs/paper.toml``, ...), else relative
+    to the repository root."""
+    from sccm_jax.resources import packaged_path
+
     p = Path(path)
     if p.exists() or p.is_absolute():
         return p
+    packaged = packaged_path(p)
+    if packaged is not None:
+        return packaged
     alt = REPO_ROOT / p
     return alt if alt.exists() else p
 
@@ -221,7 +228,10 @@ def read_toml(path: str | Path) -> tuple[dict, str]:
     """Parsed TOML file and its name for messages; `ConfigError` when missing or malformed."""
     p, src = resolve_path(path), str(path)
     if not p.exists():
-        raise ConfigError(src, "<file>", "file not found")
+        from sccm_jax.resources import packaged_configs
+
+        names = ", ".join(n.removesuffix(".toml") for n in packaged_configs())
+        raise ConfigError(src, "<file>", f"file not found (nor a packaged config: {names})")
     try:
         return tomllib.loads(p.read_text()), src
     except tomllib.TOMLDecodeError as e:

@@ -8,7 +8,7 @@ import pytest
 import sccm_jax as sj
 
 ROOT = Path(__file__).resolve().parent.parent
-PAPER = ROOT / "configs" / "paper.toml"
+PAPER = ROOT / "sccm_jax" / "configs" / "paper.toml"
 
 
 def paper_dict() -> dict:
