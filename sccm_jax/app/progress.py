@@ -1,0 +1,114 @@
+"""Progress lines with elapsed time and ETA on stderr (the app layer's only progress printer).
+
+`Progress` counts work items (chunks, samples, studies) and prints ``label: 3/8 (38 %), 12 s
+elapsed, ETA 20 s`` at most every `interval` seconds; `phase` wraps work that cannot be counted
+(a compilation, a linear solve) and prints a heartbeat while it runs. ``set_quiet(True)``
+(``--quiet``) silences both; errors and results are printed elsewhere.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import sys
+import threading
+import time
+
+_QUIET = False
+
+
+def set_quiet(quiet: bool) -> None:
+    global _QUIET
+    _QUIET = bool(quiet)
+
+
+def quiet() -> bool:
+    return _QUIET
+
+
+def format_seconds(seconds: float) -> str:
+    """'42 s', '3 min 05 s', '1 h 02 min'."""
+    seconds = max(float(seconds), 0.0)
+    if seconds < 60:
+        return f"{seconds:.0f} s"
+    minutes, sec = divmod(int(round(seconds)), 60)
+    if minutes < 60:
+        return f"{minutes} min {sec:02d} s"
+    hours, minutes = divmod(minutes, 60)
+    return f"{hours} h {minutes:02d} min"
+
+
+def _emit(line: str) -> None:
+    if not _QUIET:
+        print(line, file=sys.stderr, flush=True)
+
+
+class Progress:
+    """Count-based progress of `total` items; call `update(done)` after each; `close()` at the
+    end prints the total time. ETA = elapsed / done * (total - done), from the first update on
+    (the first item often includes compilation: `exclude_first` measures the rate after it)."""
+
+    def __init__(self, label: str, total: int, interval: float = 2.0, exclude_first: bool = False):
+        self.label, self.total, self.interval = label, max(int(total), 1), interval
+        self.exclude_first = exclude_first
+        self.start = time.perf_counter()
+        self._last = -float("inf")
+        self._first: tuple[float, int] | None = None
+        self.done = 0
+
+    def eta(self, now: float) -> float | None:
+        if self.done <= 0:
+            return None
+        if self.exclude_first and self._first is not None and self.done > self._first[1]:
+            t0, n0 = self._first
+            rate = (now - t0) / (self.done - n0)
+        elif self.exclude_first:
+            return None
+        else:
+            rate = (now - self.start) / self.done
+        return rate * (self.total - self.done)
+
+    def update(self, done: int, total: int | None = None) -> None:
+        now = time.perf_counter()
+        if total is not None:
+            self.total = max(int(total), 1)
+        self.done = int(done)
+        if self._first is None:
+            self._first = (now, self.done)
+        if now - self._last < self.interval and self.done < self.total:
+            return
+        self._last = now
+        eta = self.eta(now)
+        tail = "" if eta is None or self.done >= self.total else f", ETA {format_seconds(eta)}"
+        _emit(
+            f"  {self.label}: {self.done}/{self.total} ({100 * self.done / self.total:.0f} %), "
+            f"{format_seconds(now - self.start)} elapsed{tail}"
+        )
+
+    def close(self) -> float:
+        wall = time.perf_counter() - self.start
+        _emit(f"  {self.label}: done in {format_seconds(wall)}")
+        return wall
+
+
+@contextlib.contextmanager
+def phase(label: str, heartbeat: float = 10.0, expected: float | None = None):
+    """``with phase("compiling the rollout"):`` prints the label, then every `heartbeat` seconds
+    the elapsed time (and the ETA from `expected` seconds, if given), then the time taken."""
+    start = time.perf_counter()
+    stop = threading.Event()
+    _emit(f"  {label} ...")
+
+    def beat() -> None:
+        while not stop.wait(heartbeat):
+            elapsed = time.perf_counter() - start
+            eta = "" if expected is None else f", ETA {format_seconds(max(expected - elapsed, 0))}"
+            _emit(f"  {label}: {format_seconds(elapsed)} elapsed{eta}")
+
+    thread = threading.Thread(target=beat, daemon=True)
+    if not _QUIET:
+        thread.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        _emit(f"  {label}: done in {format_seconds(time.perf_counter() - start)}")
