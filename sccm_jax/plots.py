@@ -34,10 +34,18 @@ def stiffness_ellipses(
     sets: label -> (values (3, 2), directions (3, 2, 2)) in `PLANE_NAMES` order.
     """
     fig, axes = plt.subplots(1, 3, figsize=(14, 4.6), gridspec_kw={"wspace": 0.35})
+    # nearly equal sets must stay visible: the first drawn widest and lightest, later ones
+    # thinner and dashed on top of it
+    styles = [
+        {"lw": 5.0, "alpha": 0.35, "ls": "-"},
+        {"lw": 1.8, "alpha": 1.0, "ls": "--"},
+        {"lw": 1.2, "alpha": 1.0, "ls": ":"},
+    ]
     for p, ax in enumerate(axes):
-        for label, (values, directions) in sets.items():
+        for k, (label, (values, directions)) in enumerate(sets.items()):
             pts = ellipse_points(values[p], directions[p])
-            ax.plot(pts[:, 0], pts[:, 1], label=label)
+            style = styles[k] if k < len(styles) else {"lw": 1.0, "ls": "-."}
+            ax.plot(pts[:, 0], pts[:, 1], label=label, zorder=2 + k, **style)
         a, b = PLANE_NAMES[p]
         ax.set_xlabel(f"stiffness along {a} [{unit}]")
         ax.set_ylabel(f"stiffness along {b} [{unit}]")
@@ -46,13 +54,17 @@ def stiffness_ellipses(
         ax.axvline(0, color="0.8", lw=0.5)
         ax.set_title(f"{PLANE_NAMES[p]} plane")
         ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=8)
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, 0.02), ncol=len(sets))
     fig.suptitle(title)
     return save_figure(fig, path)
 
 
-def matrix_heatmaps(mats: dict[str, np.ndarray], path: Path, title: str, labels=None) -> Path:
-    """Side-by-side annotated heat maps of equally shaped matrices."""
+def matrix_heatmaps(
+    mats: dict[str, np.ndarray], path: Path, title: str, labels=None, row_labels=None
+) -> Path:
+    """Side-by-side annotated heat maps of equally shaped matrices; `labels` name the columns
+    (and the rows, unless `row_labels` is given)."""
     fig, axes = plt.subplots(1, len(mats), figsize=(5.2 * len(mats), 4.6))
     axes = np.atleast_1d(axes)
     for ax, (name, m) in zip(axes, mats.items(), strict=True):
@@ -63,7 +75,9 @@ def matrix_heatmaps(mats: dict[str, np.ndarray], path: Path, title: str, labels=
             ax.text(j, i, f"{v:.3g}", ha="center", va="center", fontsize=7)
         if labels is not None:
             ax.set_xticks(range(len(labels)), labels)
-            ax.set_yticks(range(len(labels)), labels)
+        rows = labels if row_labels is None else row_labels
+        if rows is not None:
+            ax.set_yticks(range(len(rows)), rows)
         ax.set_title(name, fontsize=9)
     fig.suptitle(title)
     return save_figure(fig, path)

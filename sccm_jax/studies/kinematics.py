@@ -34,6 +34,7 @@ def reproduce(arm: Arm, out_dir, quick: bool) -> dict:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     from sccm_jax.io import save_figure, write_json
     from sccm_jax.kinematics import link_frames
@@ -45,13 +46,24 @@ def reproduce(arm: Arm, out_dir, quick: bool) -> dict:
     write_json(out_dir / "kinematics.json", {"segment_angles_rad": seg, **result})
     pos, _ = link_frames(arm, jnp.asarray(result["joint_angles_rad"]))
     pos = 1e3 * np.asarray(pos)
-    fig, axes = plt.subplots(1, 2, figsize=(9, 4.5))
+    fig, axes = plt.subplots(1, 2, figsize=(10, 6), layout="constrained")
+    start = arm.segment_start
+    colours = plt.cm.viridis(np.linspace(0, 0.9, arm.n_segments))
     for ax, (i, j, lab) in zip(axes, [(0, 2, "XZ"), (1, 2, "YZ")], strict=True):
-        ax.plot(pos[:, i], pos[:, j], "o-", ms=3)
+        for s in range(arm.n_segments):  # P_(first joint) .. P_(next segment's first joint)
+            seg_pos = pos[start[s] : start[s + 1] + 1]
+            ax.plot(
+                seg_pos[:, i], seg_pos[:, j], "o-", ms=3, color=colours[s], label=f"segment {s + 1}"
+            )
+        ax.plot(pos[-1, i], pos[-1, j], "s", color="tab:red", label="end P_N")
         ax.set_xlabel(f"{lab[0]} [mm]")
         ax.set_ylabel(f"{lab[1]} [mm]")
-        ax.set_aspect("equal")
+        # equal scales, the box filled by widening the data limits (not by squeezing the axes)
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(6))
+        ax.grid(alpha=0.3)
         ax.set_title(f"backbone, {lab} plane")
+    axes[0].legend(fontsize=8, loc="best")
     fig.suptitle("Paper configuration (Eq. 33)")
     fig_path = save_figure(fig, out_dir / "configuration.png")
     p = 1e3 * result["end_position_m"]

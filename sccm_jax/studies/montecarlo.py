@@ -511,8 +511,12 @@ def histograms(res: dict, out_dir: Path, title: str) -> list[Path]:
             [(SLIT_TOLERANCE_MM, "tolerance 6 mm", "r")],
         ),
     ]
+    from matplotlib.ticker import MaxNLocator
+
+    bins = int(np.clip(2 * np.sqrt(max(int(np.sum(ok)), 1)), 5, 30))
     for ax, (key, label, marks) in zip(axes, panels, strict=True):
-        ax.hist(1e3 * np.asarray(res[key])[ok], bins=30, color="tab:blue", alpha=0.8)
+        ax.hist(1e3 * np.asarray(res[key])[ok], bins=bins, color="tab:blue", alpha=0.8)
+        ax.yaxis.set_major_locator(MaxNLocator(integer=True))  # counts: whole samples
         for x, text, color in marks:
             ax.axvline(x, color=color, ls="--", label=text)
         ax.set_xlabel(label)

@@ -572,7 +572,8 @@ def crossing_figure(sims: dict[str, dict], scenario: SlitScenario, tool_height: 
     ax.set_xlabel("X: along the slit from the mouth [mm]")
     ax.set_ylabel("Y: height above the lower surface [mm]")
     ax.set_title(f"slit crossing ({scenario.name}): {gap:.0f} mm gap, safety lines in red")
-    ax.legend(fontsize=8, loc="best")
+    # legends beside the panels: inside, "best" still covered the curves
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     for (label, sim), color in zip(sims.items(), ("tab:blue", "tab:green"), strict=False):
         dev = 1e3 * (sim["tool"][:, 1] - sim["tool_plan"][:, 1])
         axes[1].plot(sim["time"], dev, color=color, label=label)
@@ -591,7 +592,7 @@ def crossing_figure(sims: dict[str, dict], scenario: SlitScenario, tool_height: 
     axes[2].set_xlabel("time [s]")
     for a in axes[1:]:
         a.grid(alpha=0.3)
-        a.legend(fontsize=8)
+        a.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     return save_figure(fig, path)
 
 

@@ -42,7 +42,8 @@ from sccm_jax.studies import paper
 
 EXACT = "exact model"
 FLIPPED = "sign-flipped active term (not physical: what stiffening would require)"
-WRENCH_TWIST = ["v_x", "v_y", "v_z", "w_x", "w_y", "w_z"]
+WRENCH_TWIST = ["v_x", "v_y", "v_z", "w_x", "w_y", "w_z"]  # columns of K_e (twist)
+WRENCH = ["f_x", "f_y", "f_z", "m_x", "m_y", "m_z"]  # rows of K_e (wrench)
 
 
 def entry_units() -> np.ndarray:
@@ -97,9 +98,12 @@ def fig7(arm: Arm, out_dir, quick: bool = False) -> dict:
     paper_eigs = np.linalg.eigvalsh(k_paper)
     units = entry_units()
 
+    closeness = float(
+        np.max(np.abs(np.asarray(ell_model.values) / np.asarray(ell_passive.values) - 1.0))
+    )
     sets = {
-        f"model, {tension[0]:.0f} N per cable": ell_model,
         "model, 0 N (passive)": ell_passive,
+        f"model, {tension[0]:.0f} N per cable (semi-axes within {closeness:.1%} of 0 N)": ell_model,
         "paper Eq. 35 (same procedure)": ell_paper,
     }
     figures = [
@@ -117,6 +121,7 @@ def fig7(arm: Arm, out_dir, quick: bool = False) -> dict:
             out_dir / "end_stiffness_matrices.png",
             "K_e: rows f_x f_y f_z m_x m_y m_z, columns v_x v_y v_z w_x w_y w_z",
             labels=WRENCH_TWIST,
+            row_labels=WRENCH,
         ),
     ]
     rel_fro = float(np.linalg.norm(k_model - k_paper) / np.linalg.norm(k_paper))

@@ -117,7 +117,11 @@ def figures(arm: Arm, plan, sim: dy.Simulation, out_dir: Path) -> list[Path]:
         ylabel="cable length change [mm]",
         title="Fig. 12: planned cable length change l(theta) - l(0) (3 cables per segment)",
     )
-    ax.legend(fontsize=8)
+    # colour: the segment anchoring the cable; line style: the cable within its segment
+    for k, style in enumerate(("-", "--", ":")):
+        ax.plot([], [], style, color="0.3", label=f"cable {k + 1} of its segment")
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    ax.grid(alpha=0.3)
     paths.append(save_figure(fig, out_dir / "fig12_cable_length_change.png"))
 
     fig, axes = plt.subplots(len(shown), 2, figsize=(11, 3.2 * len(shown)), squeeze=False)
@@ -140,7 +144,9 @@ def figures(arm: Arm, plan, sim: dy.Simulation, out_dir: Path) -> list[Path]:
     for col, s in enumerate(shown):
         ax = axes[0, col]
         for k, y in enumerate(c for c in range(arm.n_cables) if arm.cable_segment[c] == s):
-            ax.plot(sim.time, sim.motor_tension[:, y], color=colors[k], label=f"cable {y} motor")
+            ax.plot(
+                sim.time, sim.motor_tension[:, y], color=colors[k], label=f"cable {y + 1} motor"
+            )
             ax.plot(sim.time, sim.anchor_tension[:, y], ":", color=colors[k], label="anchor")
         ax.set(xlabel="time [s]", ylabel="driving tension [N]", title=f"segment {s + 1}")
         ax.legend(fontsize=7)
@@ -166,16 +172,19 @@ def figures(arm: Arm, plan, sim: dy.Simulation, out_dir: Path) -> list[Path]:
     fig.tight_layout()
     paths.append(save_figure(fig, out_dir / "fig19_21_linkage_tension.png"))
 
-    fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
+    # one axis per coordinate: x, y and z differ by metres, their deviations by millimetres
+    fig, axes = plt.subplots(4, 1, figsize=(8, 9), sharex=True, layout="constrained")
     for i, axis in enumerate("xyz"):
-        line = axes[0].plot(sim.time, 1e3 * sim.end_position[:, i], label=axis)[0]
-        axes[0].plot(sim.time, 1e3 * sim.end_position_plan[:, i], "--", color=line.get_color())
-    axes[0].set(xlabel="time [s]", ylabel="end position [mm]", title="end point (dashed: plan)")
+        axes[i].plot(sim.time, 1e3 * sim.end_position[:, i], color=colors[i], label="simulated")
+        axes[i].plot(sim.time, 1e3 * sim.end_position_plan[:, i], "k--", lw=1, label="plan")
+        axes[i].set(ylabel=f"{axis} [mm]")
+        axes[i].grid(alpha=0.3)
     axes[0].legend(fontsize=8)
+    axes[0].set_title("end point P_N against its plan")
     error = 1e3 * np.linalg.norm(sim.end_position - sim.end_position_plan, axis=1)
-    axes[1].plot(sim.time, error)
-    axes[1].set(xlabel="time [s]", ylabel="|end - plan| [mm]", title="end-point deviation")
-    fig.tight_layout()
+    axes[3].plot(sim.time, error, color="tab:red")
+    axes[3].set(xlabel="time [s]", ylabel="|end - plan| [mm]")
+    axes[3].grid(alpha=0.3)
     paths.append(save_figure(fig, out_dir / "end_point.png"))
     return paths
 
