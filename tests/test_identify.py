@@ -104,6 +104,11 @@ def test_recovers_known_parameters_through_the_cli(arm, tmp_path):
     assert {Path(f).name for f in res["files"]} >= {"fit_objective.png", "residuals.png"}
     for f in res["files"]:
         assert Path(f).stat().st_size > 0
+    # history.csv shows the parameter without effect at the value the report states
+    header, *rows = (out / "history.csv").read_text().splitlines()
+    col = header.split(",").index("linkage_damping")
+    used = [float(r.split(",")[col]) for r in rows]
+    assert used == pytest.approx([damping["value_used"]] * len(rows), rel=1e-9)
 
 
 def test_tension_never_stiffens_the_exact_model(arm):

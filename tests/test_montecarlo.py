@@ -58,6 +58,21 @@ def chunked(case):
     return MC.run_samples(study, setup, N_SAMPLES, chunk=2)
 
 
+def test_sample_sizes_cost_what_was_asked():
+    # 4 samples with the study's batch of 64: a batch of 4, nothing padded
+    assert MC.sample_sizes(4, 256, 64, 1) == {
+        "samples": 4,
+        "samples_computed": 4,
+        "batch_requested": 64,
+        "batch_used": 4,
+    }
+    # 5 samples on 4 devices: 2 per device, 3 padding samples computed and dropped
+    sizes = MC.sample_sizes(5, 256, 64, 4)
+    assert sizes["batch_used"] == 2 and sizes["samples_computed"] == 8
+    # large studies keep the requested batch; the last chunk is padded to batch x devices
+    assert MC.sample_sizes(1000, 256, 64, 1)["samples_computed"] == 1024
+
+
 def test_wilson_interval_known_values():
     assert MC.wilson_interval(0, 10) == pytest.approx((0.0, 0.27753), abs=1e-5)
     assert MC.wilson_interval(5, 10) == pytest.approx((0.23659, 0.76341), abs=1e-5)

@@ -221,6 +221,10 @@ def identify(arm: Arm, problem: Problem) -> dict:
             f"no admissible parameter set among the start and {problem.random_samples} random "
             "samples (K_theta not positive definite at some target): widen the bounds",
         )
+    # a parameter no target depends on starts at its initial value, not at the random sample's:
+    # Adam leaves it there (zero gradient), so history.csv and the report show the same value
+    start_jac = residual_jacobian(lambda x: weighted_residuals(problem, at(x)), np.asarray(start))
+    start = jnp.where(np.linalg.norm(start_jac, axis=0) == 0.0, x_init, start)
     fit = jax.tree.map(np.asarray, run(start, 1.0, no_growth))
     jac = residual_jacobian(lambda x: weighted_residuals(problem, at(x)), fit.x)
     # a parameter without effect on any target keeps its initial value (checked: J unchanged)

@@ -45,7 +45,7 @@ import numpy as np
 from sccm_jax.arm import Arm, read_toml
 from sccm_jax.clearance import body_names
 from sccm_jax.dynamics import FAILURES, Settings
-from sccm_jax.sharding import device_summary, map_samples, sample_mesh
+from sccm_jax.sharding import chunk_size, device_summary, map_samples, sample_mesh
 from sccm_jax.studies.slit import (
     Crossing,
     Fields,
@@ -548,6 +548,21 @@ def sensitivity_figure(summary: dict, out_dir: Path) -> list[Path]:
     return [save_figure(fig, Path(out_dir) / "sensitivities.png")]
 
 
+def sample_sizes(samples: int, chunk: int, batch: int, devices: int) -> dict:
+    """What `run_study` computes for `samples`: N samples cost N, so a batch wider than one
+    device's share of the samples is narrowed to that share (results agree with the wider batch
+    to round-off, sharding.py); the last chunk's padding (``samples_computed - samples``) is
+    computed and dropped."""
+    used = min(batch, -(-samples // devices))
+    size = chunk_size(min(chunk, samples), used, devices)
+    return {
+        "samples": samples,
+        "samples_computed": -(-samples // size) * size,
+        "batch_requested": batch,
+        "batch_used": used,
+    }
+
+
 def run_study(
     study: MonteCarloStudy,
     arm: Arm,
@@ -562,6 +577,8 @@ def run_study(
     from sccm_jax import io
 
     mesh = sample_mesh() if mesh is None else mesh
+    sizes = sample_sizes(study.samples, study.chunk, study.batch, mesh.devices.size)
+    study = dataclasses.replace(study, batch=sizes["batch_used"])
     t0 = time.perf_counter()
     setup = prepare(study, arm) if setup is None else setup
     t_plan = time.perf_counter() - t0
@@ -585,6 +602,7 @@ def run_study(
     summary = summarize(study, arm, res, grads)
     summary["seconds"] = {"plan": t_plan, "samples": t_samples, "sensitivities": t_sens}
     summary["samples_per_second"] = study.samples / t_samples  # compilation included
+    summary["sizes"] = sizes | {"sensitivity_samples": n_sens}
     if len(stamps) > 1:  # the chunks after the first (compiled) one
         (n1, t1), (n2, t2) = stamps[0], stamps[-1]
         summary["samples_per_second_after_first_chunk"] = (n2 - n1) / (t2 - t1)
