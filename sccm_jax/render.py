@@ -318,12 +318,9 @@ def load_rollout(path) -> dict:
         if "time" not in z or "theta" not in z:
             raise InputError(str(path), f"no 'time' and 'theta' arrays (has {', '.join(z.files)})")
         out = {"time": z["time"], "theta": z["theta"], "slit": None}
-        keys = ("slit_origin", "slit_axis", "slit_normal", "slit_gap", "slit_depth")
+        keys = [f"slit_{f}" for f in ("origin", "axis", "normal", "gap", "depth", "thickness")]
         if all(k in z for k in keys):
-            out["slit"] = make_slit(
-                *(z[k] for k in keys),
-                float(z["slit_thickness"]) if "slit_thickness" in z else 0.005,
-            )
+            out["slit"] = make_slit(*(z[k] for k in keys[:3]), *(float(z[k]) for k in keys[3:]))
     return out
 
 

@@ -109,6 +109,9 @@ class Fields:
 # ------------------------------------------------------------------------------------------
 
 
+SLIT_FIELDS = ("origin", "axis", "normal", "gap", "depth", "thickness")  # of `clearance.Slit`
+
+
 @dataclasses.dataclass(frozen=True)
 class SlitScenario:
     """A slit crossing (configs/scenarios/slit_crossing.toml). Lengths [m], times [s].
@@ -516,6 +519,7 @@ def simulate_crossing(arm: Arm, scenario: SlitScenario, crossing: Crossing | Non
         "tool": np.asarray(_track_jit(arm, cr.slit, theta)),
         "tool_plan": np.asarray(cr.tool_plan),
         "clearances": clear,
+        "slit": cr.slit,
         "metrics": metrics,
         "contact": contact_report(time, clear, body_names(arm)),
         "planned_contact": contact_report(time, plan_clear, body_names(arm)),
@@ -608,6 +612,8 @@ def run_scenario(arm: Arm, scenario: SlitScenario, out_dir, config: str = "") ->
         out_dir / "series.npz",
         **{k: sim[k] for k in ("time", "theta", "tool", "tool_plan", "clearances")},
         body_names=np.asarray(body_names(arm)),
+        # the slit's plates, for `sccm replay` and the animation
+        **{f"slit_{f}": np.asarray(getattr(sim["slit"], f)) for f in SLIT_FIELDS},
     )
     fig = crossing_figure(
         {"model": sim}, scenario, float(arm.tool_height), out_dir / "crossing.png"
