@@ -42,3 +42,26 @@ def packaged_path(name: str | Path) -> Path | None:
         if len(matches) == 1:
             return matches[0]
     return None
+
+
+def description(name: str) -> str:
+    """One line about a packaged file: its ``description`` key, else its first comment line."""
+    import tomllib
+
+    path = packaged_path(name)
+    if path is None:
+        return ""
+    text = path.read_text()
+    try:
+        desc = tomllib.loads(text).get("description")
+    except tomllib.TOMLDecodeError:
+        desc = None
+    if isinstance(desc, str) and desc:
+        return desc
+    lead = []  # else the opening comment block, joined, to its first sentence
+    for line in text.splitlines():
+        if not line.startswith("#"):
+            break
+        lead.append(line.lstrip("# ").strip())
+    first = " ".join(lead).split(". ")[0].strip()
+    return first if len(first) <= 110 else first[:107] + "..."

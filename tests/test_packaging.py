@@ -33,6 +33,8 @@ def test_packaged_names_resolve_to_the_package_files(tmp_path, monkeypatch):
     with pytest.raises(sj.ConfigError, match="nor a packaged config: .*paper"):
         sj.load_arm("no_such_arm")
     assert resources.packaged_path("../pyproject") is None
+    assert "slit" in resources.description("slit_mc")  # its description key
+    assert resources.description("paper").startswith("Reference arm")  # its opening comment
 
 
 def _source_copy(dst: Path) -> Path:
