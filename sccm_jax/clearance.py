@@ -139,9 +139,9 @@ def segment_box_distance(a: jax.Array, b: jax.Array, lo: jax.Array, hi: jax.Arra
 
 
 def body_names(arm: Arm) -> list[str]:
-    """Names of the N + 1 bodies in clearance order: links, then the tool."""
+    """Names of the N + 1 bodies in clearance order: links, then the tool (numbered from 1)."""
     seg = arm.joint_segment
-    return [f"link {j} (segment {seg[j]})" for j in range(arm.n_joints)] + ["tool"]
+    return [f"link {j + 1} (segment {seg[j] + 1})" for j in range(arm.n_joints)] + ["tool"]
 
 
 def body_capsules(arm: Arm, theta: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:

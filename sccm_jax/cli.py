@@ -46,6 +46,35 @@ def parse_floats(text: str, name: str, count: int | None = None) -> np.ndarray:
     return vals
 
 
+def _failure_text(failure: str) -> str:
+    """'no failure' or 'FAILED: <reason>' (a rollout's failure field is "none" or the reason)."""
+    return "no failure" if failure in ("none", "", None) else f"FAILED: {failure}"
+
+
+def _number(v) -> str:
+    return f"{v:.4g}" if isinstance(v, float) else str(v)
+
+
+def _describe(values: dict) -> str:
+    """One line of `key value` pairs for people: underscores to spaces, lists joined, yes/no."""
+    parts = []
+    for key, v in values.items():
+        if isinstance(v, bool):
+            text = "yes" if v else "no"
+        elif isinstance(v, dict):
+            text = ", ".join(f"{k} {_describe_value(x)}" for k, x in v.items())
+        else:
+            text = _describe_value(v)
+        parts.append(f"{key.replace('_', ' ')}: {text}")
+    return "; ".join(parts)
+
+
+def _describe_value(v) -> str:
+    if isinstance(v, list | tuple):
+        return "none" if not v else "[" + ", ".join(_number(x) for x in v) + "]"
+    return _number(v)
+
+
 def out_dir(args: argparse.Namespace) -> Path:
     return Path(args.out) if args.out else Path("out") / args.command
 
@@ -86,7 +115,7 @@ def cmd_kinematics(args: argparse.Namespace) -> int:
         print(f"{arm.n_cables} cables")
         print("cable length changes from theta = 0 [mm]:")
         for y, dl in enumerate(result["cable_length_change_m"]):
-            print(f"  cable {y:2d} (segment {arm.cable_segment[y]}): {1e3 * dl:+9.4f}")
+            print(f"  cable {y + 1:2d} (segment {arm.cable_segment[y] + 1}): {1e3 * dl:+9.4f}")
         p = 1e3 * np.asarray(result["end_position_m"])
         print(f"end position [mm]: x={p[0]:.3f} y={p[1]:.3f} z={p[2]:.3f}")
         print("end orientation R (columns: end-frame axes in world):")
@@ -103,7 +132,6 @@ def cmd_kinematics(args: argparse.Namespace) -> int:
 
 
 def _export_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("-o", "--output", default="arm.xml", help="MJCF file to write (default arm.xml)")
     p.add_argument("--no-tool", action="store_true", help="leave out the end tool body")
     p.add_argument(
         "--springs",
@@ -114,7 +142,9 @@ def _export_args(p: argparse.ArgumentParser) -> None:
 
 
 @command(
-    "export-mjcf", "write a MuJoCo MJCF model (opens in python -m mujoco.viewer)", _export_args
+    "export-mjcf",
+    "write the arm as MuJoCo MJCF, <out>/arm.xml (python -m mujoco.viewer --mjcf FILE)",
+    _export_args,
 )
 def cmd_export_mjcf(args: argparse.Namespace) -> int:
     import mujoco
@@ -125,13 +155,14 @@ def cmd_export_mjcf(args: argparse.Namespace) -> int:
     arm = sj.load_arm(args.config)
     xml = mjcf.export_mjcf(arm, tool=not args.no_tool, springs=args.springs)
     model = mujoco.MjModel.from_xml_string(xml)  # compile before writing: never a broken file
-    io.write_text(Path(args.output), xml)
+    path = out_dir(args) / "arm.xml"
+    io.write_text(path, xml)
     io.write_summary(
         out_dir(args),
         "export-mjcf",
         {"config": args.config, "tool": not args.no_tool, "springs": args.springs},
         {
-            "file": args.output,
+            "file": str(path),
             "nq": model.nq,
             "nbody": model.nbody,
             "ntendon": model.ntendon,
@@ -140,7 +171,7 @@ def cmd_export_mjcf(args: argparse.Namespace) -> int:
         },
     )
     print(
-        f"wrote {args.output}: {model.nbody - 1} bodies, {model.nq} hinges, {model.ntendon} "
+        f"wrote {path}: {model.nbody - 1} bodies, {model.nq} hinges, {model.ntendon} "
         f"tendons, {model.nu} motors, step {1e3 * model.opt.timestep:g} ms"
     )
     return 0
@@ -217,7 +248,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     s = scenario.settings
     print(
         f"scenario {scenario.name}: {n['simulated_s']:.2f} s simulated in {n['wall_s']:.1f} s "
-        f"wall ({s.integrator}, h = {1e3 * s.time_step:g} ms), {n['failure']} failure"
+        f"wall ({s.integrator}, h = {1e3 * s.time_step:g} ms), {_failure_text(n['failure'])}"
     )
     print(
         f"cable length change max {n['cable_length_change_max_mm']:.1f} mm; driving tension "
@@ -261,7 +292,7 @@ def cmd_slit(args: argparse.Namespace) -> int:
     c = res["contact"]
     print(
         f"scenario {scenario.name}: {res['steps']} steps in {res['wall_seconds']:.1f} s, "
-        f"simulation {res['failure']}"
+        f"{_failure_text(res['failure'])}"
     )
     print(
         f"oscillation amplitude after entry {1e3 * res['amplitude_m']:.2f} mm, largest deviation "
@@ -382,8 +413,10 @@ def cmd_tune(args: argparse.Namespace) -> int:
     print(f"study {study.name} ({study.objective}): {res['evaluations']} model evaluations each")
     print(f"  adam:          objective {a['objective']:.6g} in {a['seconds']:.1f} s")
     print(f"  random search: objective {r['objective']:.6g} in {r['seconds']:.1f} s")
-    for name, c in res["constraints"].items():
-        print(f"  constraint {name}: {c}")
+    for name, label in (("adam", "adam"), ("random_search", "random search")):
+        x = ", ".join(f"{k} = {_number(v)}" for k, v in res[name]["x"].items())
+        print(f"  {label} result: {x}")
+        print(f"    {_describe(res['constraints'][name])}")
     print(f"wrote {', '.join(res['files'])} and summary.json to {out}")
     return 0
 

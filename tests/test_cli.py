@@ -53,7 +53,7 @@ def test_bad_config_is_one_line_error(tmp_path, capsys):
 
 
 def test_export_mjcf_opens_in_mujoco(tmp_path):
-    out = tmp_path / "arm.xml"
-    assert main(["export-mjcf", "-o", str(out), "--springs", "--out", str(tmp_path)]) == 0
-    model = mujoco.MjModel.from_xml_path(str(out))
+    assert main(["export-mjcf", "--springs", "--out", str(tmp_path)]) == 0
+    model = mujoco.MjModel.from_xml_path(str(tmp_path / "arm.xml"))  # one --out: file and summary
+    assert (tmp_path / "summary.json").is_file() and model.nu == 15  # one motor per cable
     assert model.nq == 60 and model.ntendon == 15 + 50

@@ -96,5 +96,5 @@ def test_wheel_installs_and_runs_from_an_empty_folder(tmp_path):
     out = sccm("kinematics", "--segment-angles-deg", "10,0,0,0,0,0,0,0,0,0")
     assert "end position [mm]" in out
     assert (work / "out" / "kinematics" / "summary.json").is_file()
-    sccm("export-mjcf", "--config", "paper", "-o", "arm.xml", "--springs")
-    assert (work / "arm.xml").is_file()
+    sccm("export-mjcf", "--config", "paper", "--springs")
+    assert (work / "out" / "export-mjcf" / "arm.xml").is_file()

@@ -36,7 +36,7 @@ def test_hand_built_trajectory_touches_at_the_right_time(small_arm, case):
         sin_c, body = (-0.0235 + 0.0175) / (length + 0.0175), "tool"
     else:
         slit = straight_arm_slit(arm, length - 0.04)
-        sin_c, body = (-0.0235 + 0.020) / length, f"link {arm.n_joints - 1} (segment 1)"
+        sin_c, body = (-0.0235 + 0.020) / length, f"link {arm.n_joints} (segment 2)"
     t_contact = -math.asin(sin_c) / 0.03
     time = np.linspace(0.0, 1.0, 1001)
     theta = np.zeros((time.size, 2 * arm.n_joints))
