@@ -488,12 +488,97 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 # ------------------------------------------------------------------------------------------
+# sccm configs, sccm replay
+# ------------------------------------------------------------------------------------------
+
+
+def _configs_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("name", nargs="?", help="a packaged config to print or copy, e.g. paper")
+    p.add_argument("--copy", metavar="DEST", help="copy NAME to DEST (a file or a folder) to edit")
+    p.add_argument("--force", action="store_true", help="overwrite DEST if it exists")
+
+
+@command("configs", "list the packaged config files; print or copy one out to edit", _configs_args)
+def cmd_configs(args: argparse.Namespace) -> int:
+    from sccm_jax import io, resources
+
+    if args.name is None:
+        if args.copy:
+            raise InputError("--copy", "name the config to copy: sccm configs NAME --copy DEST")
+        print(f"packaged configs (in {resources.packaged_root()}):")
+        for name in resources.packaged_configs():
+            print(f"  {name.removesuffix('.toml'):32s} {resources.description(name)}")
+        print(
+            "pass a name or a path to --config (arms), --scenario or --study; "
+            "copy one out to edit: sccm configs NAME --copy DEST"
+        )
+        return 0
+    src = resources.packaged_path(args.name)
+    if src is None:
+        raise InputError("name", f"no packaged config {args.name!r} (sccm configs lists them)")
+    if not args.copy:
+        sys.stdout.write(src.read_text())
+        return 0
+    dest = Path(args.copy)
+    if dest.is_dir():
+        dest = dest / src.name
+    if dest.exists() and not args.force:
+        raise InputError("--copy", f"{dest} exists (--force overwrites it)")
+    io.write_text(dest, src.read_text())
+    print(
+        f"copied {args.name} to {dest}: edit it, then pass --config {dest} (or --study/--scenario)"
+    )
+    return 0
+
+
+def _replay_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("file", help="a saved rollout: trajectory.npz (simulate) or series.npz (slit)")
+    p.add_argument("--speed", type=float, default=1.0, help="playback speed (x real time)")
+    p.add_argument("--loop", action="store_true", help="play again until the window is closed")
+    p.add_argument(
+        "--animation", metavar="FILE", help="write a .gif or .mp4 instead of opening the viewer"
+    )
+
+
+@command(
+    "replay", "replay a saved rollout in the MuJoCo viewer (or write an animation)", _replay_args
+)
+def cmd_replay(args: argparse.Namespace) -> int:
+    import sccm_jax as sj
+    from sccm_jax import render
+
+    arm = sj.load_arm(args.config)
+    if args.speed <= 0:
+        raise InputError("--speed", f"must be positive, got {args.speed}")
+    if args.animation:
+        rollout = render.load_rollout(args.file)
+        res = render.render_rollout(
+            arm,
+            rollout["time"],
+            rollout["theta"],
+            args.animation,
+            slit=rollout["slit"],
+            speed=args.speed,
+        )
+        print(
+            f"wrote {res['path']}: {res['frames']} frames, {res['width']} x {res['height']} "
+            f"({res['backend']} renderer)"
+        )
+        return 0
+    render.replay(args.file, arm, speed=args.speed, loop=args.loop)
+    return 0
+
+
+# ------------------------------------------------------------------------------------------
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from sccm_jax import __version__
+
     parser = argparse.ArgumentParser(
         prog="sccm", description="Differentiable simulator of cable-driven continuous manipulators"
     )
+    parser.add_argument("--version", action="version", version=f"sccm_jax {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name, (add_args, _, help_text) in _COMMANDS.items():
         p = sub.add_parser(name, help=help_text, description=help_text)
@@ -502,6 +587,9 @@ def build_parser() -> argparse.ArgumentParser:
         )
         p.add_argument("--out", default=None, help=f"output folder (default out/{name})")
         p.add_argument("--debug", action="store_true", help="show full tracebacks on errors")
+        p.add_argument(
+            "--quiet", action="store_true", help="no progress lines (results and errors only)"
+        )
         add_args(p)
     return parser
 
@@ -521,6 +609,9 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     args = build_parser().parse_args(_join_negative_values(argv))
     _, handler, _ = _COMMANDS[args.command]
+    from sccm_jax.app import progress
+
+    progress.set_quiet(args.quiet)
     try:
         return handler(args)
     except (SccmError, OSError) as e:

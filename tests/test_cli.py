@@ -57,3 +57,66 @@ def test_export_mjcf_opens_in_mujoco(tmp_path):
     model = mujoco.MjModel.from_xml_path(str(tmp_path / "arm.xml"))  # one --out: file and summary
     assert (tmp_path / "summary.json").is_file() and model.nu == 15  # one motor per cable
     assert model.nq == 60 and model.ntendon == 15 + 50
+
+
+def test_version(capsys):
+    import pytest
+
+    import sccm_jax
+
+    with pytest.raises(SystemExit) as done:
+        main(["--version"])
+    assert (
+        done.value.code == 0
+        and capsys.readouterr().out.strip() == f"sccm_jax {sccm_jax.__version__}"
+    )
+
+
+def test_configs_lists_prints_and_copies(tmp_path, capsys):
+    assert main(["configs"]) == 0
+    listing = capsys.readouterr().out
+    assert "studies/slit_mc" in listing and "paper" in listing
+    assert main(["configs", "slit_crossing"]) == 0
+    assert 'name = "slit_crossing"' in capsys.readouterr().out
+    assert main(["configs", "paper", "--copy", str(tmp_path)]) == 0
+    copied = tmp_path / "paper.toml"
+    assert "pretension_n" in copied.read_text()
+    assert main(["configs", "paper", "--copy", str(tmp_path)]) == 2  # no silent overwrite
+    assert "exists" in capsys.readouterr().err
+    assert (
+        main(
+            [
+                "kinematics",
+                "--config",
+                str(copied),
+                "--segment-angles-deg",
+                "0,0,0,0,0,0,0,0,0,0",
+                "--out",
+                str(tmp_path / "k"),
+            ]
+        )
+        == 0
+    )
+    assert main(["configs", "no_such"]) == 2
+
+
+def test_replay_writes_an_animation_and_needs_a_display_for_the_viewer(
+    tmp_path, capsys, monkeypatch
+):
+    import numpy as np
+    import tomli_w
+    from conftest import small_dict
+
+    cfg = tmp_path / "small.toml"
+    cfg.write_text(tomli_w.dumps(small_dict(2, 2)))
+    time = np.linspace(0.0, 0.2, 5)
+    theta = np.outer(time, np.full(8, 0.5))
+    np.savez(tmp_path / "r.npz", time=time, theta=theta)
+    gif = tmp_path / "r.gif"
+    argv = ["replay", str(tmp_path / "r.npz"), "--config", str(cfg)]
+    assert main([*argv, "--animation", str(gif)]) == 0
+    assert gif.stat().st_size > 0 and "frames" in capsys.readouterr().out
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    assert main(argv) == 2
+    assert "needs a display" in capsys.readouterr().err
