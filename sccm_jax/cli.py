@@ -75,6 +75,39 @@ def _describe_value(v) -> str:
     return _number(v)
 
 
+def write_animation(args: argparse.Namespace, arm, rollout: Path, out: Path) -> Path | None:
+    """`render.animate_file` of a saved rollout into `out` (unless --no-animation); one line."""
+    if getattr(args, "no_animation", False):
+        return None
+    import time
+
+    from sccm_jax import render
+
+    start = time.perf_counter()
+    res = render.animate_file(arm, rollout, out)
+    how = res["backend"] + (" (no OpenGL: matplotlib fallback)" if res["fallback_reason"] else "")
+    print(
+        f"animation {res['path']}: {res['frames']} frames, {how}, "
+        f"{time.perf_counter() - start:.1f} s"
+    )
+    return res["path"]
+
+
+def _animation_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--no-animation", action="store_true", help="skip the GIF of the rollout (animation.gif)"
+    )
+
+
+def _phase(args: argparse.Namespace, label: str, *inputs):
+    """A progress phase of this command: heartbeat lines, ETA from its last run with the same
+    config, inputs and --quick (app.progress)."""
+    from sccm_jax.app.progress import phase
+
+    quick = "quick" if getattr(args, "quick", False) else "full"
+    return phase(label, key=":".join([args.command, str(args.config), *map(str, inputs), quick]))
+
+
 def out_dir(args: argparse.Namespace) -> Path:
     return Path(args.out) if args.out else Path("out") / args.command
 
@@ -202,7 +235,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     study = load_study(args.study)
     arm = sj.load_arm(args.config)
     out = Path(args.out) if args.out else Path("out") / study.name
-    res = run_study(arm, study, out, config=args.config)
+    with _phase(args, f"sweep {study.name}", args.study):
+        res = run_study(arm, study, out, config=args.config)
     print(
         f"study {study.name}: {res['samples']} samples ({res['configurations']} configurations) "
         f"in {res['seconds_including_compilation']:.1f} s (compilation included)"
@@ -227,6 +261,7 @@ def _simulate_args(p: argparse.ArgumentParser) -> None:
         help="trajectory scenario TOML (waypoints, integrator, step; output: out/simulate)",
     )
     p.add_argument("--no-figures", action="store_true", help="skip the Fig. 12-21 figures")
+    _animation_arg(p)
 
 
 @command("simulate", "plan and simulate a task trajectory (Sec. 5.4, Fig. 10-21)", _simulate_args)
@@ -239,12 +274,17 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     arm = sj.load_arm(args.config)
     scenario = dynamics.load_scenario(args.scenario)
     out = out_dir(args)
-    res = trajectory.run(
-        arm, scenario, out, progress=dynamics.print_progress, figures_on=not args.no_figures
-    )
+    with _phase(args, f"simulate {scenario.name} (compilation included)", args.scenario):
+        res = trajectory.run(
+            arm, scenario, out, progress=dynamics.print_progress, figures_on=not args.no_figures
+        )
     n = res["numbers"]
     inputs = {"config": args.config, "scenario": args.scenario}
-    write_summary(out, "simulate", inputs, n | {"files": res["files"] + res["figures"]})
+    animation = write_animation(
+        args, scenario.arm_for(arm), out / "trajectory.npz", out / "animation.gif"
+    )
+    files = res["files"] + res["figures"] + ([animation] if animation else [])
+    write_summary(out, "simulate", inputs, n | {"files": files})
     s = scenario.settings
     print(
         f"scenario {scenario.name}: {n['simulated_s']:.2f} s simulated in {n['wall_s']:.1f} s "
@@ -276,6 +316,7 @@ def _slit_args(p: argparse.ArgumentParser) -> None:
         help="slit-crossing scenario TOML (output: out/<scenario name>)",
     )
     p.add_argument("--quick", action="store_true", help="the scenario's [quick] horizon and step")
+    _animation_arg(p)
 
 
 @command(
@@ -288,7 +329,9 @@ def cmd_slit(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario, quick=args.quick)
     arm = sj.load_arm(args.config)
     out = Path(args.out) if args.out else Path("out") / scenario.name
-    res = run_scenario(arm, scenario, out, config=args.config)
+    with _phase(args, f"slit crossing {scenario.name} (compilation included)", args.scenario):
+        res = run_scenario(arm, scenario, out, config=args.config)
+    write_animation(args, arm, out / "series.npz", out / "animation.gif")
     c = res["contact"]
     print(
         f"scenario {scenario.name}: {res['steps']} steps in {res['wall_seconds']:.1f} s, "
@@ -322,6 +365,13 @@ def _montecarlo_args(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--quick", action="store_true", help="use the scenario's [quick] settings")
     p.add_argument(
+        "--animate-sample",
+        default=None,
+        metavar="I",
+        help="also simulate sample I again and write sample_I.npz and sample_I.gif "
+        "('worst': the sample with the smallest clearance)",
+    )
+    p.add_argument(
         "--distributed",
         action="store_true",
         help="multi-host: call jax.distributed.initialize() first (cluster auto-detection, or "
@@ -341,7 +391,7 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     import dataclasses
 
     import sccm_jax as sj
-    from sccm_jax.studies.montecarlo import load_study, run_study
+    from sccm_jax.studies.montecarlo import load_study, prepare, run_study
 
     if args.distributed:
         import jax
@@ -370,16 +420,33 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     study = dataclasses.replace(study, quick=study.quick or args.quick, **changes)
     out = Path(args.out) if args.out else Path("out") / study.name
 
-    def progress(done: int, n: int) -> None:
-        print(f"  {done}/{n} samples", file=sys.stderr, flush=True)
+    from sccm_jax.app.progress import Progress
 
-    res = run_study(study, arm, out, config=args.config, progress=progress)
+    bar = Progress("samples (the first chunk includes compilation)", study.samples)
+
+    def progress(done: int, n: int) -> None:
+        bar.update(done, n)
+
+    setup = prepare(study, arm)
+    res = run_study(study, arm, out, config=args.config, progress=progress, setup=setup)
     lo, hi = res["p_contact_wilson95"]
     p = res["p_contact"]
+    sizes, sec = res["sizes"], res["seconds"]
+    padded = sizes["samples_computed"] - sizes["samples"]
     print(
         f"study {study.name}: {res['samples']} samples, seed {study.seed}, "
-        f"{res['samples_per_second']:.2f} samples/s"
+        f"{res['samples_per_second']:.2f} samples/s ({sec['samples']:.1f} s, compilation included)"
     )
+    if sizes["batch_used"] != sizes["batch_requested"] or padded:
+        print(
+            f"  batch {sizes['batch_used']} per device (study: {sizes['batch_requested']}); "
+            f"{sizes['samples_computed']} computed, {padded} padding samples dropped"
+        )
+    if sizes["sensitivity_samples"]:
+        print(
+            f"  sensitivities (reverse mode) of the first {sizes['sensitivity_samples']} samples: "
+            f"{sec['sensitivities']:.1f} s"
+        )
     print(
         f"P(contact) = {'n/a' if p is None else f'{p:.4f}'} (95 % Wilson [{lo:.4f}, {hi:.4f}]) "
         f"over {res['simulated']} simulated samples; {res['diverged']} diverged"
@@ -390,7 +457,35 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
             f"amplitude after entry: median {1e3 * a['median']:.2f} mm, q95 {1e3 * a['q95']:.2f} mm"
         )
     print(f"wrote {', '.join(res['files'])} and summary.json to {out}")
+    if args.animate_sample is not None:
+        _animate_sample(args, study, setup, out)
     return 0
+
+
+def _animate_sample(args, study, setup, out: Path) -> None:
+    """Simulate one Monte-Carlo sample again (its series are not kept) and animate it."""
+    from sccm_jax import io
+    from sccm_jax.app.progress import phase
+    from sccm_jax.studies.montecarlo import sample_rollout
+    from sccm_jax.studies.slit import SLIT_FIELDS
+
+    if args.animate_sample == "worst":
+        with np.load(out / "samples.npz") as z:
+            clearance = np.where(z["failure"] == 0, z["min_clearance"], np.inf)
+        index = int(np.argmin(clearance))
+    else:
+        try:
+            index = int(args.animate_sample)
+        except ValueError:
+            raise InputError("--animate-sample", "a sample index or 'worst'") from None
+    if not 0 <= index < study.samples:
+        raise InputError("--animate-sample", f"sample {index} is not in 0..{study.samples - 1}")
+    with phase(f"sample {index}: simulating it again (compilation included)"):
+        r = sample_rollout(study, setup, index)
+    path = out / f"sample_{index}.npz"
+    slit = {f"slit_{f}": np.asarray(getattr(r["slit"], f)) for f in SLIT_FIELDS}
+    io.write_npz(path, time=r["time"], theta=r["theta"], **slit)
+    write_animation(args, r["arm"], path, out / f"sample_{index}.gif")
 
 
 def _tune_args(p: argparse.ArgumentParser) -> None:
@@ -408,7 +503,8 @@ def cmd_tune(args: argparse.Namespace) -> int:
     arm = sj.load_arm(args.config)
     study = load_study(args.study, arm, steps=args.steps, seed=args.seed, quick=args.quick)
     out = Path(args.out) if args.out else Path("out") / study.name
-    res = run_study(study, arm, out, config=args.config)
+    with _phase(args, f"tune {study.name}: Adam and the random search", args.study):
+        res = run_study(study, arm, out, config=args.config)
     a, r = res["adam"], res["random_search"]
     print(f"study {study.name} ({study.objective}): {res['evaluations']} model evaluations each")
     print(f"  adam:          objective {a['objective']:.6g} in {a['seconds']:.1f} s")
@@ -451,7 +547,8 @@ def cmd_identify(args: argparse.Namespace) -> int:
         raise InputError("--steps", f"must be at least 1, got {args.steps}")
     arm = sj.load_arm(args.config)
     problem = load_problem(args.targets, arm, quick=args.quick, steps=args.steps)
-    res = run_identification(arm, problem, out_dir(args), config=args.config)
+    with _phase(args, f"identify {problem.name}", args.targets):
+        res = run_identification(arm, problem, out_dir(args), config=args.config)
     print(
         f"{problem.name}: objective {res['objective_initial']:.4g} -> "
         f"{res['objective_fitted']:.4g} in {res['seconds']:.1f} s ({res['start_from']})"

@@ -324,6 +324,29 @@ def load_rollout(path) -> dict:
     return out
 
 
+def animate_file(
+    arm: Arm, rollout_path, out_path, seconds: float = 10.0, max_frames: int = 60, **kwargs
+) -> dict:
+    """Animation of a saved rollout (`load_rollout`) lasting about `seconds` (played faster than
+    real time when the rollout is longer), at most `max_frames` frames; `render_rollout` args."""
+    rollout = load_rollout(rollout_path)
+    t = rollout["time"]
+    speed = max(float(t[-1] - t[0]) / seconds, 1.0)
+    fps = min(max_frames / seconds, 15.0)
+    kwargs = {"width": 400, "height": 300} | kwargs
+    return render_rollout(
+        arm,
+        t,
+        rollout["theta"],
+        out_path,
+        slit=rollout["slit"],
+        fps=fps,
+        speed=speed,
+        max_frames=max_frames,
+        **kwargs,
+    )
+
+
 def replay(path, arm: Arm | None = None, speed: float = 1.0, loop: bool = False) -> None:
     """Replay a saved rollout (`load_rollout`) in the MuJoCo passive viewer, in real time x
     `speed`. Needs a display (and ``mjpython`` on macOS); InputError when there is none."""

@@ -382,5 +382,10 @@ def test_sccm_simulate_writes_series_summary_and_figures(arm2, tmp_path, capsys)
         "fig19_21_linkage_tension",
     ):
         assert (out / f"{name}.png").stat().st_size > 1000
+    from PIL import Image
+
+    with Image.open(out / "animation.gif") as gif:  # the rollout, 0.6 s
+        assert gif.n_frames >= 5 and gif.size == (400, 300)
+    assert any(str(f).endswith("animation.gif") for f in summary["results"]["files"])
     bad = ["simulate", "--config", str(config), "--scenario", str(tmp_path / "none.toml")]
     assert main(bad) == 2 and "file not found" in capsys.readouterr().err

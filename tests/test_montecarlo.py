@@ -241,7 +241,12 @@ def test_cli_montecarlo_end_to_end(tmp_path, case):
     first = np.load(out / "samples.npz")
     assert first["values"].shape == (2, len(MC.PARAMETERS))
     assert (out / "histograms.png").exists()
-    assert main([*argv, "--samples", "2", "--seed", "1"]) == 0  # same seed, same result
+    # same seed, same result; and the worst sample simulated again and animated
+    assert main([*argv, "--samples", "2", "--seed", "1", "--animate-sample", "worst"]) == 0
     again = np.load(out / "samples.npz")
     for key in first.files:
         assert np.array_equal(first[key], again[key]), key
+    worst = int(np.argmin(np.where(again["failure"] == 0, again["min_clearance"], np.inf)))
+    replayed = np.load(out / f"sample_{worst}.npz")
+    assert replayed["theta"].shape[0] == replayed["time"].shape[0] and "slit_gap" in replayed
+    assert (out / f"sample_{worst}.gif").stat().st_size > 0

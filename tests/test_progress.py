@@ -30,7 +30,8 @@ def test_phase_heartbeat_and_quiet(capsys):
     with progress.phase("compiling", heartbeat=0.05, expected=100.0):
         time.sleep(0.2)
     err = capsys.readouterr().err
-    assert "compiling ..." in err and "elapsed, ETA" in err and "compiling: done in" in err
+    assert "compiling (last time 1 min 40 s) ..." in err and "elapsed, ETA" in err
+    assert "compiling: done after" in err
     progress.set_quiet(True)
     try:
         with progress.phase("compiling", heartbeat=0.01):
@@ -39,6 +40,23 @@ def test_phase_heartbeat_and_quiet(capsys):
         assert capsys.readouterr().err == ""
     finally:
         progress.set_quiet(False)
+
+
+def test_phase_eta_from_the_last_run(capsys, monkeypatch, tmp_path):
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    with progress.phase("slit", key="slit/test", heartbeat=60):
+        time.sleep(0.01)
+    assert "last time" not in capsys.readouterr().err  # first run: no estimate
+    assert 0 < progress.last_duration("slit/test") < 5
+    with progress.phase("slit", key="slit/test", heartbeat=60):
+        pass
+    assert "slit (last time 0 s) ..." in capsys.readouterr().err
+    try:
+        with progress.phase("slit", key="slit/fail", heartbeat=60):
+            raise RuntimeError
+    except RuntimeError:
+        pass
+    assert progress.last_duration("slit/fail") is None  # a failed phase is no estimate
 
 
 def test_format_seconds():

@@ -90,13 +90,52 @@ class Progress:
         return wall
 
 
+def _timings_file():
+    import os
+    from pathlib import Path
+
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "sccm_jax" / "timings.json"
+
+
+def last_duration(key: str) -> float | None:
+    """Seconds the phase `key` took the last time it finished on this machine (None: never)."""
+    import json
+
+    try:
+        value = json.loads(_timings_file().read_text()).get(key)
+    except (OSError, ValueError):
+        return None
+    return float(value) if isinstance(value, int | float) else None
+
+
+def _store_duration(key: str, seconds: float) -> None:
+    import json
+
+    path = _timings_file()
+    try:
+        data = json.loads(path.read_text()) if path.exists() else {}
+        data[key] = round(seconds, 2)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(data, indent=1, sort_keys=True))
+    except (OSError, ValueError):
+        pass  # timings are a convenience: never fail a run for them
+
+
 @contextlib.contextmanager
-def phase(label: str, heartbeat: float = 10.0, expected: float | None = None):
+def phase(
+    label: str, heartbeat: float = 10.0, expected: float | None = None, key: str | None = None
+):
     """``with phase("compiling the rollout"):`` prints the label, then every `heartbeat` seconds
-    the elapsed time (and the ETA from `expected` seconds, if given), then the time taken."""
+    the elapsed time and an ETA, then the time taken. The ETA comes from `expected` seconds or,
+    with a `key`, from the last time this phase finished on this machine (stored in the user
+    cache folder, ``sccm_jax/timings.json``); none on a first run."""
+    if expected is None and key is not None:
+        expected = last_duration(key)
     start = time.perf_counter()
     stop = threading.Event()
-    _emit(f"  {label} ...")
+    note = "" if expected is None else f" (last time {format_seconds(expected)})"
+    _emit(f"  {label}{note} ...")
 
     def beat() -> None:
         while not stop.wait(heartbeat):
@@ -107,8 +146,13 @@ def phase(label: str, heartbeat: float = 10.0, expected: float | None = None):
     thread = threading.Thread(target=beat, daemon=True)
     if not _QUIET:
         thread.start()
+    ok = False
     try:
         yield
+        ok = True
     finally:
         stop.set()
-        _emit(f"  {label}: done in {format_seconds(time.perf_counter() - start)}")
+        wall = time.perf_counter() - start
+        _emit(f"  {label}: {'done' if ok else 'stopped'} after {format_seconds(wall)}")
+        if ok and key is not None:
+            _store_duration(key, wall)
