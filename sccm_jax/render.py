@@ -325,14 +325,13 @@ def load_rollout(path) -> dict:
 
 
 def animate_file(
-    arm: Arm, rollout_path, out_path, seconds: float = 10.0, max_frames: int = 60, **kwargs
+    arm: Arm, rollout_path, out_path, fps: float = 12.0, max_frames: int = 72, **kwargs
 ) -> dict:
-    """Animation of a saved rollout (`load_rollout`) lasting about `seconds` (played faster than
-    real time when the rollout is longer), at most `max_frames` frames; `render_rollout` args."""
+    """Animation of a saved rollout (`load_rollout`) at `fps`: in real time when that takes at
+    most `max_frames` frames, else played faster to fit them; `render_rollout` keyword args."""
     rollout = load_rollout(rollout_path)
     t = rollout["time"]
-    speed = max(float(t[-1] - t[0]) / seconds, 1.0)
-    fps = min(max_frames / seconds, 15.0)
+    speed = max(float(t[-1] - t[0]) * fps / (max_frames - 1), 1.0)
     kwargs = {"width": 400, "height": 300} | kwargs
     return render_rollout(
         arm,
