@@ -396,12 +396,11 @@ def run_samples(
 def sample_rollout(study: MonteCarloStudy, setup: Setup, index: int) -> dict:
     """The rollout of sample `index` (the same draw as in `run_samples`): time (K,) [s], theta
     (K, 2N) [rad], the slit and the sample's arm; for its animation."""
-    from sccm_jax.studies.slit import crossing_rollout
+    from sccm_jax.studies.slit import _rollout_jit
 
     d = draw(distributions(study), setup.arm, jnp.asarray(index, dtype=jnp.int32))
     arm = perturbed_arm(setup.arm, d.values, d)
-    rollout = jax.jit(crossing_rollout, static_argnames="settings")
-    theta, _, _ = rollout(arm, setup.crossing, setup.settings)
+    theta, _, _ = _rollout_jit(arm, setup.crossing, setup.settings)
     return {
         "time": np.asarray(setup.crossing.time),
         "theta": np.asarray(theta),
