@@ -336,9 +336,10 @@ def test_gradients_match_finite_differences(arm2):
 )
 def test_scenario_errors_name_the_key(change, key):
     import tomllib
-    from pathlib import Path
 
-    data = tomllib.loads(Path(SMALL_SCENARIO).read_text())
+    from sccm_jax.arm import resolve_path
+
+    data = tomllib.loads(resolve_path(SMALL_SCENARIO).read_text())
     for table, values in change.items():
         data[table].update(values)
     with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
