@@ -4,7 +4,7 @@ import copy
 import tomllib
 
 import sccm_jax as sj
-from sccm_jax.arm import resolve_path
+from sccm_jax.config.fields import resolve_path
 
 
 def reduced_arm(segments: int = 2, joints: int = 3) -> sj.Arm:

@@ -11,7 +11,7 @@ import sys
 # machine a 60 x 60 triangular solve ran ~40x slower under load). Set before that first call.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 # MuJoCo picks its OpenGL platform when it is imported: without a display, the offscreen
-# renderer (sccm_jax.render) needs EGL (an explicit MUJOCO_GL is kept; no GL: matplotlib fallback).
+# renderer (sccm_jax.app.render) needs EGL (an explicit MUJOCO_GL is kept; no GL: matplotlib fallback).
 if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")) and sys.platform.startswith(
     "linux"
 ):
@@ -21,11 +21,13 @@ import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 
-from sccm_jax.arm import Arm, ConfigError, arm_from_dict, load_arm  # noqa: E402
-from sccm_jax.cables import CableState, cable_energy, cable_forces, cable_state  # noqa: E402
-from sccm_jax.chain import mass_matrix  # noqa: E402
-from sccm_jax.dynamics import Scenario, Settings, load_scenario, simulate, simulate_plan  # noqa: E402
-from sccm_jax.kinematics import (  # noqa: E402
+from sccm_jax.config.arm import arm_from_dict, load_arm  # noqa: E402
+from sccm_jax.config.scenario import load_scenario  # noqa: E402
+from sccm_jax.errors import ConfigError  # noqa: E402
+from sccm_jax.model.arm import Arm  # noqa: E402
+from sccm_jax.model.cables import CableState, cable_energy, cable_forces, cable_state  # noqa: E402
+from sccm_jax.model.chain import mass_matrix  # noqa: E402
+from sccm_jax.model.kinematics import (  # noqa: E402
     cable_jacobian,
     cable_lengths,
     crossing_lengths,
@@ -35,16 +37,17 @@ from sccm_jax.kinematics import (  # noqa: E402
     link_frames,
     segment_angles,
 )
-from sccm_jax.modal import modes, natural_frequencies  # noqa: E402
-from sccm_jax.planning import Waypoint, plan_trajectory  # noqa: E402
-from sccm_jax.statics import equilibrium, holding_tensions, tangent_stiffness  # noqa: E402
-from sccm_jax.stiffness import (  # noqa: E402
+from sccm_jax.model.modal import modes, natural_frequencies  # noqa: E402
+from sccm_jax.model.statics import equilibrium, holding_tensions, tangent_stiffness  # noqa: E402
+from sccm_jax.model.stiffness import (  # noqa: E402
     cartesian_stiffness,
     critical_tension,
     end_stiffness,
     joint_stiffness,
     joint_stiffness_parts,
 )
+from sccm_jax.sim.planning import Waypoint, plan_trajectory  # noqa: E402
+from sccm_jax.sim.rollout import Scenario, Settings, simulate, simulate_plan  # noqa: E402
 
 __version__ = "0.1.0"
 

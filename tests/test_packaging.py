@@ -11,8 +11,8 @@ from pathlib import Path
 import pytest
 
 import sccm_jax as sj
-from sccm_jax import resources
-from sccm_jax.arm import resolve_path
+from sccm_jax.config import resources
+from sccm_jax.config.fields import resolve_path
 
 REPO = Path(__file__).resolve().parent.parent
 

@@ -6,9 +6,9 @@ import pytest
 from PIL import Image, ImageSequence
 
 import sccm_jax as sj
-from sccm_jax import render
-from sccm_jax.clearance import make_slit
+from sccm_jax.app import render
 from sccm_jax.errors import InputError
+from sccm_jax.model.clearance import make_slit
 
 
 def bending_rollout(arm, samples=11, seconds=1.0):

@@ -13,9 +13,12 @@ from pathlib import Path
 
 import numpy as np
 
-from sccm_jax import dynamics as dy
-from sccm_jax.arm import Arm, resolve_path
-from sccm_jax.io import save_figure, to_jsonable, write_json, write_npz
+from sccm_jax.app.io import save_figure, to_jsonable, write_json, write_npz
+from sccm_jax.config.fields import resolve_path
+from sccm_jax.config.scenario import load_scenario
+from sccm_jax.model.arm import Arm
+from sccm_jax.sim import rollout as dy
+from sccm_jax.studies.base import paper_row as _row
 
 DEFAULT_SCENARIO = "configs/scenarios/paper_trajectory.toml"
 SEGMENTS_SHOWN = (0, 2, 4)  # the paper's 1st, 3rd and 5th segments
@@ -201,22 +204,12 @@ def run(
     ``trajectory.npz`` and (figures_on) the figures into `out_dir`; returns numbers, files and
     figure paths."""
     if not isinstance(scenario, dy.Scenario):
-        scenario = dy.load_scenario(scenario)
+        scenario = load_scenario(scenario)
     plan, sim = dy.simulate(arm, scenario, progress=progress, raise_on_failure=raise_on_failure)
     out_dir = Path(out_dir)
     npz = save_npz(out_dir / "trajectory.npz", scenario.arm_for(arm), scenario, plan, sim)
     figs = figures(arm, plan, sim, out_dir) if figures_on else []
     return {"numbers": summary_numbers(arm, plan, sim), "files": [npz], "figures": figs}
-
-
-def _row(quantity, paper, model, difference="", cause=""):
-    return {
-        "quantity": quantity,
-        "paper": paper,
-        "model": model,
-        "difference": difference,
-        "cause": cause,
-    }
 
 
 def comparison_rows(numbers: dict) -> list[dict]:
@@ -235,6 +228,7 @@ def comparison_rows(numbers: dict) -> list[dict]:
             if n["cable_length_change_max_mm"] < paper.TRAJECTORY_CABLE_CHANGE_MAX_MM
             else "exceeds",
             "assumed trajectory (bends of Eq. 33, at most 15 deg per segment)",
+            key=paper.KEY_FIG12_CABLE_CHANGE,
         ),
         _row(
             "length change by segment, base to tip [mm]",
@@ -250,6 +244,7 @@ def comparison_rows(numbers: dict) -> list[dict]:
             f"{n['driving_tension_max_n']:.1f} at {n['driving_tension_max_time_s']:.1f} s",
             f"{n['driving_tension_max_n'] - paper.TRAJECTORY_DRIVING_PEAK_N:+.1f}",
             assumed,
+            key=paper.KEY_FIG16_DRIVING_PEAK,
         ),
         _row(
             "time with every driving tension < 50 N",
@@ -257,6 +252,7 @@ def comparison_rows(numbers: dict) -> list[dict]:
             f"{100 * n['driving_below_50n_fraction']:.0f}%",
             "",
             assumed,
+            key=paper.KEY_FIG16_DRIVING_MOSTLY_BELOW,
         ),
         _row(
             "smallest driving tension [N]",
@@ -271,6 +267,7 @@ def comparison_rows(numbers: dict) -> list[dict]:
             f"{n['linkage_tension_max_n']:.1f}",
             "within" if n["linkage_tension_max_n"] < paper.TRAJECTORY_LINKAGE_MAX_N else "exceeds",
             "linkage pretension 40 N assumed",
+            key=paper.KEY_FIG19_LINKAGE_PEAK,
         ),
         _row(
             "largest joint deviation from the plan [deg] (Fig. 13-15)",
@@ -278,6 +275,7 @@ def comparison_rows(numbers: dict) -> list[dict]:
             f"{n['joint_deviation_max_deg']:.3f} at {n['joint_deviation_max_time_s']:.1f} s",
             "no jitter reproduced",
             "assumed legs of 10 s start and stop with zero acceleration (minimum jerk)",
+            key=paper.KEY_FIG13_JOINT_JITTER,
         ),
         _row(
             "largest spread of joint angles within a segment [deg]",
@@ -296,20 +294,22 @@ def comparison_rows(numbers: dict) -> list[dict]:
     ]
 
 
-def reproduce(arm: Arm, out_dir, quick: bool) -> dict:
+def reproduce(arm: Arm, out_dir, quick: bool, progress=None) -> dict:
     """`sccm reproduce` study: the assumed paper trajectory (Sec. 5.4, Fig. 12-21).
+
+    progress: callback of one progress line (the app's printer; None: silent).
 
     quick: the same trajectory at a 5 ms step (Jacobian every 10 steps) instead of 2 ms.
     """
     import dataclasses
 
-    scenario = dy.load_scenario(DEFAULT_SCENARIO).for_segments(arm.n_segments)
+    scenario = load_scenario(DEFAULT_SCENARIO).for_segments(arm.n_segments)
     if quick:
         settings = dataclasses.replace(
             scenario.settings, time_step=5e-3, output_every=2, jacobian_every=10
         )
         scenario = dataclasses.replace(scenario, settings=settings)
-    result = run(arm, scenario, Path(out_dir), progress=dy.print_progress)
+    result = run(arm, scenario, Path(out_dir), progress=progress)
     numbers = result["numbers"]
     write_json(Path(out_dir) / "trajectory.json", numbers)
     s = scenario.settings

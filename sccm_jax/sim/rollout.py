@@ -4,9 +4,9 @@ Equation of motion (Eq. 28), the rigid chain driven by the cable network::
 
     M(theta) theta_dd + bias(theta, theta_dot) = f(theta, theta_dot, t),
 
-M and bias (Coriolis, centrifugal and gravity forces) from `sccm_jax.chain` (the tool fixed to
+M and bias (Coriolis, centrifugal and gravity forces) from `sccm_jax.model.chain` (the tool fixed to
 the last link when asked), f [N m] the generalized applied force: by default the cable network
-of `sccm_jax.cables.cable_forces` (driving cables with capstan friction, Eq. 18, 30-32, and
+of `sccm_jax.model.cables.cable_forces` (driving cables with capstan friction, Eq. 18, 30-32, and
 linkage cables with damping, Eq. 29) at the motor take-up ``l_m(t)`` of the plan.
 
 Integrators (one step of size h from (theta, v) = (theta_n, theta_dot_n); ``g = f - bias``):
@@ -38,7 +38,6 @@ is frozen at the last good one; `simulate` then raises `PhysicalFailure` naming 
 from __future__ import annotations
 
 import dataclasses
-import sys
 import time as _time
 from collections.abc import Callable
 from typing import NamedTuple
@@ -47,12 +46,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sccm_jax.arm import Arm
-from sccm_jax.cables import cable_energy, cable_forces, cable_state
-from sccm_jax.chain import bias_forces, gravity_potential, kinetic_energy, mass_matrix
 from sccm_jax.errors import InputError, PhysicalFailure
-from sccm_jax.kinematics import end_pose
-from sccm_jax.planning import Plan, motor_at
+from sccm_jax.model.arm import Arm
+from sccm_jax.model.cables import cable_energy, cable_forces, cable_state, rest_lengths
+from sccm_jax.model.chain import bias_forces, gravity_potential, kinetic_energy, mass_matrix
+from sccm_jax.model.kinematics import end_pose
+from sccm_jax.sim.planning import Plan, motor_at
 
 # integrator name -> gamma of the linearly implicit scheme (None: explicit)
 INTEGRATORS: dict[str, float | None] = {
@@ -281,10 +280,12 @@ def advance(
 
 def cable_force_fn(arm: Arm, plan_time: jax.Array, motor: jax.Array) -> ForceFn:
     """f(theta, theta_dot, t) of the cable network (`cables.cable_forces`) driven by the motor
-    take-up knots `motor` (K, W) [m] at `plan_time` (K,) [s], linear in between (`motor_at`)."""
+    take-up knots `motor` (K, W) [m] at `plan_time` (K,) [s], linear in between (`motor_at`).
+    The arm-only rest lengths l0 (Eq. 32) are computed once here, not in every force call."""
+    rest = rest_lengths(arm)
 
     def force(theta, theta_dot, t):
-        return cable_forces(arm, theta, theta_dot, motor_at(plan_time, motor, t))
+        return cable_forces(arm, theta, theta_dot, motor_at(plan_time, motor, t), rest=rest)
 
     return force
 
@@ -458,11 +459,6 @@ def simulate_plan(
     )
 
 
-def print_progress(line: str) -> None:
-    """Progress reporter for long runs: one line on stderr."""
-    print(f"  simulate: {line}", file=sys.stderr, flush=True)
-
-
 # ------------------------------------------------------------------------------------------
 # Scenarios: a plan and how to simulate it (configs/scenarios/*.toml)
 # ------------------------------------------------------------------------------------------
@@ -520,175 +516,9 @@ class Scenario:
         return dataclasses.replace(self, waypoints=tuple(fit(wp) for wp in self.waypoints))
 
 
-_SCENARIO_KEYS = {
-    "": {"name", "description", "plan", "simulation"},
-    "plan": {
-        "sample_dt_s",
-        "ik_damping_m_per_rad",
-        "ik_tolerance_m",
-        "joint_limit_deg",
-        "waypoints",
-    },
-    "plan.waypoints": {"time_s", "segment_angles_deg", "end_position_m", "leg"},
-    "simulation": {
-        "end_time_s",
-        "integrator",
-        "time_step_s",
-        "output_dt_s",
-        "jacobian_every",
-        "tool",
-        "friction",
-        "linkage_damping",
-        "gravity_m_s2",
-        "chain_backend",
-        "angle_limit_rad",
-        "energy_limit_j",
-        "chunks",
-    },
-}
-
-
-def load_scenario(path) -> Scenario:
-    """Read and validate a scenario TOML (see configs/scenarios/paper_trajectory.toml)."""
-    import tomllib
-
-    from sccm_jax.arm import resolve_path
-    from sccm_jax.errors import ConfigError
-
-    p = resolve_path(path)
-    if not p.exists():
-        raise ConfigError(str(path), "<file>", "file not found")
-    try:
-        data = tomllib.loads(p.read_text())
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(str(path), "<file>", f"not valid TOML: {e}") from None
-    return scenario_from_dict(data, source=str(path))
-
-
-def scenario_from_dict(data: dict, source: str = "<dict>") -> Scenario:
-    """Validate a parsed scenario mapping; ConfigError naming the key and the reason."""
-    from sccm_jax.errors import ConfigError
-    from sccm_jax.planning import Waypoint
-
-    def fail(key, reason):
-        raise ConfigError(source, key, reason)
-
-    def check_keys(table, section):
-        if not isinstance(table, dict):
-            fail(section, "must be a table")
-        for key in table:
-            if key not in _SCENARIO_KEYS[section]:
-                fail(f"{section}.{key}".lstrip("."), "unknown key")
-
-    def number(table, key, section, default=None, positive=True):
-        if key not in table:
-            if default is None:
-                fail(f"{section}.{key}", "missing required key")
-            return default
-        x = table[key]
-        if isinstance(x, bool) or not isinstance(x, int | float) or not np.isfinite(x):
-            fail(f"{section}.{key}", f"must be a finite number, got {x!r}")
-        if positive and x <= 0:
-            fail(f"{section}.{key}", f"must be positive, got {x}")
-        return float(x)
-
-    def flag(table, key, section, default):
-        x = table.get(key, default)
-        if not isinstance(x, bool):
-            fail(f"{section}.{key}", f"must be true or false, got {x!r}")
-        return x
-
-    check_keys(data, "")
-    plan = data.get("plan")
-    if plan is None:
-        fail("plan", "missing required table")
-    check_keys(plan, "plan")
-    sim = data.get("simulation", {})
-    check_keys(sim, "simulation")
-    raw = plan.get("waypoints")
-    if not isinstance(raw, list) or len(raw) < 2:
-        fail("plan.waypoints", "needs at least two [[plan.waypoints]] tables")
-    waypoints = []
-    for i, wp in enumerate(raw):
-        sec = f"plan.waypoints[{i}]"
-        if not isinstance(wp, dict):
-            fail(sec, "must be a table")
-        for key in wp:
-            if key not in _SCENARIO_KEYS["plan.waypoints"]:
-                fail(f"{sec}.{key}", "unknown key")
-        t = number(wp, "time_s", sec, positive=False)
-        seg = pos = None
-        try:
-            if "segment_angles_deg" in wp:
-                seg = np.deg2rad(np.asarray(wp["segment_angles_deg"], dtype=float))
-            if "end_position_m" in wp:
-                pos = np.asarray(wp["end_position_m"], dtype=float)
-        except (TypeError, ValueError):
-            fail(sec, "segment_angles_deg / end_position_m must be numbers")
-        leg = wp.get("leg", "cartesian")
-        waypoints.append(Waypoint(t, seg, pos, leg))
-    integ = sim.get("integrator", DEFAULT_INTEGRATOR)
-    if integ not in INTEGRATORS:
-        fail("simulation.integrator", f"must be one of {list(INTEGRATORS)}, got {integ!r}")
-    h = number(sim, "time_step_s", "simulation", 2e-3)
-    out_dt = number(sim, "output_dt_s", "simulation", 0.01)
-    every = int(round(out_dt / h))
-    if every < 1 or abs(every * h - out_dt) > 1e-9 * out_dt:
-        fail("simulation.output_dt_s", f"must be a whole number of time steps ({h} s)")
-    jac_every = sim.get("jacobian_every", 1)
-    if isinstance(jac_every, bool) or not isinstance(jac_every, int) or jac_every < 1:
-        fail("simulation.jacobian_every", f"must be an integer >= 1, got {jac_every!r}")
-    if every % jac_every and jac_every % every:
-        fail(
-            "simulation.jacobian_every",
-            f"must divide or be a multiple of the {every} steps per output sample",
-        )
-    backend = sim.get("chain_backend", "recursive")
-    if backend not in ("recursive", "mjx"):
-        fail("simulation.chain_backend", f"must be 'recursive' or 'mjx', got {backend!r}")
-    gravity = sim.get("gravity_m_s2")
-    if gravity is not None:
-        ok = isinstance(gravity, list) and len(gravity) == 3
-        if not ok or not all(isinstance(g, int | float) and np.isfinite(g) for g in gravity):
-            fail("simulation.gravity_m_s2", "must be a list of 3 finite numbers [m/s^2]")
-        gravity = tuple(float(g) for g in gravity)
-    chunks = sim.get("chunks", 1)
-    if isinstance(chunks, bool) or not isinstance(chunks, int) or chunks < 1:
-        fail("simulation.chunks", f"must be an integer >= 1, got {chunks!r}")
-    name = data.get("name", "scenario")
-    if not isinstance(name, str):
-        fail("name", "must be a string")
-    limit = plan.get("joint_limit_deg")
-    settings = Settings(
-        integrator=integ,
-        time_step=h,
-        output_every=every,
-        jacobian_every=jac_every,
-        tool=flag(sim, "tool", "simulation", True),
-        backend=backend,
-        angle_limit=number(sim, "angle_limit_rad", "simulation", 1.0),
-        energy_limit=number(sim, "energy_limit_j", "simulation", 10.0),
-    )
-    return Scenario(
-        name=name,
-        waypoints=tuple(waypoints),
-        settings=settings,
-        sample_dt=number(plan, "sample_dt_s", "plan", 0.01),
-        ik_damping=number(plan, "ik_damping_m_per_rad", "plan", 1e-3),
-        ik_tolerance=number(plan, "ik_tolerance_m", "plan", 1e-4),
-        joint_limit=None if limit is None else np.deg2rad(number(plan, "joint_limit_deg", "plan")),
-        end_time=number(sim, "end_time_s", "simulation", 0.0) or None,
-        friction=flag(sim, "friction", "simulation", True),
-        linkage_damping=flag(sim, "linkage_damping", "simulation", True),
-        gravity=gravity,
-        chunks=chunks,
-        source=source,
-    )
-
-
 def plan_scenario(arm: Arm, scenario: Scenario) -> Plan:
     """The scenario's plan (`planning.plan_trajectory` with its waypoints and options)."""
-    from sccm_jax.planning import plan_trajectory
+    from sccm_jax.sim.planning import plan_trajectory
 
     return plan_trajectory(
         arm,
@@ -713,6 +543,8 @@ def simulate(
     time), unless `raise_on_failure` is False for the latter.
     """
     if not isinstance(scenario, Scenario):
+        from sccm_jax.config.scenario import load_scenario  # a path: the config layer reads it
+
         scenario = load_scenario(scenario)
     arm = scenario.arm_for(arm)
     plan = plan_scenario(arm, scenario)

@@ -1,16 +1,16 @@
 """Animations of a rollout (GIF or MP4) and its replay in the MuJoCo viewer.
 
-Output code (it writes files): the arm is the exported MJCF (`sccm_jax.mjcf.export_mjcf`, camera,
+App layer (it writes files): the arm is the exported MJCF (`model.mjcf.export_mjcf`: camera,
 light, floor), posed frame by frame from theta(t) with MuJoCo C's kinematics. Two renderers:
 
 * ``"mujoco"``: MuJoCo's offscreen OpenGL renderer (`mujoco.Renderer`). It needs a headless GL:
-  ``MUJOCO_GL=egl`` (libEGL, set here by default when there is no display) or ``osmesa``;
+  ``MUJOCO_GL=egl`` (libEGL, set by ``import sccm_jax`` when there is no display) or ``osmesa``;
 * ``"matplotlib"``: a 3-D line drawing of the same link frames (links as thick segments at
   their diameters, the tool, the slit plates), used when no GL context can be made.
 
 ``backend="auto"`` tries MuJoCo first and falls back. GIF is written with Pillow (a dependency
 of matplotlib); MP4 only where an ``ffmpeg`` executable exists. Slit plates (a
-`sccm_jax.clearance.Slit`) are drawn as boxes: the slit's plates are unbounded across the slit,
+`model.clearance.Slit`) are drawn as boxes: the slit's plates are unbounded across the slit,
 drawn `plate_width` wide.
 """
 
@@ -24,8 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from sccm_jax.arm import Arm
 from sccm_jax.errors import InputError
+from sccm_jax.model.arm import Arm
 
 BACKENDS = ("auto", "mujoco", "matplotlib")
 PLATE_RGBA = (0.35, 0.55, 0.85, 0.6)
@@ -53,7 +53,7 @@ def scene_model(arm: Arm, slit=None, tool: bool = True, plate_width: float = 0.3
     (visual only: no contacts, no mass). Returns ``(MjModel, MjData)``."""
     import mujoco
 
-    from sccm_jax.mjcf import export_mjcf
+    from sccm_jax.model.mjcf import export_mjcf
 
     spec = mujoco.MjSpec.from_string(export_mjcf(arm, tool=tool, scene=True))
     if slit is not None:
@@ -92,7 +92,7 @@ def _posed(model, data, arm: Arm, theta_rows: np.ndarray):
     """Yield data posed at every theta row (MuJoCo kinematics only)."""
     import mujoco
 
-    from sccm_jax.mjcf import theta_to_qpos
+    from sccm_jax.model.mjcf import theta_to_qpos
 
     for row in theta_rows:
         data.qpos[:] = theta_to_qpos(arm, row)
@@ -249,7 +249,7 @@ def render_rollout(
     `max_frames` (spread over the rollout), theta linearly interpolated between samples.
     Returns ``{"path", "frames", "width", "height", "backend", "fallback_reason"}``.
     """
-    from sccm_jax import io
+    from sccm_jax.app import io
 
     path = Path(path)
     fmt = path.suffix.lower().lstrip(".")
@@ -309,7 +309,7 @@ def render_rollout(
 def load_rollout(path) -> dict:
     """time, theta and (when saved) the slit of a rollout file (``trajectory.npz`` of
     `sccm simulate`, ``series.npz`` of `sccm slit`): keys time, theta, slit (or None)."""
-    from sccm_jax.clearance import make_slit
+    from sccm_jax.model.clearance import make_slit
 
     path = Path(path)
     if not path.exists():
@@ -361,7 +361,7 @@ def replay(path, arm: Arm | None = None, speed: float = 1.0, loop: bool = False)
     import mujoco.viewer
 
     import sccm_jax as sj
-    from sccm_jax.mjcf import theta_to_qpos
+    from sccm_jax.model.mjcf import theta_to_qpos
 
     rollout = load_rollout(path)
     arm = sj.load_arm() if arm is None else arm

@@ -29,7 +29,7 @@ import math
 
 import numpy as np
 
-from sccm_jax.arm import Arm, driving_cable_stiffness, linkage_stiffness
+from sccm_jax.model.arm import Arm, driving_cable_stiffness, linkage_stiffness
 
 SAFETY = 0.5  # fraction of the explicit stability limit 2 / omega_max used by `stable_timestep`
 
