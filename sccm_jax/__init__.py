@@ -11,7 +11,8 @@ import sys
 # machine a 60 x 60 triangular solve ran ~40x slower under load). Set before that first call.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 # MuJoCo picks its OpenGL platform when it is imported: without a display, the offscreen
-# renderer (sccm_jax.app.render) needs EGL (an explicit MUJOCO_GL is kept; no GL: matplotlib fallback).
+# renderer (sccm_jax.app.render) needs EGL (an explicit MUJOCO_GL is kept; no GL: a matplotlib
+# fallback).
 if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")) and sys.platform.startswith(
     "linux"
 ):

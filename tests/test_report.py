@@ -7,6 +7,7 @@ import json
 import re
 from pathlib import Path
 
+import pytest
 import tomli_w
 from conftest import PAPER, small_dict
 
@@ -35,12 +36,16 @@ def test_quick_report_on_a_reduced_arm(tmp_path):
     assert rc == 0 and data["complete"]
     figures = [Path(f) for s in data["studies"].values() for f in s["figures"]]
     assert figures
-    embedded = re.findall(r"data:image/png;base64,([A-Za-z0-9+/=]+)", page)
+    embedded = re.findall(r"data:image/(?:png|gif);base64,([A-Za-z0-9+/=]+)", page)
     assert len(embedded) == len(figures)
     for fig, data64 in zip(figures, embedded, strict=True):
         assert fig.stat().st_size > 0
         assert base64.b64decode(data64) == fig.read_bytes()  # viewable offline
         assert f"]({fig.relative_to(out).as_posix()})" in md
+    # the rollouts of the trajectory and slit studies are animated and embedded
+    gifs = {f.parent.name for f in figures if f.suffix == ".gif"}
+    assert gifs == {"trajectory", "slit_crossing"}
+    assert page.index("<h2>Summary</h2>") < page.index("<h2>The arm</h2>")
     for name, study in data["studies"].items():
         assert study["rows"], f"{name} has no rows"
         for row in study["rows"]:
@@ -79,7 +84,7 @@ def test_failed_study_is_reported_and_others_run(tmp_path, monkeypatch, capsys):
     }
     monkeypatch.setattr(report, "STUDIES", studies)
     rep = report.reproduce(str(PAPER), tmp_path, quick=True)
-    progress = capsys.readouterr().out
+    progress = capsys.readouterr().err
     assert "[1/3] broken" in progress and "[3/3] no_figure" in progress
     st = rep["studies"]
     assert st["broken"]["status"] == "failed" and "boom at step 3" in st["broken"]["error"]
@@ -99,6 +104,39 @@ def test_failed_study_is_reported_and_others_run(tmp_path, monkeypatch, capsys):
     assert "oscillation amplitude 3.8 mm" in md.split("## Paper numbers without a model row")[1]
     assert "a note" in (tmp_path / "report.html").read_text()
     assert not list(tmp_path.glob(".*.tmp"))  # atomic writes leave no temporary files
+
+
+@pytest.mark.parametrize(
+    "row, verdict",
+    [
+        ({"paper": "304.3", "model": "17.5", "difference": "x0.06"}, "differ"),
+        ({"paper": "17.8", "model": "19.7", "difference": "x1.05"}, "match"),
+        ({"paper": "< 100", "model": "8.1", "difference": "within"}, "match"),
+        ({"paper": "about 70", "model": "38.4", "difference": "-31.6"}, "differ"),
+        ({"paper": 6.0, "model": 6.0, "difference": 0.0}, "match"),
+        ({"paper": "x100", "model": "x0.755", "difference": "opposite direction"}, "differ"),
+        ({"paper": "not reported", "model": "8.06", "difference": ""}, "n/a"),
+        ({"paper": "0.172", "model": "-4.01", "difference": "buckled"}, "differ"),
+    ],
+)
+def test_row_verdict(row, verdict):
+    assert report.row_verdict(row) == verdict
+
+
+def test_summary_counts_and_says_why():
+    rows = [
+        {"quantity": "k", "paper": "304.3", "model": "17.5", "difference": "x0.06", "cause": "d"},
+        {"quantity": "f", "paper": "17.8", "model": "19.7", "difference": "x1.05", "cause": ""},
+    ]
+    rep = {
+        "studies": {
+            "fig7": {"status": "ok", "rows": rows},
+            "fig9": {"status": "failed", "error": "boom", "rows": []},
+        }
+    }
+    (title7, match, differ, why), failed = report.summary_table(rep)
+    assert (match, differ) == (1, 1) and why == "k: paper 304.3, model 17.5. d"
+    assert failed[1] == "-" and "STUDY FAILED: boom" in failed[3]
 
 
 def test_every_paper_number_has_a_row_key():

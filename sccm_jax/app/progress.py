@@ -37,7 +37,8 @@ def format_seconds(seconds: float) -> str:
     return f"{hours} h {minutes:02d} min"
 
 
-def _emit(line: str) -> None:
+def emit(line: str) -> None:
+    """One progress line on stderr (nothing with --quiet)."""
     if not _QUIET:
         print(line, file=sys.stderr, flush=True)
 
@@ -79,14 +80,14 @@ class Progress:
         self._last = now
         eta = self.eta(now)
         tail = "" if eta is None or self.done >= self.total else f", ETA {format_seconds(eta)}"
-        _emit(
+        emit(
             f"  {self.label}: {self.done}/{self.total} ({100 * self.done / self.total:.0f} %), "
             f"{format_seconds(now - self.start)} elapsed{tail}"
         )
 
     def close(self) -> float:
         wall = time.perf_counter() - self.start
-        _emit(f"  {self.label}: done in {format_seconds(wall)}")
+        emit(f"  {self.label}: done in {format_seconds(wall)}")
         return wall
 
 
@@ -135,13 +136,13 @@ def phase(
     start = time.perf_counter()
     stop = threading.Event()
     note = "" if expected is None else f" (last time {format_seconds(expected)})"
-    _emit(f"  {label}{note} ...")
+    emit(f"  {label}{note} ...")
 
     def beat() -> None:
         while not stop.wait(heartbeat):
             elapsed = time.perf_counter() - start
             eta = "" if expected is None else f", ETA {format_seconds(max(expected - elapsed, 0))}"
-            _emit(f"  {label}: {format_seconds(elapsed)} elapsed{eta}")
+            emit(f"  {label}: {format_seconds(elapsed)} elapsed{eta}")
 
     thread = threading.Thread(target=beat, daemon=True)
     if not _QUIET:
@@ -153,6 +154,6 @@ def phase(
     finally:
         stop.set()
         wall = time.perf_counter() - start
-        _emit(f"  {label}: {'done' if ok else 'stopped'} after {format_seconds(wall)}")
+        emit(f"  {label}: {'done' if ok else 'stopped'} after {format_seconds(wall)}")
         if ok and key is not None:
             _store_duration(key, wall)

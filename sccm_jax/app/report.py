@@ -19,7 +19,7 @@ import time
 import traceback
 from pathlib import Path
 
-from sccm_jax.app import io
+from sccm_jax.app import io, progress
 from sccm_jax.config.arm import DEFAULT_CONFIG, load_arm
 from sccm_jax.config.fields import resolve_path
 from sccm_jax.studies import (
@@ -208,12 +208,21 @@ def reproduce(
     mode = "quick" if quick else "full"
     print(f"sccm reproduce ({mode} mode, expected: {_expected(quick)})", flush=True)
     results, t_all = {}, time.perf_counter()
+    keys = {n: f"reproduce:{resolve_path(config)}:{n}:{mode}" for n in names}
     for i, name in enumerate(names, 1):
         study = STUDIES[name]
-        print(f"[{i}/{len(names)}] {name}: {study.title} ...", flush=True)
+        last = [progress.last_duration(keys[n]) for n in names[i - 1 :]]
+        left = (
+            f", ETA {progress.format_seconds(sum(last))} for the rest (last run)"
+            if all(t is not None for t in last)
+            else ""
+        )
+        progress.emit(f"[{i}/{len(names)}] {name}: {study.title}{left}")
         t0 = time.perf_counter()
         try:
-            res = _checked(study.reproduce(arm, out_dir / name, quick))
+            with progress.phase(name, key=keys[name]):
+                res = _checked(study.reproduce(arm, out_dir / name, quick))
+                res["figures"] += _animations(arm, out_dir / name)
             res["status"] = "ok"
         except Exception as e:  # a failed study is reported, the others still run
             res = {
@@ -224,7 +233,6 @@ def reproduce(
             }
             res["traceback"] = traceback.format_exc()
         res["seconds"] = time.perf_counter() - t0
-        print(f"      {res['status']} in {res['seconds']:.1f} s", flush=True)
         results[name] = res
     missing = missing_rows(results)
     ok = all(r["status"] == "ok" for r in results.values())
@@ -257,6 +265,16 @@ def reproduce(
     if missing:
         print(f"paper numbers without a model row: {len(missing)} (listed in the report)")
     return report
+
+
+def _animations(arm, study_dir: Path) -> list[Path]:
+    """An animation of the rollout a study saved (trajectory.npz, series.npz), if any."""
+    from sccm_jax.app import render
+
+    for name in ("trajectory.npz", "series.npz"):
+        if (study_dir / name).exists():
+            return [render.animate_file(arm, study_dir / name, study_dir / "animation.gif")["path"]]
+    return []
 
 
 def _checked(res) -> dict:
@@ -340,9 +358,85 @@ def _fmt(v) -> str:
 # ------------------------------------------------------------------------------------------
 
 
+_AGREE = ("within", "agree", "none", "same", "reproduced", "match")
+_NO_PAPER = ("", "-", "not reported", "not stated", "n/a")
+
+
+def row_verdict(row: dict, rel: float = 0.1) -> str:
+    """'match', 'differ' or 'n/a' for a report row.
+
+    n/a: the paper gives no number, or the row states no difference. match: the difference says
+    so (within, agrees, ...), or is a ratio ``xR`` with ``|R - 1| <= rel``, or a signed difference
+    within `rel` of the paper's number. Anything else (a ratio further off, "opposite
+    direction", "buckled", "exceeds", ...) differs."""
+    paper_value = str(row.get("paper") if row.get("paper") is not None else "").strip().lower()
+    diff = str(row.get("difference") if row.get("difference") is not None else "").strip()
+    if paper_value in _NO_PAPER or paper_value.startswith("not ") or not diff:
+        return "n/a"
+    low = diff.lower()
+    if low.startswith(_AGREE):
+        return "match"
+    ratio = re.fullmatch(r"x\s*([0-9.eE+-]+)", low)
+    if ratio:
+        return "match" if abs(float(ratio.group(1)) - 1.0) <= rel else "differ"
+    numbers = re.findall(r"[-+]?\d*\.?\d+(?:[eE][-+]?\d+)?", paper_value)
+    try:
+        value = float(low)
+    except ValueError:
+        return "differ"
+    if not numbers:
+        return "differ"
+    return "match" if abs(value) <= rel * abs(float(numbers[0])) else "differ"
+
+
+def summary_table(report: dict) -> list[tuple]:
+    """Per study: its title, rows matching the paper, rows differing, and why (the first
+    differing row with its stated cause)."""
+    table = []
+    for name, res in report["studies"].items():
+        title = STUDIES[name].title
+        if res["status"] != "ok":
+            table.append((title, "-", "-", f"STUDY FAILED: {res['error']}"))
+            continue
+        verdicts = [(row_verdict(r), r) for r in res["rows"]]
+        match = sum(v == "match" for v, _ in verdicts)
+        differ = [r for v, r in verdicts if v == "differ"]
+        why = "" if differ else ("all compared numbers agree" if match else "no paper number")
+        for r in differ:
+            cause = str(r.get("cause") or "").strip()
+            if cause and cause != "as above":
+                why = f"{r['quantity']}: paper {r['paper']}, model {r['model']}. {cause}"
+                break
+        table.append((title, match, len(differ), why))
+    return table
+
+
+def _summary(report: dict) -> list[tuple]:
+    """The report's first screen: the verdict, per study, in a few lines."""
+    table = summary_table(report)
+    match = sum(r[1] for r in table if isinstance(r[1], int))
+    differ = sum(r[2] for r in table if isinstance(r[2], int))
+    failed = [r[0] for r in table if r[1] == "-"]
+    text = (
+        f"Of the paper's numbers that the model reproduces ({match + differ} compared), {match} "
+        f"match (within 10 % or as stated) and {differ} differ; "
+        + (f"{len(failed)} studies FAILED. " if failed else "every study ran. ")
+        + "Kinematics, the cable network and the rigid chain agree with MuJoCo C to round-off "
+        "(tests); the differences come from values the paper does not state (assumed, listed "
+        "below) and from the exact cable-length Hessian, with which tension softens the arm "
+        "where the paper reports stiffening (see each study's cause)."
+    )
+    return [
+        ("h", 2, "Summary"),
+        ("p", text),
+        ("table", ("study", "match", "differ", "why (first difference and its cause)"), table),
+    ]
+
+
 def _document(report: dict, arm) -> list[tuple]:
     """The report as blocks: ("h", level, text), ("p", text), ("table", header, rows),
-    ("code", text), ("img", path)."""
+    ("code", text), ("img", path). Summary first, then each study (its rows, figures and
+    animation), then the arm, the assumed values and the paper numbers without a row."""
     mode = "quick" if report["quick"] else "full"
     doc: list[tuple] = [
         ("h", 1, "sccm_jax: reproduction of the SCCM stiffness and dynamics paper"),
@@ -353,23 +447,8 @@ def _document(report: dict, arm) -> list[tuple]:
             + ", ".join(f"{k} {v}" for k, v in report["versions"].items())
             + ".",
         ),
-        ("h", 2, "The arm"),
-        ("table", ("quantity", "value"), arm_summary(arm)),
-        ("h", 2, "Assumed values and numerical choices (the paper does not state them)"),
-        ("table", ("key = value", "note"), assumed_values(report["config"])),
-        ("h", 2, "Paper against model"),
+        *_summary(report),
     ]
-    rows = []
-    for name, res in report["studies"].items():
-        if res["status"] != "ok":
-            rows.append((name, "STUDY FAILED", "", res["error"], "", "see its section"))
-        rows += [(name, *(_fmt(r.get(k)) for k in ROW_KEYS)) for r in res["rows"]]
-    doc.append(("table", ("study", *ROW_KEYS), rows))
-    doc.append(("h", 2, "Paper numbers without a model row"))
-    if report["missing"]:
-        doc.append(("table", ("paper number (study)",), [(m,) for m in report["missing"]]))
-    else:
-        doc.append(("p", "None: every number the paper reports (of the studies run) has a row."))
     for name, res in report["studies"].items():
         doc += [
             ("h", 2, STUDIES[name].title),
@@ -377,8 +456,22 @@ def _document(report: dict, arm) -> list[tuple]:
         ]
         if res["status"] != "ok":
             doc.append(("code", res.get("traceback", res["error"])))
+        if res["rows"]:
+            rows = [(*(_fmt(r.get(k)) for k in ROW_KEYS), row_verdict(r)) for r in res["rows"]]
+            doc.append(("table", (*ROW_KEYS, "verdict"), rows))
         doc += [("p", note) for note in res.get("notes", [])]
         doc += [("img", Path(fig)) for fig in res["figures"]]
+    doc += [
+        ("h", 2, "The arm"),
+        ("table", ("quantity", "value"), arm_summary(arm)),
+        ("h", 2, "Assumed values and numerical choices (the paper does not state them)"),
+        ("table", ("key = value", "note"), assumed_values(report["config"])),
+        ("h", 2, "Paper numbers without a model row"),
+    ]
+    if report["missing"]:
+        doc.append(("table", ("paper number (study)",), [(m,) for m in report["missing"]]))
+    else:
+        doc.append(("p", "None: every number the paper reports (of the studies run) has a row."))
     return doc
 
 
@@ -428,9 +521,8 @@ def _html(doc: list[tuple]) -> str:
             parts.append(f"<pre>{esc(block[1])}</pre>")
         elif kind == "img":
             data = base64.b64encode(block[1].read_bytes()).decode()
-            parts.append(
-                f"<p><img src='data:image/png;base64,{data}' alt='{esc(block[1].name)}'></p>"
-            )
+            mime = "image/gif" if block[1].suffix.lower() == ".gif" else "image/png"
+            parts.append(f"<p><img src='data:{mime};base64,{data}' alt='{esc(block[1].name)}'></p>")
         else:
             _, header, rows = block
             parts.append("<table><tr>" + "".join(f"<th>{esc(h)}</th>" for h in header) + "</tr>")

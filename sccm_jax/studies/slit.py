@@ -535,6 +535,19 @@ def crossing_figure(sims: dict[str, dict], scenario: SlitScenario, tool_height: 
     return save_figure(fig, path)
 
 
+def write_series(path, arm: Arm, sim: dict):
+    """series.npz of a `simulate_crossing` result, with the slit's plates (for `sccm replay`
+    and the animation)."""
+    from sccm_jax.app import io
+
+    return io.write_npz(
+        path,
+        **{k: sim[k] for k in ("time", "theta", "tool", "tool_plan", "clearances")},
+        body_names=np.asarray(body_names(arm)),
+        **{f"slit_{f}": np.asarray(getattr(sim["slit"], f)) for f in SLIT_FIELDS},
+    )
+
+
 def run_scenario(arm: Arm, scenario: SlitScenario, out_dir, config: str = "") -> dict:
     """Simulate the crossing, write series.npz, crossing.png and summary.json; return numbers."""
     from pathlib import Path
@@ -543,13 +556,7 @@ def run_scenario(arm: Arm, scenario: SlitScenario, out_dir, config: str = "") ->
 
     out_dir = Path(out_dir)
     sim = simulate_crossing(arm, scenario)
-    io.write_npz(
-        out_dir / "series.npz",
-        **{k: sim[k] for k in ("time", "theta", "tool", "tool_plan", "clearances")},
-        body_names=np.asarray(body_names(arm)),
-        # the slit's plates, for `sccm replay` and the animation
-        **{f"slit_{f}": np.asarray(getattr(sim["slit"], f)) for f in SLIT_FIELDS},
-    )
+    write_series(out_dir / "series.npz", arm, sim)
     fig = crossing_figure(
         {"model": sim}, scenario, float(arm.tool_height), out_dir / "crossing.png"
     )
@@ -603,6 +610,7 @@ def reproduce(arm: Arm, out_dir, quick: bool, reference: Arm | None = None) -> d
         "mu = 0": simulate_crossing(arm.replace(hole_mu=jnp.zeros(())), scenario, crossing),
     }
     fig = crossing_figure(sims, scenario, float(arm.tool_height), out_dir / "crossing.png")
+    write_series(out_dir / "series.npz", arm, next(iter(sims.values())))  # with friction
     numbers = {k: crossing_numbers(s) for k, s in sims.items()}
     io.write_json(
         out_dir / "slit_crossing.json",
