@@ -427,8 +427,18 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     def progress(done: int, n: int) -> None:
         bar.update(done, n)
 
+    n_sens = min(study.sensitivity_samples, study.samples)
+    sens_bar = Progress("sensitivities (reverse mode, first chunk compiles)", max(n_sens, 1))
     setup = prepare(study, arm)
-    res = run_study(study, arm, out, config=args.config, progress=progress, setup=setup)
+    res = run_study(
+        study,
+        arm,
+        out,
+        config=args.config,
+        progress=progress,
+        setup=setup,
+        sensitivity_progress=lambda done, n: sens_bar.update(done, n),
+    )
     lo, hi = res["p_contact_wilson95"]
     p = res["p_contact"]
     sizes, sec = res["sizes"], res["seconds"]

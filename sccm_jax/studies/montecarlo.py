@@ -410,11 +410,12 @@ def sample_rollout(study: MonteCarloStudy, setup: Setup, index: int) -> dict:
 
 
 def run_sensitivities(
-    study: MonteCarloStudy, setup: Setup, n: int, chunk: int, mesh=None
+    study: MonteCarloStudy, setup: Setup, n: int, chunk: int, mesh=None, progress=None
 ) -> np.ndarray:
-    """(n, 8) gradients of the smallest clearance for samples 0 .. n - 1."""
+    """(n, 8) gradients of the smallest clearance for samples 0 .. n - 1; progress(done, n)
+    after each chunk."""
     data = (distributions(study), setup.arm, setup.crossing)
-    return map_samples(_sensitivity, n, chunk, data, setup.settings, mesh, None, study.batch)
+    return map_samples(_sensitivity, n, chunk, data, setup.settings, mesh, progress, study.batch)
 
 
 def summarize(study: MonteCarloStudy, arm: Arm, res: dict, grads: np.ndarray | None) -> dict:
@@ -587,6 +588,7 @@ def run_study(
     mesh=None,
     progress=None,
     setup: Setup | None = None,
+    sensitivity_progress=None,
 ) -> dict:
     """Run the study, write samples.npz, figures and summary.json to `out_dir`; return the
     summary's results."""
@@ -613,7 +615,9 @@ def run_study(
     n_sens = min(study.sensitivity_samples, study.samples)
     if n_sens:
         small = dataclasses.replace(study, batch=min(study.batch, n_sens))
-        grads = run_sensitivities(small, setup, n_sens, min(study.chunk, n_sens), mesh)
+        grads = run_sensitivities(
+            small, setup, n_sens, min(study.chunk, n_sens), mesh, sensitivity_progress
+        )
     t_sens = time.perf_counter() - t0
     summary = summarize(study, arm, res, grads)
     summary["seconds"] = {"plan": t_plan, "samples": t_samples, "sensitivities": t_sens}
