@@ -128,9 +128,10 @@ def phase(
     label: str, heartbeat: float = 10.0, expected: float | None = None, key: str | None = None
 ):
     """``with phase("compiling the rollout"):`` prints the label, then every `heartbeat` seconds
-    the elapsed time and an ETA, then the time taken. The ETA comes from `expected` seconds or,
-    with a `key`, from the last time this phase finished on this machine (stored in the user
-    cache folder, ``sccm_jax/timings.json``); none on a first run."""
+    (every 30 s after the first minute) the elapsed time and an ETA, then the time taken. The
+    ETA comes from `expected` seconds or, with a `key`, from the last time this phase finished
+    on this machine (stored in the user cache folder, ``sccm_jax/timings.json``); none on a
+    first run."""
     if expected is None and key is not None:
         expected = last_duration(key)
     start = time.perf_counter()
@@ -139,7 +140,8 @@ def phase(
     emit(f"  {label}{note} ...")
 
     def beat() -> None:
-        while not stop.wait(heartbeat):
+        # every `heartbeat` s in the first minute, then every 30 s (or `heartbeat` if longer)
+        while not stop.wait(heartbeat if time.perf_counter() - start < 60 else max(heartbeat, 30)):
             elapsed = time.perf_counter() - start
             eta = "" if expected is None else f", ETA {format_seconds(max(expected - elapsed, 0))}"
             emit(f"  {label}: {format_seconds(elapsed)} elapsed{eta}")
