@@ -1,4 +1,6 @@
 import copy
+import os
+import tempfile
 import tomllib
 from pathlib import Path
 
@@ -6,6 +8,9 @@ import numpy as np
 import pytest
 
 import sccm_jax as sj
+
+# the tests keep the user's cache folder (phase timings of app.progress) untouched
+os.environ["XDG_CACHE_HOME"] = tempfile.mkdtemp(prefix="sccm-tests-cache-")
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER = ROOT / "sccm_jax" / "configs" / "paper.toml"

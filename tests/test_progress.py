@@ -51,6 +51,9 @@ def test_phase_eta_from_the_last_run(capsys, monkeypatch, tmp_path):
     with progress.phase("slit", key="slit/test", heartbeat=60):
         pass
     assert "slit (last time 0 s) ..." in capsys.readouterr().err
+    with progress.phase("slow", expected=0.01, heartbeat=0.05):
+        time.sleep(0.12)
+    assert "longer than last time (0 s)" in capsys.readouterr().err
     try:
         with progress.phase("slit", key="slit/fail", heartbeat=60):
             raise RuntimeError

@@ -143,7 +143,12 @@ def phase(
         # every `heartbeat` s in the first minute, then every 30 s (or `heartbeat` if longer)
         while not stop.wait(heartbeat if time.perf_counter() - start < 60 else max(heartbeat, 30)):
             elapsed = time.perf_counter() - start
-            eta = "" if expected is None else f", ETA {format_seconds(max(expected - elapsed, 0))}"
+            if expected is None:
+                eta = ""
+            elif elapsed < expected:
+                eta = f", ETA {format_seconds(expected - elapsed)}"
+            else:
+                eta = f", longer than last time ({format_seconds(expected)})"
             emit(f"  {label}: {format_seconds(elapsed)} elapsed{eta}")
 
     thread = threading.Thread(target=beat, daemon=True)
