@@ -3,7 +3,7 @@
     python docs/screenshots.py out/reproduce/report.html out/simulate/animation.gif [docs/img]
 
 Needs Chromium (`apt-get install chromium`); the flags are those that work on the project's
-closed-network machines. Writes report.png (the first screen and a full-height one) and
+closed-network machines. Writes report.png (the first screen) and
 animation_frame.png (the middle frame of the GIF).
 """
 
@@ -44,7 +44,6 @@ def main() -> None:
     dest = Path(sys.argv[3]) if len(sys.argv) > 3 else Path("docs/img")
     dest.mkdir(parents=True, exist_ok=True)
     print(chromium_screenshot(report, dest / "report.png", 1280, 900))
-    print(chromium_screenshot(report, dest / "report_full.png", 1280, 4000))
     from PIL import Image
 
     with Image.open(animation) as im:

@@ -125,7 +125,7 @@ def _mujoco_frames(model, data, arm, rows, width, height, centre, extent):
         camera.type = mujoco.mjtCamera.mjCAMERA_FREE
         camera.lookat[:] = centre
         camera.distance = 1.5 * extent
-        camera.azimuth, camera.elevation = 90.0, -10.0
+        camera.azimuth, camera.elevation = 90.0, -20.0  # plates seen from above the slit
         frames = []
         for posed in _posed(model, data, arm, rows):
             renderer.update_scene(posed, camera=camera)
