@@ -1,5 +1,6 @@
 import copy
 import os
+import tempfile
 import tomllib
 from pathlib import Path
 
@@ -11,9 +12,11 @@ import sccm_jax as sj
 # No persistent compilation cache in the tests' `sccm` calls (in-process or child processes):
 # they must not fill the user's cache folder (tests/test_compile_cache.py tests the cache).
 os.environ.setdefault("SCCM_NO_CACHE", "1")
+# the tests keep the user's cache folder (phase timings of app.progress) untouched
+os.environ["XDG_CACHE_HOME"] = tempfile.mkdtemp(prefix="sccm-tests-cache-")
 
 ROOT = Path(__file__).resolve().parent.parent
-PAPER = ROOT / "configs" / "paper.toml"
+PAPER = ROOT / "sccm_jax" / "configs" / "paper.toml"
 
 
 def paper_dict() -> dict:

@@ -46,6 +46,68 @@ def parse_floats(text: str, name: str, count: int | None = None) -> np.ndarray:
     return vals
 
 
+def _failure_text(failure: str) -> str:
+    """'no failure' or 'FAILED: <reason>' (a rollout's failure field is "none" or the reason)."""
+    return "no failure" if failure in ("none", "", None) else f"FAILED: {failure}"
+
+
+def _number(v) -> str:
+    return f"{v:.4g}" if isinstance(v, float) else str(v)
+
+
+def _describe(values: dict) -> str:
+    """One line of `key value` pairs for people: underscores to spaces, lists joined, yes/no."""
+    parts = []
+    for key, v in values.items():
+        if isinstance(v, bool):
+            text = "yes" if v else "no"
+        elif isinstance(v, dict):
+            text = ", ".join(f"{k} {_describe_value(x)}" for k, x in v.items())
+        else:
+            text = _describe_value(v)
+        parts.append(f"{key.replace('_', ' ')}: {text}")
+    return "; ".join(parts)
+
+
+def _describe_value(v) -> str:
+    if isinstance(v, list | tuple):
+        return "none" if not v else "[" + ", ".join(_number(x) for x in v) + "]"
+    return _number(v)
+
+
+def write_animation(args: argparse.Namespace, arm, rollout: Path, out: Path) -> Path | None:
+    """`render.animate_file` of a saved rollout into `out` (unless --no-animation); one line."""
+    if getattr(args, "no_animation", False):
+        return None
+    import time
+
+    from sccm_jax.app import render
+
+    start = time.perf_counter()
+    res = render.animate_file(arm, rollout, out)
+    how = res["backend"] + (" (no OpenGL: matplotlib fallback)" if res["fallback_reason"] else "")
+    print(
+        f"animation {res['path']}: {res['frames']} frames, {how}, "
+        f"{time.perf_counter() - start:.1f} s"
+    )
+    return res["path"]
+
+
+def _animation_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--no-animation", action="store_true", help="skip the GIF of the rollout (animation.gif)"
+    )
+
+
+def _phase(args: argparse.Namespace, label: str, *inputs):
+    """A progress phase of this command: heartbeat lines, ETA from its last run with the same
+    config, inputs and --quick (app.progress)."""
+    from sccm_jax.app.progress import phase
+
+    quick = "quick" if getattr(args, "quick", False) else "full"
+    return phase(label, key=":".join([args.command, str(args.config), *map(str, inputs), quick]))
+
+
 def out_dir(args: argparse.Namespace) -> Path:
     return Path(args.out) if args.out else Path("out") / args.command
 
@@ -86,7 +148,7 @@ def cmd_kinematics(args: argparse.Namespace) -> int:
         print(f"{arm.n_cables} cables")
         print("cable length changes from theta = 0 [mm]:")
         for y, dl in enumerate(result["cable_length_change_m"]):
-            print(f"  cable {y:2d} (segment {arm.cable_segment[y]}): {1e3 * dl:+9.4f}")
+            print(f"  cable {y + 1:2d} (segment {arm.cable_segment[y] + 1}): {1e3 * dl:+9.4f}")
         p = 1e3 * np.asarray(result["end_position_m"])
         print(f"end position [mm]: x={p[0]:.3f} y={p[1]:.3f} z={p[2]:.3f}")
         print("end orientation R (columns: end-frame axes in world):")
@@ -103,7 +165,6 @@ def cmd_kinematics(args: argparse.Namespace) -> int:
 
 
 def _export_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("-o", "--output", default="arm.xml", help="MJCF file to write (default arm.xml)")
     p.add_argument("--no-tool", action="store_true", help="leave out the end tool body")
     p.add_argument(
         "--springs",
@@ -114,7 +175,9 @@ def _export_args(p: argparse.ArgumentParser) -> None:
 
 
 @command(
-    "export-mjcf", "write a MuJoCo MJCF model (opens in python -m mujoco.viewer)", _export_args
+    "export-mjcf",
+    "write the arm as MuJoCo MJCF, <out>/arm.xml (python -m mujoco.viewer --mjcf FILE)",
+    _export_args,
 )
 def cmd_export_mjcf(args: argparse.Namespace) -> int:
     import mujoco
@@ -124,20 +187,26 @@ def cmd_export_mjcf(args: argparse.Namespace) -> int:
     from sccm_jax.model import mjcf
 
     arm = sj.load_arm(args.config)
-    rest = None
-    if args.springs:
-        rest = mjcf.pretensioned_rest_lengths(arm)
-    xml = mjcf.export_mjcf(arm, tool=not args.no_tool, springs=args.springs, tendon_rest=rest)
+    xml = mjcf.export_mjcf(arm, tool=not args.no_tool, springs=args.springs)
     model = mujoco.MjModel.from_xml_string(xml)  # compile before writing: never a broken file
-    io.write_text(Path(args.output), xml)
+    path = out_dir(args) / "arm.xml"
+    io.write_text(path, xml)
     io.write_summary(
         out_dir(args),
         "export-mjcf",
         {"config": args.config, "tool": not args.no_tool, "springs": args.springs},
-        {"file": args.output, "nq": model.nq, "nbody": model.nbody, "ntendon": model.ntendon},
+        {
+            "file": str(path),
+            "nq": model.nq,
+            "nbody": model.nbody,
+            "ntendon": model.ntendon,
+            "nu": model.nu,
+            "timestep_s": model.opt.timestep,
+        },
     )
     print(
-        f"wrote {args.output}: {model.nbody - 1} bodies, {model.nq} hinges, {model.ntendon} tendons"
+        f"wrote {path}: {model.nbody - 1} bodies, {model.nq} hinges, {model.ntendon} "
+        f"tendons, {model.nu} motors, step {1e3 * model.opt.timestep:g} ms"
     )
     return 0
 
@@ -173,7 +242,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     study = load_study(args.study)
     arm = sj.load_arm(args.config)
     out = out_dir(args)
-    res = run_study(arm, study, out, config=args.config)
+    with _phase(args, f"sweep {study.name}", args.study):
+        res = run_study(arm, study, out, config=args.config)
     if not is_writer():
         return 0
     print(
@@ -200,6 +270,7 @@ def _simulate_args(p: argparse.ArgumentParser) -> None:
         help="trajectory scenario TOML (waypoints, integrator, step; output: out/simulate)",
     )
     p.add_argument("--no-figures", action="store_true", help="skip the Fig. 12-21 figures")
+    _animation_arg(p)
 
 
 @command("simulate", "plan and simulate a task trajectory (Sec. 5.4, Fig. 10-21)", _simulate_args)
@@ -211,16 +282,21 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     arm = sj.load_arm(args.config)
     scenario = sj.load_scenario(args.scenario)
     out = out_dir(args)
-    res = trajectory.run(
-        arm, scenario, out, progress=print_progress, figures_on=not args.no_figures
-    )
+    with _phase(args, f"simulate {scenario.name} (compilation included)", args.scenario):
+        res = trajectory.run(
+            arm, scenario, out, progress=print_progress, figures_on=not args.no_figures
+        )
     n = res["numbers"]
     inputs = {"config": args.config, "scenario": args.scenario}
-    write_summary(out, "simulate", inputs, n | {"files": res["files"] + res["figures"]})
+    animation = write_animation(
+        args, scenario.arm_for(arm), out / "trajectory.npz", out / "animation.gif"
+    )
+    files = res["files"] + res["figures"] + ([animation] if animation else [])
+    write_summary(out, "simulate", inputs, n | {"files": files})
     s = scenario.settings
     print(
         f"scenario {scenario.name}: {n['simulated_s']:.2f} s simulated in {n['wall_s']:.1f} s "
-        f"wall ({s.integrator}, h = {1e3 * s.time_step:g} ms), {n['failure']} failure"
+        f"wall ({s.integrator}, h = {1e3 * s.time_step:g} ms), {_failure_text(n['failure'])}"
     )
     print(
         f"cable length change max {n['cable_length_change_max_mm']:.1f} mm; driving tension "
@@ -248,6 +324,7 @@ def _slit_args(p: argparse.ArgumentParser) -> None:
         help="slit-crossing scenario TOML (output: out/slit)",
     )
     p.add_argument("--quick", action="store_true", help="the scenario's [quick] horizon and step")
+    _animation_arg(p)
 
 
 @command(
@@ -260,11 +337,13 @@ def cmd_slit(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario, quick=args.quick)
     arm = sj.load_arm(args.config)
     out = out_dir(args)
-    res = run_scenario(arm, scenario, out, config=args.config)
+    with _phase(args, f"slit crossing {scenario.name} (compilation included)", args.scenario):
+        res = run_scenario(arm, scenario, out, config=args.config)
+    write_animation(args, arm, out / "series.npz", out / "animation.gif")
     c = res["contact"]
     print(
         f"scenario {scenario.name}: {res['steps']} steps in {res['wall_seconds']:.1f} s, "
-        f"simulation {res['failure']}"
+        f"{_failure_text(res['failure'])}"
     )
     print(
         f"oscillation amplitude after entry {1e3 * res['amplitude_m']:.2f} mm, largest deviation "
@@ -293,6 +372,13 @@ def _montecarlo_args(p: argparse.ArgumentParser) -> None:
         "--sensitivity-samples", type=int, default=None, help="override sensitivity_samples"
     )
     p.add_argument("--quick", action="store_true", help="use the scenario's [quick] settings")
+    p.add_argument(
+        "--animate-sample",
+        default=None,
+        metavar="I",
+        help="also simulate sample I again and write sample_I.npz and sample_I.gif "
+        "('worst': the sample with the smallest clearance)",
+    )
     from sccm_jax.app import distributed
 
     distributed.add_arguments(p)
@@ -309,7 +395,7 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     import sccm_jax as sj
     from sccm_jax.app import distributed
     from sccm_jax.batch import is_writer
-    from sccm_jax.studies.montecarlo import load_study, run_study
+    from sccm_jax.studies.montecarlo import load_study, prepare, run_study
 
     distributed.initialize_from_args(args)
     arm = sj.load_arm(args.config)
@@ -331,19 +417,46 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     study = dataclasses.replace(study, quick=study.quick or args.quick, **changes)
     out = out_dir(args)
 
-    def progress(done: int, n: int) -> None:
-        print(f"  {done}/{n} samples", file=sys.stderr, flush=True)
+    from sccm_jax.app.progress import Progress
 
     writer = is_writer()
-    res = run_study(study, arm, out, config=args.config, progress=progress if writer else None)
+    bar = Progress("samples (the first chunk includes compilation)", study.samples)
+
+    def progress(done: int, n: int) -> None:
+        bar.update(done, n)
+
+    n_sens = min(study.sensitivity_samples, study.samples)
+    sens_bar = Progress("sensitivities (reverse mode, first chunk compiles)", max(n_sens, 1))
+    setup = prepare(study, arm)
+    res = run_study(
+        study,
+        arm,
+        out,
+        config=args.config,
+        progress=progress if writer else None,
+        setup=setup,
+        sensitivity_progress=(lambda done, n: sens_bar.update(done, n)) if writer else None,
+    )
     if not writer:
         return 0
     lo, hi = res["p_contact_wilson95"]
     p = res["p_contact"]
+    sizes, sec = res["sizes"], res["seconds"]
+    padded = sizes["samples_computed"] - sizes["samples"]
     print(
         f"study {study.name}: {res['samples']} samples, seed {study.seed}, "
-        f"{res['samples_per_second']:.2f} samples/s"
+        f"{res['samples_per_second']:.2f} samples/s ({sec['samples']:.1f} s, compilation included)"
     )
+    if sizes["batch_used"] != sizes["batch_requested"] or padded:
+        print(
+            f"  batch {sizes['batch_used']} per device (study: {sizes['batch_requested']}); "
+            f"{sizes['samples_computed']} computed, {padded} padding samples dropped"
+        )
+    if sizes["sensitivity_samples"]:
+        print(
+            f"  sensitivities (reverse mode) of the first {sizes['sensitivity_samples']} samples: "
+            f"{sec['sensitivities']:.1f} s"
+        )
     print(
         f"P(contact) = {'n/a' if p is None else f'{p:.4f}'} (95 % Wilson [{lo:.4f}, {hi:.4f}]) "
         f"over {res['simulated']} simulated samples; {res['diverged']} diverged"
@@ -354,7 +467,35 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
             f"amplitude after entry: median {1e3 * a['median']:.2f} mm, q95 {1e3 * a['q95']:.2f} mm"
         )
     print(f"wrote {', '.join(res['files'])} and summary.json to {out}")
+    if args.animate_sample is not None:
+        _animate_sample(args, study, setup, out)
     return 0
+
+
+def _animate_sample(args, study, setup, out: Path) -> None:
+    """Simulate one Monte-Carlo sample again (its series are not kept) and animate it."""
+    from sccm_jax.app import io
+    from sccm_jax.app.progress import phase
+    from sccm_jax.studies.montecarlo import sample_rollout
+    from sccm_jax.studies.slit import SLIT_FIELDS
+
+    if args.animate_sample == "worst":
+        with np.load(out / "samples.npz") as z:
+            clearance = np.where(z["failure"] == 0, z["min_clearance"], np.inf)
+        index = int(np.argmin(clearance))
+    else:
+        try:
+            index = int(args.animate_sample)
+        except ValueError:
+            raise InputError("--animate-sample", "a sample index or 'worst'") from None
+    if not 0 <= index < study.samples:
+        raise InputError("--animate-sample", f"sample {index} is not in 0..{study.samples - 1}")
+    with phase(f"sample {index}: simulating it again (compilation included)"):
+        r = sample_rollout(study, setup, index)
+    path = out / f"sample_{index}.npz"
+    slit = {f"slit_{f}": np.asarray(getattr(r["slit"], f)) for f in SLIT_FIELDS}
+    io.write_npz(path, time=r["time"], theta=r["theta"], **slit)
+    write_animation(args, r["arm"], path, out / f"sample_{index}.gif")
 
 
 def _tune_args(p: argparse.ArgumentParser) -> None:
@@ -372,13 +513,16 @@ def cmd_tune(args: argparse.Namespace) -> int:
     arm = sj.load_arm(args.config)
     study = load_study(args.study, arm, steps=args.steps, seed=args.seed, quick=args.quick)
     out = out_dir(args)
-    res = run_study(study, arm, out, config=args.config)
+    with _phase(args, f"tune {study.name}: Adam and the random search", args.study):
+        res = run_study(study, arm, out, config=args.config)
     a, r = res["adam"], res["random_search"]
     print(f"study {study.name} ({study.objective}): {res['evaluations']} model evaluations each")
     print(f"  adam:          objective {a['objective']:.6g} in {a['seconds']:.1f} s")
     print(f"  random search: objective {r['objective']:.6g} in {r['seconds']:.1f} s")
-    for name, c in res["constraints"].items():
-        print(f"  constraint {name}: {c}")
+    for name, label in (("adam", "adam"), ("random_search", "random search")):
+        x = ", ".join(f"{k} = {_number(v)}" for k, v in res[name]["x"].items())
+        print(f"  {label} result: {x}")
+        print(f"    {_describe(res['constraints'][name])}")
     print(f"wrote {', '.join(res['files'])} and summary.json to {out}")
     return 0
 
@@ -413,7 +557,8 @@ def cmd_identify(args: argparse.Namespace) -> int:
         raise InputError("--steps", f"must be at least 1, got {args.steps}")
     arm = sj.load_arm(args.config)
     problem = load_problem(args.targets, arm, quick=args.quick, steps=args.steps)
-    res = run_identification(arm, problem, out_dir(args), config=args.config)
+    with _phase(args, f"identify {problem.name}", args.targets):
+        res = run_identification(arm, problem, out_dir(args), config=args.config)
     print(
         f"{problem.name}: objective {res['objective_initial']:.4g} -> "
         f"{res['objective_fitted']:.4g} in {res['seconds']:.1f} s ({res['start_from']})"
@@ -450,12 +595,98 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 # ------------------------------------------------------------------------------------------
+# sccm configs, sccm replay
+# ------------------------------------------------------------------------------------------
+
+
+def _configs_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("name", nargs="?", help="a packaged config to print or copy, e.g. paper")
+    p.add_argument("--copy", metavar="DEST", help="copy NAME to DEST (a file or a folder) to edit")
+    p.add_argument("--force", action="store_true", help="overwrite DEST if it exists")
+
+
+@command("configs", "list the packaged config files; print or copy one out to edit", _configs_args)
+def cmd_configs(args: argparse.Namespace) -> int:
+    from sccm_jax.app import io
+    from sccm_jax.config import resources
+
+    if args.name is None:
+        if args.copy:
+            raise InputError("--copy", "name the config to copy: sccm configs NAME --copy DEST")
+        print(f"packaged configs (in {resources.packaged_root()}):")
+        for name in resources.packaged_configs():
+            print(f"  {name.removesuffix('.toml'):32s} {resources.description(name)}")
+        print(
+            "pass a name or a path to --config (arms), --scenario or --study; "
+            "copy one out to edit: sccm configs NAME --copy DEST"
+        )
+        return 0
+    src = resources.packaged_path(args.name)
+    if src is None:
+        raise InputError("name", f"no packaged config {args.name!r} (sccm configs lists them)")
+    if not args.copy:
+        sys.stdout.write(src.read_text())
+        return 0
+    dest = Path(args.copy)
+    if dest.is_dir():
+        dest = dest / src.name
+    if dest.exists() and not args.force:
+        raise InputError("--copy", f"{dest} exists (--force overwrites it)")
+    io.write_text(dest, src.read_text())
+    print(
+        f"copied {args.name} to {dest}: edit it, then pass --config {dest} (or --study/--scenario)"
+    )
+    return 0
+
+
+def _replay_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("file", help="a saved rollout: trajectory.npz (simulate) or series.npz (slit)")
+    p.add_argument("--speed", type=float, default=1.0, help="playback speed (x real time)")
+    p.add_argument("--loop", action="store_true", help="play again until the window is closed")
+    p.add_argument(
+        "--animation", metavar="FILE", help="write a .gif or .mp4 instead of opening the viewer"
+    )
+
+
+@command(
+    "replay", "replay a saved rollout in the MuJoCo viewer (or write an animation)", _replay_args
+)
+def cmd_replay(args: argparse.Namespace) -> int:
+    import sccm_jax as sj
+    from sccm_jax.app import render
+
+    arm = sj.load_arm(args.config)
+    if args.speed <= 0:
+        raise InputError("--speed", f"must be positive, got {args.speed}")
+    if args.animation:
+        rollout = render.load_rollout(args.file)
+        res = render.render_rollout(
+            arm,
+            rollout["time"],
+            rollout["theta"],
+            args.animation,
+            slit=rollout["slit"],
+            speed=args.speed,
+        )
+        print(
+            f"wrote {res['path']}: {res['frames']} frames, {res['width']} x {res['height']} "
+            f"({res['backend']} renderer)"
+        )
+        return 0
+    render.replay(args.file, arm, speed=args.speed, loop=args.loop)
+    return 0
+
+
+# ------------------------------------------------------------------------------------------
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from sccm_jax import __version__
+
     parser = argparse.ArgumentParser(
         prog="sccm", description="Differentiable simulator of cable-driven continuous manipulators"
     )
+    parser.add_argument("--version", action="version", version=f"sccm_jax {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name, (add_args, _, help_text) in _COMMANDS.items():
         p = sub.add_parser(name, help=help_text, description=help_text)
@@ -469,6 +700,9 @@ def build_parser() -> argparse.ArgumentParser:
             action="store_true",
             help="no persistent compilation cache (default: on, in $XDG_CACHE_HOME/sccm_jax/jax "
             "or ~/.cache/sccm_jax/jax; SCCM_NO_CACHE=1 also turns it off)",
+        )
+        p.add_argument(
+            "--quiet", action="store_true", help="no progress lines (results and errors only)"
         )
         add_args(p)
     return parser
@@ -489,9 +723,10 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     args = build_parser().parse_args(_join_negative_values(argv))
     _, handler, _ = _COMMANDS[args.command]
-    from sccm_jax.app import compile_cache
+    from sccm_jax.app import compile_cache, progress
 
     compile_cache.setup(no_cache=args.no_cache)
+    progress.set_quiet(args.quiet)
     try:
         return handler(args)
     except (SccmError, OSError) as e:

@@ -42,7 +42,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sccm_jax.batch import device_summary, is_writer, map_samples, sample_mesh
+from sccm_jax.batch import chunk_size, device_summary, is_writer, map_samples, sample_mesh
 from sccm_jax.config.fields import Fields, read_toml
 from sccm_jax.model.arm import Arm
 from sccm_jax.model.clearance import body_names
@@ -393,12 +393,29 @@ def run_samples(
     return {"values": values, **metrics._asdict()}
 
 
+def sample_rollout(study: MonteCarloStudy, setup: Setup, index: int) -> dict:
+    """The rollout of sample `index` (the same draw as in `run_samples`): time (K,) [s], theta
+    (K, 2N) [rad], the slit and the sample's arm; for its animation."""
+    from sccm_jax.studies.slit import _rollout_jit
+
+    d = draw(distributions(study), setup.arm, jnp.asarray(index, dtype=jnp.int32))
+    arm = perturbed_arm(setup.arm, d.values, d)
+    theta, _, _ = _rollout_jit(arm, setup.crossing, setup.settings)
+    return {
+        "time": np.asarray(setup.crossing.time),
+        "theta": np.asarray(theta),
+        "slit": setup.crossing.slit,
+        "arm": arm,
+    }
+
+
 def run_sensitivities(
-    study: MonteCarloStudy, setup: Setup, n: int, chunk: int, mesh=None
+    study: MonteCarloStudy, setup: Setup, n: int, chunk: int, mesh=None, progress=None
 ) -> np.ndarray:
-    """(n, 8) gradients of the smallest clearance for samples 0 .. n - 1."""
+    """(n, 8) gradients of the smallest clearance for samples 0 .. n - 1; progress(done, n)
+    after each chunk."""
     data = (distributions(study), setup.arm, setup.crossing)
-    return map_samples(_sensitivity, n, chunk, data, setup.settings, mesh, None, study.batch)
+    return map_samples(_sensitivity, n, chunk, data, setup.settings, mesh, progress, study.batch)
 
 
 def summarize(study: MonteCarloStudy, arm: Arm, res: dict, grads: np.ndarray | None) -> dict:
@@ -511,8 +528,12 @@ def histograms(res: dict, out_dir: Path, title: str) -> list[Path]:
             [(SLIT_TOLERANCE_MM, "tolerance 6 mm", "r")],
         ),
     ]
+    from matplotlib.ticker import MaxNLocator
+
+    bins = int(np.clip(2 * np.sqrt(max(int(np.sum(ok)), 1)), 5, 30))
     for ax, (key, label, marks) in zip(axes, panels, strict=True):
-        ax.hist(1e3 * np.asarray(res[key])[ok], bins=30, color="tab:blue", alpha=0.8)
+        ax.hist(1e3 * np.asarray(res[key])[ok], bins=bins, color="tab:blue", alpha=0.8)
+        ax.yaxis.set_major_locator(MaxNLocator(integer=True))  # counts: whole samples
         for x, text, color in marks:
             ax.axvline(x, color=color, ls="--", label=text)
         ax.set_xlabel(label)
@@ -544,6 +565,21 @@ def sensitivity_figure(summary: dict, out_dir: Path) -> list[Path]:
     return [save_figure(fig, Path(out_dir) / "sensitivities.png")]
 
 
+def sample_sizes(samples: int, chunk: int, batch: int, devices: int) -> dict:
+    """What `run_study` computes for `samples`: N samples cost N, so a batch wider than one
+    device's share of the samples is narrowed to that share (results agree with the wider batch
+    to round-off, sharding.py); the last chunk's padding (``samples_computed - samples``) is
+    computed and dropped."""
+    used = min(batch, -(-samples // devices))
+    size = chunk_size(min(chunk, samples), used, devices)
+    return {
+        "samples": samples,
+        "samples_computed": -(-samples // size) * size,
+        "batch_requested": batch,
+        "batch_used": used,
+    }
+
+
 def run_study(
     study: MonteCarloStudy,
     arm: Arm,
@@ -552,12 +588,15 @@ def run_study(
     mesh=None,
     progress=None,
     setup: Setup | None = None,
+    sensitivity_progress=None,
 ) -> dict:
     """Run the study, write samples.npz, figures and summary.json to `out_dir`; return the
     summary's results."""
     from sccm_jax.app import io
 
     mesh = sample_mesh() if mesh is None else mesh
+    sizes = sample_sizes(study.samples, study.chunk, study.batch, mesh.devices.size)
+    study = dataclasses.replace(study, batch=sizes["batch_used"])
     t0 = time.perf_counter()
     setup = prepare(study, arm) if setup is None else setup
     t_plan = time.perf_counter() - t0
@@ -576,11 +615,14 @@ def run_study(
     n_sens = min(study.sensitivity_samples, study.samples)
     if n_sens:
         small = dataclasses.replace(study, batch=min(study.batch, n_sens))
-        grads = run_sensitivities(small, setup, n_sens, min(study.chunk, n_sens), mesh)
+        grads = run_sensitivities(
+            small, setup, n_sens, min(study.chunk, n_sens), mesh, sensitivity_progress
+        )
     t_sens = time.perf_counter() - t0
     summary = summarize(study, arm, res, grads)
     summary["seconds"] = {"plan": t_plan, "samples": t_samples, "sensitivities": t_sens}
     summary["samples_per_second"] = study.samples / t_samples  # compilation included
+    summary["sizes"] = sizes | {"sensitivity_samples": n_sens}
     if len(stamps) > 1:  # the chunks after the first (compiled) one
         (n1, t1), (n2, t2) = stamps[0], stamps[-1]
         summary["samples_per_second_after_first_chunk"] = (n2 - n1) / (t2 - t1)
