@@ -5,6 +5,13 @@ Float64 is the default precision: importing the package enables ``jax_enable_x64
 
 import os
 
+from sccm_jax import interrupt as _interrupt
+
+# The `sccm` command handles Ctrl-C / SIGTERM itself (sccm_jax/interrupt.py), from before JAX is
+# imported; importing the library anywhere else leaves the signal handlers alone.
+if _interrupt.launched_as_cli():
+    _interrupt.install()
+
 # jaxlib's CPU LAPACK kernels (Cholesky, trsm, eigh) call OpenBLAS, which loads at the first
 # linear-algebra call; its own threads oversubscribe the cores XLA already uses (on the 2-core
 # machine a 60 x 60 triangular solve ran ~40x slower under load). Set before that first call.

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sccm_jax import interrupt
 from sccm_jax.arm import DEFAULT_CONFIG
 from sccm_jax.errors import InputError, SccmError
 
@@ -480,9 +481,12 @@ def _join_negative_values(argv: list[str]) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run one command; exit status 0 on success, 2 on bad input, 130 / 143 when interrupted
+    by SIGINT / SIGTERM (sccm_jax/interrupt.py: immediate, complete files only)."""
     argv = sys.argv[1:] if argv is None else argv
     args = build_parser().parse_args(_join_negative_values(argv))
     _, handler, _ = _COMMANDS[args.command]
+    ours = interrupt.install(f"sccm {args.command}")
     try:
         return handler(args)
     except (SccmError, OSError) as e:
@@ -490,9 +494,9 @@ def main(argv: list[str] | None = None) -> int:
             raise
         print(f"sccm {args.command}: error: {e}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print(f"sccm {args.command}: interrupted", file=sys.stderr)
-        return 130
+    finally:
+        if ours:  # called in-process (tests): give the caller its handlers back
+            interrupt.uninstall()
 
 
 if __name__ == "__main__":
