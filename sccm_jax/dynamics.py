@@ -47,6 +47,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from sccm_jax import linalg
 from sccm_jax.arm import Arm
 from sccm_jax.cables import cable_energy, cable_forces, cable_state
 from sccm_jax.chain import bias_forces, gravity_potential, kinetic_energy, mass_matrix
@@ -171,7 +172,7 @@ def step(
     if gamma is None:
         mass = mass_matrix(arm, theta, **chain_args)
         bias = bias_forces(arm, theta, theta_dot, **chain_args)
-        theta_dot_new = theta_dot + h * jnp.linalg.solve(mass, force - bias)
+        theta_dot_new = theta_dot + h * linalg.solve(mass, force - bias)
         theta_new = theta + h * theta_dot_new
     else:
         # the chain terms at the predicted theta of the rule (midpoint or end), velocity v
@@ -183,7 +184,7 @@ def step(
         stiffness, damping = jacobians
         lhs = mass + gamma * h * damping + (gamma * h) ** 2 * stiffness
         rhs = h * (force - bias - gamma * h * stiffness @ theta_dot)
-        dv = jnp.linalg.solve(lhs, rhs)
+        dv = linalg.solve(lhs, rhs)
         theta_dot_new = theta_dot + dv
         theta_new = theta + h * (theta_dot + gamma * dv)
     energy = 0.5 * theta_dot_new @ mass @ theta_dot_new

@@ -36,6 +36,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from sccm_jax import linalg
 from sccm_jax.arm import Arm
 from sccm_jax.errors import InputError, PhysicalFailure
 from sccm_jax.kinematics import cable_lengths, end_jacobian, end_pose, joint_angles
@@ -92,7 +93,7 @@ def _ik_sample(arm: Arm, seg_map, q, target, q_ref, damping, iterations):
         err = target - end_pose(arm, theta)[0]
         jac = end_jacobian(arm, theta)[:3] @ seg_map
         rhs = jac.T @ err + lam2 * (q_ref - q)
-        return q + jnp.linalg.solve(jac.T @ jac + lam2 * eye, rhs)
+        return q + linalg.solve(jac.T @ jac + lam2 * eye, rhs)
 
     q = jax.lax.fori_loop(0, iterations, iterate, q)
     return q, jnp.linalg.norm(target - end_pose(arm, seg_map @ q)[0])

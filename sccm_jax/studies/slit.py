@@ -11,6 +11,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from sccm_jax import linalg
 from sccm_jax.arm import Arm, read_toml
 from sccm_jax.clearance import (
     Slit,
@@ -272,7 +273,7 @@ def _aligned(arm: Arm, q0, target, direction, damping, iterations: int):
     def iterate(_, q):
         jac = jax.jacfwd(residual)(q)
         lhs = jac.T @ jac + lam2 * jnp.eye(q.shape[0])
-        return q - jnp.linalg.solve(lhs, jac.T @ residual(q))
+        return q - linalg.solve(lhs, jac.T @ residual(q))
 
     q = jax.lax.fori_loop(0, iterations, iterate, q0)
     return q, jnp.linalg.norm(residual(q))
@@ -369,7 +370,7 @@ def start_equilibrium(arm: Arm, theta: jax.Array, motor: jax.Array):
     def residual(th):
         return static_residual(arm, th, motor)
 
-    theta = theta0 - jnp.linalg.solve(jax.jacfwd(residual)(theta0), residual(theta0))
+    theta = theta0 - linalg.solve(jax.jacfwd(residual)(theta0), residual(theta0))
     return theta, eq.residual_norm
 
 

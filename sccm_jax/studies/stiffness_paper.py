@@ -24,7 +24,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sccm_jax import io, plots
+from sccm_jax import io, linalg, plots
 from sccm_jax.arm import Arm
 from sccm_jax.chain import mass_matrix
 from sccm_jax.kinematics import end_jacobian, joint_angles
@@ -92,8 +92,8 @@ def fig7(arm: Arm, out_dir, quick: bool = False) -> dict:
     crit = float(jax.jit(critical_tension)(arm, theta, 1.0))
     principal = principal_stiffness(es.total)
     ell_model = plane_ellipses(es.compliance)
-    ell_passive = plane_ellipses(jnp.linalg.inv(es.passive))
-    ell_paper = plane_ellipses(jnp.linalg.inv(jnp.asarray(k_paper)))
+    ell_passive = plane_ellipses(linalg.inv(es.passive))
+    ell_paper = plane_ellipses(linalg.inv(jnp.asarray(k_paper)))
     paper_eigs = np.linalg.eigvalsh(k_paper)
     units = entry_units()
 

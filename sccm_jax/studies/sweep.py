@@ -24,11 +24,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from sccm_jax import linalg
 from sccm_jax.arm import Arm, read_toml
 from sccm_jax.errors import ConfigError
 from sccm_jax.kinematics import joint_angles
 from sccm_jax.modal import modes
-from sccm_jax.stiffness import after, critical_tension, directional_stiffness, end_stiffness
+from sccm_jax.stiffness import critical_tension, directional_stiffness, end_stiffness
 
 TENSION_ASSUMPTION = "the same tension in all driving cables (assumed reading of the paper)"
 
@@ -85,8 +86,7 @@ def stiffness_sample(arm: Arm, theta: jax.Array, tension: jax.Array) -> dict:
         "log_sigma": es.log_sigma,
         "passive_log_sigma": es.passive_log_sigma,
         "end_stiffness": es.total,
-        # eigh after the factorizations of end_stiffness (see stiffness.after)
-        "principal_stiffness": jnp.linalg.eigvalsh(jnp.nan_to_num(after(es.total, es.passive))),
+        "principal_stiffness": linalg.eigvalsh(jnp.nan_to_num(es.total)),
         "axis_stiffness": jax.vmap(lambda u: directional_stiffness(es.compliance, u))(axes),
     }
 

@@ -1,0 +1,214 @@
+"""Dense linear algebra that never deadlocks XLA:CPU: one LAPACK call per matrix, under any vmap.
+
+The deadlock this module removes (issue 17). On the CPU, jaxlib 0.10.0 - 0.11.0 runs a batched
+LAPACK custom call (``lapack_dgetrf_ffi``, ``dtrsm``, ``dpotrf``, ``dsyevd``, ``dgesdd``, ...: what
+`jax.vmap` makes of `jnp.linalg.solve`, `cholesky`, `eigh`, ...) through ``ParallelBatchMap``
+(jaxlib/cpu/lapack_kernels.cc): when the batch costs more than ~2e5 flop (two 60 x 60 LUs already
+do) it splits the batch into chunks, `Schedule`s every chunk on XLA's intra-op Eigen pool and
+blocks its own thread in ``BlockingCounter::Wait`` until they are done. But the custom call
+itself runs on a worker of that same pool whenever XLA's thunk executor dispatched it there
+(independent thunks, the bodies of loops, one program per device under `shard_map`). Once every
+worker of the pool (one per core) is blocked in such a wait, the chunks they wait for have no
+thread left to run on: the process hangs for good. On a 2-core machine two concurrent batched
+calls suffice, e.g. the LU of `sim` step on 2 forced host devices. Upstream stopped the fan-out
+in open-source builds after 0.11.0 (jax commit 8599924, "Don't try to parallelize LAPACK kernels
+in opensource builds", from jax issue #36927: it was no faster either).
+
+The fix, at that depth: every LAPACK call made here sees ONE matrix. ``ParallelBatchMap`` then
+takes its inline branch (``chunk_size >= batch_count``) and never waits on the pool, whatever
+the vmap, the device count, the thread count or the order XLA schedules thunks in. Under `vmap`
+the factorizations below are `jax.custom_batching.sequential_vmap`-ed: a `lax.map` over the
+batch, one call per matrix -- numerically the same LAPACK routine on the same matrix as the
+batched kernel's own per-matrix loop. A sequential map has no reverse-mode rule, so every
+factorization here is used forward only and the derivatives are built from it:
+
+* solves are `lax.custom_linear_solve` (matvec with the matrix, solve and transpose-solve from
+  the factorization), so JAX differentiates through the matrix-vector product and never
+  transposes a LAPACK call (this is how `jnp.linalg.solve` is built too);
+* `cholesky`, `eigh` and `pinv` have `jax.custom_jvp` rules made of those solves and of matrix
+  products (the rules of `jax.lax.linalg` / `jnp.linalg`, restated), linear in the tangent.
+
+Everything is jit/vmap/grad (forward and reverse) compatible; arrays may carry leading batch
+axes. Use these instead of `jnp.linalg` / `jax.scipy.linalg` in model code (a test greps for it).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from jax import lax
+from jax.custom_batching import sequential_vmap
+
+
+def _leading(fn, core: int):
+    """`fn` applied over the leading axes of its first argument beyond `core` dims."""
+
+    def wrapped(a, *rest):
+        if a.ndim > core:
+            return jax.vmap(lambda ai, *ri: wrapped(ai, *ri))(a, *rest)
+        return fn(a, *rest)
+
+    return wrapped
+
+
+# -- forward-only factorizations, one LAPACK call per matrix under any vmap ---------------------
+
+
+def _lu_solve_one(lu, perm, b, transpose: bool):
+    """x with ``P^T L U x = b`` (or its transpose) from `lax.linalg.lu` of one matrix."""
+    tri = lax.linalg.triangular_solve
+    x = b.reshape(b.shape[0], -1)
+    if transpose:
+        x = tri(lu, x, left_side=True, lower=False, transpose_a=True)
+        x = tri(lu, x, left_side=True, lower=True, unit_diagonal=True, transpose_a=True)
+        x = jnp.zeros_like(x).at[perm].set(x)
+    else:
+        x = tri(lu, x[perm], left_side=True, lower=True, unit_diagonal=True)
+        x = tri(lu, x, left_side=True, lower=False)
+    return x.reshape(b.shape)
+
+
+_lu = sequential_vmap(lambda a: lax.linalg.lu(a))
+_lu_solve = sequential_vmap(lambda lu, perm, b: _lu_solve_one(lu, perm, b, False))
+_lu_solve_t = sequential_vmap(lambda lu, perm, b: _lu_solve_one(lu, perm, b, True))
+_cholesky = sequential_vmap(lambda a: lax.linalg.cholesky(a, symmetrize_input=True))
+_eigh = sequential_vmap(lambda a: lax.linalg.eigh(a, symmetrize_input=True))
+_pinv = sequential_vmap(lambda a: jnp.linalg.pinv(a))
+
+
+def _trsm(lower: bool, transpose: bool):
+    def one(t, b):
+        x = lax.linalg.triangular_solve(
+            t, b.reshape(b.shape[0], -1), left_side=True, lower=lower, transpose_a=transpose
+        )
+        return x.reshape(b.shape)
+
+    return sequential_vmap(one)
+
+
+_TRSM = {(lo, tr): _trsm(lo, tr) for lo in (False, True) for tr in (False, True)}
+
+
+def _symmetrize(x):
+    return 0.5 * (x + x.T)
+
+
+# -- differentiable operations -----------------------------------------------------------------
+
+
+def _solve(a, b):
+    lu, _, perm = _lu(lax.stop_gradient(a))
+    return lax.custom_linear_solve(
+        lambda x: a @ x,
+        b,
+        solve=lambda _, x: _lu_solve(lu, perm, x),
+        transpose_solve=lambda _, x: _lu_solve_t(lu, perm, x),
+    )
+
+
+def solve(a, b):
+    """x with ``a x = b``: a (..., n, n), b (..., n) or (..., n, k) (LU with partial pivoting)."""
+    return _leading(_solve, 2)(jnp.asarray(a), jnp.asarray(b))
+
+
+def inv(a):
+    """``a^-1`` for a (..., n, n)."""
+    a = jnp.asarray(a)
+    return solve(a, jnp.broadcast_to(jnp.eye(a.shape[-1], dtype=a.dtype), a.shape))
+
+
+def _solve_triangular(t, b, lower: bool):
+    tri = jnp.tril(t) if lower else jnp.triu(t)
+    fixed = lax.stop_gradient(t)
+    return lax.custom_linear_solve(
+        lambda x: tri @ x,
+        b,
+        solve=lambda _, x: _TRSM[lower, False](fixed, x),
+        transpose_solve=lambda _, x: _TRSM[lower, True](fixed, x),
+    )
+
+
+def solve_triangular(t, b, *, lower: bool):
+    """x with ``T x = b``, T the lower (or upper) triangle of t (..., n, n); b (..., n[, k])."""
+    return _leading(lambda ti, bi: _solve_triangular(ti, bi, lower), 2)(
+        jnp.asarray(t), jnp.asarray(b)
+    )
+
+
+def cho_solve(chol, b):
+    """x with ``L L^T x = b`` from the lower Cholesky factor L (..., n, n)."""
+    y = solve_triangular(chol, b, lower=True)
+    return solve_triangular(jnp.swapaxes(chol, -1, -2), y, lower=False)
+
+
+@jax.custom_jvp
+def _cholesky_core(a):
+    return _cholesky(a)
+
+
+@_cholesky_core.defjvp
+def _cholesky_jvp(primals, tangents):
+    # dL = L phi(L^-1 dA_sym L^-T), phi: lower triangle with the diagonal halved
+    (a,), (a_dot,) = primals, tangents
+    chol = _cholesky_core(a)
+    s = _symmetrize(a_dot)
+    inner = solve_triangular(chol, solve_triangular(chol, s, lower=True).T, lower=True)
+    n = a.shape[-1]
+    phi = jnp.tril(inner) / (1.0 + jnp.eye(n, dtype=a.dtype))
+    return chol, chol @ phi
+
+
+def cholesky(a):
+    """Lower Cholesky factor of the symmetric part of a (..., n, n); NaN where not positive
+    definite (as `jnp.linalg.cholesky`)."""
+    return _leading(_cholesky_core, 2)(jnp.asarray(a))
+
+
+@jax.custom_jvp
+def _eigh_core(a):
+    vectors, values = _eigh(a)
+    return values, vectors
+
+
+@_eigh_core.defjvp
+def _eigh_jvp(primals, tangents):
+    # distinct eigenvalues: dw_i = v_i^T dA v_i, dV = V (F o V^T dA V), F_ij = 1 / (w_j - w_i)
+    (a,), (a_dot,) = primals, tangents
+    values, vectors = _eigh_core(a)
+    n = a.shape[-1]
+    eye = jnp.eye(n, dtype=a.dtype)
+    f = 1.0 / (eye + values[None, :] - values[:, None]) - eye
+    projected = vectors.T @ _symmetrize(a_dot) @ vectors
+    return (values, vectors), (jnp.diagonal(projected), vectors @ (f * projected))
+
+
+def eigh(a):
+    """(eigenvalues ascending, eigenvectors as columns) of the symmetric part of a (..., n, n)."""
+    return _leading(_eigh_core, 2)(jnp.asarray(a))
+
+
+def eigvalsh(a):
+    """Eigenvalues (ascending) of the symmetric part of a (..., n, n)."""
+    return eigh(a)[0]
+
+
+@jax.custom_jvp
+def _pinv_core(a):
+    return _pinv(a)
+
+
+@_pinv_core.defjvp
+def _pinv_jvp(primals, tangents):
+    # Golub & Pereyra (1973): dP = -P dA P + P P^T dA^T (I - A P) + (I - P A) dA^T P^T P
+    (a,), (a_dot,) = primals, tangents
+    p = _pinv_core(a)
+    m, n = a.shape
+    left = jnp.eye(n, dtype=a.dtype) - p @ a
+    right = jnp.eye(m, dtype=a.dtype) - a @ p
+    p_dot = -p @ a_dot @ p + p @ p.T @ a_dot.T @ right + left @ a_dot.T @ p.T @ p
+    return p, p_dot
+
+
+def pinv(a):
+    """Moore-Penrose pseudo-inverse of a (..., m, n) (SVD; `jnp.linalg.pinv`'s cut-off)."""
+    return _leading(_pinv_core, 2)(jnp.asarray(a))
