@@ -31,6 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from sccm_jax.arm import Arm, driving_cable_stiffness
+from sccm_jax.checks import finite, vector
 from sccm_jax.errors import InputError
 from sccm_jax.friction import (
     capstan_factors,
@@ -150,25 +151,13 @@ def sliding_array(arm: Arm, sliding) -> jax.Array:
 
 def _check_inputs(arm: Arm, theta, theta_dot, motor, sliding):
     n2, w = 2 * arm.n_joints, arm.n_cables
-    theta = jnp.asarray(theta, dtype=jnp.float64)
-    motor = jnp.asarray(motor, dtype=jnp.float64)
-    if theta.shape != (n2,):
-        raise InputError("theta", f"must have shape ({n2},), got {theta.shape}")
-    if motor.shape != (w,):
-        raise InputError(
-            "motor", f"must have shape ({w},) (one take-up per cable), got {motor.shape}"
-        )
-    if theta_dot is None:
-        theta_dot = jnp.zeros(n2)
-    theta_dot = jnp.asarray(theta_dot, dtype=jnp.float64)
-    if theta_dot.shape != (n2,):
-        raise InputError("theta_dot", f"must have shape ({n2},), got {theta_dot.shape}")
+    theta = vector(theta, (n2,), "theta")
+    motor = vector(motor, (w,), "motor", " (one take-up per cable)")
+    theta_dot = (
+        jnp.zeros(n2, theta.dtype) if theta_dot is None else vector(theta_dot, (n2,), "theta_dot")
+    )
     if sliding is not None:
-        sliding = sliding_array(arm, sliding)
-    for name, value in (("theta", theta), ("theta_dot", theta_dot), ("motor", motor)):
-        concrete = not isinstance(value, jax.core.Tracer)
-        if concrete and not np.all(np.isfinite(np.asarray(value))):
-            raise InputError(name, "must be finite (got NaN or inf)")
+        sliding = finite(sliding_array(arm, sliding), "sliding")
     return theta, theta_dot, motor, sliding
 
 

@@ -1,6 +1,7 @@
 """Kinematics (paper Sec. 2): driving space <-> joint space <-> task space.
 
-All functions are pure, jit/vmap/grad compatible, float64, SI units (m, rad).
+All functions are pure, jit/vmap/grad compatible, float64, SI units (m, rad). The public ones
+check their angles (`checks`: shape, and finiteness when concrete, as InputError).
 
 Frames (spec): world = base; at theta = 0 the backbone lies along +z with P_0 at the origin;
 ``R_j = R_(j-1) Rx(t2_j) Ry(t1_j)``, ``P_(j+1) = P_j + R_j [0, 0, a_j]``; the end frame is
@@ -16,6 +17,7 @@ import jax.numpy as jnp
 from jax.custom_derivatives import SymbolicZero
 
 from sccm_jax.arm import Arm
+from sccm_jax.checks import check_theta, vector
 
 
 def rot_x(angle: jax.Array) -> jax.Array:
@@ -112,6 +114,7 @@ _local_crossing_length = per_joint(crossing_length)
 
 def crossing_lengths(arm: Arm, theta: jax.Array) -> jax.Array:
     """(W, N) length of every driving cable across every joint; 0 where it does not cross."""
+    theta = check_theta(arm, theta)
     length = _local_crossing_length(*_crossing_inputs(arm, theta))
     return jnp.where(arm.crossing_mask, length, 0.0)
 
@@ -144,6 +147,7 @@ def _crossing_gradient(t1, t2, radius, angle, offset):
 
 def crossing_gradients(arm: Arm, theta: jax.Array) -> jax.Array:
     """(W, N, 2) d l_yj / d (t1_j, t2_j) by forward-mode autodiff (the rows of Eq. 4)."""
+    theta = check_theta(arm, theta)
     g1, g2 = _crossing_gradient(*_crossing_inputs(arm, theta))
     return jnp.where(arm.crossing_mask[..., None], jnp.stack([g1, g2], axis=-1), 0.0)
 
@@ -154,6 +158,7 @@ def crossing_hessians(arm: Arm, theta: jax.Array) -> jax.Array:
     A cable length is a sum of per-joint terms, so the Hessian H_y of Eq. 21 is block diagonal
     with these 2 x 2 blocks; no dense W x 2N x 2N tensor is formed.
     """
+    theta = check_theta(arm, theta)
     t1, t2 = joint_pairs(arm, theta)
     f, shape = _crossing_fn(arm), arm.hole_angle.shape
     x = (jnp.broadcast_to(t1, shape), jnp.broadcast_to(t2, shape))
@@ -187,6 +192,7 @@ def link_frames(arm: Arm, theta: jax.Array) -> tuple[jax.Array, jax.Array]:
     log N depth: compile time barely grows with N, and it runs in parallel on a GPU) and
     ``P_(j+1) = sum_(i <= j) a_i R_i z`` a prefix sum.
     """
+    theta = check_theta(arm, theta)
     t1, t2 = joint_pairs(arm, theta)
     local = jax.vmap(lambda a1, a2: rot_x(a2) @ rot_y(a1))(t1, t2)
     rots = jax.lax.associative_scan(jnp.matmul, local)
@@ -206,6 +212,7 @@ def joint_axes(arm: Arm, theta: jax.Array) -> tuple[jax.Array, jax.Array]:
 
     ``t2_j`` turns about ``R_(j-1) x``; ``t1_j`` about ``R_(j-1) Rx(t2_j) y``; both pivot at P_j.
     """
+    theta = check_theta(arm, theta)
     _, t2 = joint_pairs(arm, theta)
     pos, rots = link_frames(arm, theta)
     prev = jnp.concatenate([jnp.eye(3, dtype=theta.dtype)[None], rots[:-1]], axis=0)
@@ -221,6 +228,7 @@ def point_jacobian(arm: Arm, theta: jax.Array, point: jax.Array, last_joint: int
 
     Rows: linear velocity of the point, then angular velocity of its body, world axes.
     """
+    point = vector(point, (3,), "point")
     axes, pivots = joint_axes(arm, theta)
     active = (jnp.arange(2 * arm.n_joints) // 2 <= last_joint)[:, None]
     lin = jnp.where(active, jnp.cross(axes, point[None, :] - pivots), 0.0)
@@ -244,7 +252,7 @@ def joint_angles(arm: Arm, seg_angles: jax.Array) -> jax.Array:
 
     Each joint of segment s turns ``t1 = alpha_s / n_s``, ``t2 = beta_s / n_s`` [rad].
     """
-    seg_angles = jnp.asarray(seg_angles)
+    seg_angles = vector(seg_angles, (arm.n_segments, 2), "seg_angles")
     n = jnp.asarray(arm.joints_per_segment, dtype=seg_angles.dtype)[:, None]
     per_joint = (seg_angles / n)[arm.joint_segment]
     return jnp.reshape(per_joint, (2 * arm.n_joints,))
@@ -252,5 +260,6 @@ def joint_angles(arm: Arm, seg_angles: jax.Array) -> jax.Array:
 
 def segment_angles(arm: Arm, theta: jax.Array) -> jax.Array:
     """theta (2N,) -> least-squares segment angles (S, 2): ``alpha_s = sum_j t1_j`` over s."""
+    theta = check_theta(arm, theta)
     t = jnp.reshape(theta, (arm.n_joints, 2))
     return jax.ops.segment_sum(t, jnp.asarray(arm.joint_segment), num_segments=arm.n_segments)

@@ -20,11 +20,12 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-from jax.scipy.linalg import solve_triangular
 
+from sccm_jax import linalg
 from sccm_jax.arm import Arm
 from sccm_jax.chain import mass_matrix
-from sccm_jax.stiffness import check_theta, joint_stiffness
+from sccm_jax.checks import check_theta
+from sccm_jax.stiffness import joint_stiffness
 
 
 class Modes(NamedTuple):
@@ -47,11 +48,11 @@ def generalized_eigh(stiffness: jax.Array, mass: jax.Array) -> tuple[jax.Array, 
 
     Returns ascending eigenvalues (n,) and M-orthonormal eigenvectors (n, n) as columns.
     """
-    chol = jnp.linalg.cholesky(mass)
-    x = solve_triangular(chol, stiffness, lower=True)  # L^-1 K
-    reduced = solve_triangular(chol, x.T, lower=True)  # L^-1 (L^-1 K)^T = L^-1 K L^-T
-    values, vectors = jnp.linalg.eigh(0.5 * (reduced + reduced.T))
-    return values, solve_triangular(chol.T, vectors, lower=False)
+    chol = linalg.cholesky(mass)
+    x = linalg.solve_triangular(chol, stiffness, lower=True)  # L^-1 K
+    reduced = linalg.solve_triangular(chol, x.T, lower=True)  # L^-1 (L^-1 K)^T = L^-1 K L^-T
+    values, vectors = linalg.eigh(0.5 * (reduced + reduced.T))
+    return values, linalg.solve_triangular(chol.T, vectors, lower=False)
 
 
 def signed_frequency(eigenvalues: jax.Array) -> jax.Array:

@@ -23,8 +23,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from sccm_jax import linalg
 from sccm_jax.arm import Arm, driving_cable_stiffness
 from sccm_jax.cables import cable_forces, rest_lengths, sliding_array
+from sccm_jax.checks import vector
 from sccm_jax.errors import InputError, PhysicalFailure
 from sccm_jax.friction import capstan_factors, hole_shortening, hole_wrap_angles
 from sccm_jax.kinematics import cable_lengths, crossing_gradients, crossing_lengths, end_jacobian
@@ -57,12 +59,7 @@ class Equilibrium(NamedTuple):
 
 
 def _vector(x, shape, name):
-    x = jnp.asarray(x, dtype=jnp.float64)
-    if x.shape != shape:
-        raise InputError(name, f"must have shape {shape}, got {x.shape}")
-    if not isinstance(x, jax.core.Tracer) and not np.all(np.isfinite(np.asarray(x))):
-        raise InputError(name, "must be finite (got NaN or inf)")
-    return x
+    return vector(x, shape, name)
 
 
 def sliding_since(arm: Arm, theta, previous, slide_length) -> jax.Array:
@@ -140,7 +137,7 @@ def equilibrium(
     def body(carry):
         theta, r, it, _ = carry
         jac = jax.jacfwd(residual)(theta)
-        step = jnp.linalg.solve(jac, -r)
+        step = linalg.solve(jac, -r)
         step = step * jnp.minimum(1.0, max_step / jnp.max(jnp.abs(step)))
         trials = theta + alphas[:, None] * step
         r_trials = jax.vmap(residual)(trials)
@@ -258,7 +255,7 @@ def holding_tensions(
         # balance: -(unit_s @ F) + load_s = 0  (tau = -sum F g); other cables already set
         rhs = load[s] - unit[s] @ tension
         system = jnp.concatenate([unit[s][:, own], jnp.full((1, own.size), 1.0 / own.size)])
-        pinv = jnp.linalg.pinv(system)
+        pinv = linalg.pinv(system)
         p = pinv @ jnp.concatenate([rhs, jnp.zeros(1)])
         q = pinv @ jnp.array([0.0, 0.0, 1.0])
         low = jnp.where(q > 0, (lo[own] - p) / q, jnp.where(q < 0, (hi[own] - p) / q, -jnp.inf))

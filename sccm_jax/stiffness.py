@@ -29,9 +29,10 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.scipy.linalg import cho_solve, solve_triangular
 
+from sccm_jax import linalg
 from sccm_jax.arm import Arm, driving_cable_stiffness, linkage_stiffness
+from sccm_jax.checks import check_theta
 from sccm_jax.errors import InputError, PhysicalFailure
 from sccm_jax.kinematics import cable_jacobian, crossing_hessians, end_jacobian
 
@@ -45,37 +46,6 @@ PLANES = {"XY": (0, 1), "XZ": (0, 2), "YZ": (1, 2)}
 
 def _is_traced(x) -> bool:
     return isinstance(x, jax.core.Tracer)
-
-
-def after(value, *dependencies):
-    """`value` (an array), made to wait for `dependencies`; numerically the identity.
-
-    Sequences independent LAPACK calls: under `vmap` on the CPU, jaxlib 0.10.2's batched LAPACK
-    kernels split their batch over XLA's intra-op thread pool and block until it is done, so as
-    many of them running at once as the pool has threads (2 on a 2-core machine) deadlock the
-    process. XLA drops `lax.optimization_barrier` before scheduling, so the wait is a data
-    dependency on one entry of each dependency: ``value + 0 * (entry if finite else 0)`` (XLA
-    does not fold a floating-point multiplication by zero; the select keeps NaN/inf out).
-    """
-    zero = jnp.zeros((), dtype=value.dtype)
-    for dep in jax.tree.leaves(dependencies):
-        entry = jnp.ravel(dep)[0]
-        zero = zero + (jnp.where(jnp.isfinite(entry), entry, 0.0) * 0.0).astype(value.dtype)
-    return value + zero
-
-
-def check_theta(arm: Arm, theta) -> jax.Array:
-    """theta as a float array of shape (2N,); InputError naming `theta` otherwise."""
-    theta = jnp.asarray(theta)
-    if theta.shape != (2 * arm.n_joints,):
-        raise InputError(
-            "theta", f"must have shape ({2 * arm.n_joints},) for this arm, got {theta.shape}"
-        )
-    if not jnp.issubdtype(theta.dtype, jnp.floating):
-        theta = theta.astype(jnp.float64)
-    if not _is_traced(theta) and not np.all(np.isfinite(np.asarray(theta))):
-        raise InputError("theta", "joint angles must be finite")
-    return theta
 
 
 def driving_tension(arm: Arm, tension, name: str = "tension") -> jax.Array:
@@ -201,18 +171,18 @@ def end_compliance(jacobian: jax.Array, k_theta: jax.Array) -> Compliance:
     Units: [m/N] (translation per force), [rad/(N m)] (rotation per moment), [1/N] coupling.
     NaN entries where K is not positive definite (the Cholesky factor fails), with the flag.
     """
-    chol = jnp.linalg.cholesky(k_theta)
+    chol = linalg.cholesky(k_theta)
     diag = jnp.diagonal(chol)
     pd = jnp.all(jnp.isfinite(chol)) & jnp.all(diag > 0)
-    x = solve_triangular(chol, jacobian.T, lower=True)
+    x = linalg.solve_triangular(chol, jacobian.T, lower=True)
     c = x.T @ x
     return Compliance(jnp.where(pd, c, jnp.nan), pd)
 
 
 def _stiffness_from_compliance(c: jax.Array) -> tuple[jax.Array, jax.Array]:
     """(K_e = C^-1, log det K_e = -log det C) through the Cholesky factor of C."""
-    chol = jnp.linalg.cholesky(c)
-    k_e = cho_solve((chol, True), jnp.eye(c.shape[0], dtype=c.dtype))
+    chol = linalg.cholesky(c)
+    k_e = linalg.cho_solve(chol, jnp.eye(c.shape[0], dtype=c.dtype))
     return 0.5 * (k_e + k_e.T), -2.0 * jnp.sum(jnp.log(jnp.diagonal(chol)))
 
 
@@ -268,7 +238,7 @@ def end_stiffness(arm: Arm, theta, tension) -> EndStiffness:
     parts = joint_stiffness_parts(arm, theta, tension)
     jac = end_jacobian(arm, check_theta(arm, theta))
     k_e, log_sigma, comp = end_stiffness_matrix(jac, parts.total)
-    k_p, log_sigma_p, comp_p = end_stiffness_matrix(jac, after(parts.passive, k_e))
+    k_p, log_sigma_p, comp_p = end_stiffness_matrix(jac, parts.passive)
     return EndStiffness(
         k_e,
         k_p,
@@ -322,7 +292,7 @@ def principal_stiffness(k_e: jax.Array) -> Principal:
     The eigenvectors of the full K_e mix translation and rotation, so their values mix units
     (this is the decomposition behind sigma); `plane_ellipses` gives unit-consistent ones.
     """
-    values, vectors = jnp.linalg.eigh(k_e)
+    values, vectors = linalg.eigh(k_e)
     return Principal(values, vectors)
 
 
@@ -346,7 +316,7 @@ def plane_ellipses(compliance: jax.Array) -> Principal:
     """
     idx = jnp.asarray(list(PLANES.values()))
     blocks = compliance[idx[:, :, None], idx[:, None, :]]  # (3, 2, 2)
-    values, vectors = jnp.linalg.eigh(jnp.linalg.inv(blocks))
+    values, vectors = linalg.eigh(linalg.inv(blocks))
     return Principal(values, vectors)
 
 
@@ -365,11 +335,11 @@ def critical_tension(arm: Arm, theta, direction=1.0) -> jax.Array:
     """
     theta = check_theta(arm, theta)
     parts = joint_stiffness_parts(arm, theta, driving_tension(arm, direction, "direction"))
-    chol = jnp.linalg.cholesky(parts.passive)
+    chol = linalg.cholesky(parts.passive)
     pd = jnp.all(jnp.isfinite(chol)) & jnp.all(jnp.diagonal(chol) > 0)
     chol = jnp.where(pd, chol, jnp.eye(chol.shape[0], dtype=chol.dtype))
-    x = solve_triangular(chol, parts.active, lower=True)
-    reduced = solve_triangular(chol, x.T, lower=True)
-    mu_min = jnp.linalg.eigvalsh(0.5 * (reduced + reduced.T))[0]
+    x = linalg.solve_triangular(chol, parts.active, lower=True)
+    reduced = linalg.solve_triangular(chol, x.T, lower=True)
+    mu_min = linalg.eigvalsh(0.5 * (reduced + reduced.T))[0]
     scale = jnp.where(mu_min < 0, -1.0 / jnp.where(mu_min < 0, mu_min, -1.0), jnp.inf)
     return jnp.where(pd, scale, 0.0)

@@ -12,10 +12,10 @@ Two backends give the same quantities, in theta ordering ``[t1_0, t2_0, t1_1, ..
 from __future__ import annotations
 
 import jax
-import jax.numpy as jnp
 
 from sccm_jax.arm import Arm
 from sccm_jax.chain import recursive
+from sccm_jax.checks import check_theta
 from sccm_jax.errors import InputError
 
 BACKENDS = ("recursive", "mjx")
@@ -32,12 +32,7 @@ def _backend(name: str):
 
 
 def _vector(arm: Arm, x, name: str) -> jax.Array:
-    x = jnp.asarray(x)
-    if x.shape != (2 * arm.n_joints,):
-        raise InputError(name, f"must have shape ({2 * arm.n_joints},) for this arm, got {x.shape}")
-    if not jnp.issubdtype(x.dtype, jnp.floating):
-        x = x.astype(jnp.float64)
-    return x
+    return check_theta(arm, x, name)
 
 
 def mass_matrix(arm: Arm, theta, tool: bool = False, backend: str = "recursive") -> jax.Array:
