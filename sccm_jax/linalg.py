@@ -14,13 +14,14 @@ calls suffice, e.g. the LU of `sim` step on 2 forced host devices. Upstream stop
 in open-source builds after 0.11.0 (jax commit 8599924, "Don't try to parallelize LAPACK kernels
 in opensource builds", from jax issue #36927: it was no faster either).
 
-The fix, at that depth: every LAPACK call made here sees ONE matrix. ``ParallelBatchMap`` then
-takes its inline branch (``chunk_size >= batch_count``) and never waits on the pool, whatever
-the vmap, the device count, the thread count or the order XLA schedules thunks in. Under `vmap`
-the factorizations below are `jax.custom_batching.sequential_vmap`-ed: a `lax.map` over the
-batch, one call per matrix -- numerically the same LAPACK routine on the same matrix as the
-batched kernel's own per-matrix loop. A sequential map has no reverse-mode rule, so every
-factorization here is used forward only and the derivatives are built from it:
+The fix, at that depth: every LAPACK call made here on the CPU sees ONE matrix.
+``ParallelBatchMap`` then takes its inline branch (``chunk_size >= batch_count``) and never waits
+on the pool, whatever the vmap, the device count, the thread count or the order XLA schedules
+thunks in. Under `vmap` the factorizations below (`per_matrix`) become, on the CPU, a `lax.map`
+over the batch, one call per matrix -- numerically the same LAPACK routine on the same matrix as
+the batched kernel's own per-matrix loop; on other platforms (`lax.platform_dependent`) they
+keep their batched form (cuSOLVER on a GPU has no such pool). A loop has no reverse-mode rule,
+so every factorization here is used forward only and the derivatives are built from it:
 
 * solves are `lax.custom_linear_solve` (matvec with the matrix, solve and transpose-solve from
   the factorization), so JAX differentiates through the matrix-vector product and never
@@ -37,7 +38,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 from jax import lax
-from jax.custom_batching import sequential_vmap
+from jax.custom_batching import custom_vmap
 
 
 def _leading(fn, core: int):
@@ -54,6 +55,33 @@ def _leading(fn, core: int):
 # -- forward-only factorizations, one LAPACK call per matrix under any vmap ---------------------
 
 
+def per_matrix(f):
+    """`f` (one matrix in, LAPACK inside) whose `vmap` is, on the CPU, a loop of single-matrix
+    calls (`lax.map`; nested vmaps loop again), and on other platforms f's own batched form
+    (cuSOLVER's batched kernels on a GPU: no loop there). Forward only: no derivative rule
+    (the differentiable operations below use it on primal values only)."""
+    g = custom_vmap(f)
+
+    @g.def_vmap
+    def rule(axis_size, in_batched, *args):
+        mapped = [x for x, b in zip(args, in_batched, strict=True) if b]
+
+        def merged(m):
+            it = iter(m)
+            return [next(it) if b else x for x, b in zip(args, in_batched, strict=True)]
+
+        def loop(*m):
+            return lax.map(lambda one: g(*merged(one)), tuple(m))
+
+        def native(*m):
+            return jax.vmap(lambda *one: f(*merged(one)))(*m)
+
+        out = lax.platform_dependent(*mapped, cpu=loop, default=native)
+        return out, jax.tree.map(lambda _: True, out)
+
+    return g
+
+
 def _lu_solve_one(lu, perm, b, transpose: bool):
     """x with ``P^T L U x = b`` (or its transpose) from `lax.linalg.lu` of one matrix."""
     tri = lax.linalg.triangular_solve
@@ -68,12 +96,12 @@ def _lu_solve_one(lu, perm, b, transpose: bool):
     return x.reshape(b.shape)
 
 
-_lu = sequential_vmap(lambda a: lax.linalg.lu(a))
-_lu_solve = sequential_vmap(lambda lu, perm, b: _lu_solve_one(lu, perm, b, False))
-_lu_solve_t = sequential_vmap(lambda lu, perm, b: _lu_solve_one(lu, perm, b, True))
-_cholesky = sequential_vmap(lambda a: lax.linalg.cholesky(a, symmetrize_input=True))
-_eigh = sequential_vmap(lambda a: lax.linalg.eigh(a, symmetrize_input=True))
-_pinv = sequential_vmap(lambda a: jnp.linalg.pinv(a))
+_lu = per_matrix(lambda a: lax.linalg.lu(a))
+_lu_solve = per_matrix(lambda lu, perm, b: _lu_solve_one(lu, perm, b, False))
+_lu_solve_t = per_matrix(lambda lu, perm, b: _lu_solve_one(lu, perm, b, True))
+_cholesky = per_matrix(lambda a: lax.linalg.cholesky(a, symmetrize_input=True))
+_eigh = per_matrix(lambda a: lax.linalg.eigh(a, symmetrize_input=True))
+_pinv = per_matrix(lambda a: jnp.linalg.pinv(a))
 
 
 def _trsm(lower: bool, transpose: bool):
@@ -83,7 +111,7 @@ def _trsm(lower: bool, transpose: bool):
         )
         return x.reshape(b.shape)
 
-    return sequential_vmap(one)
+    return per_matrix(one)
 
 
 _TRSM = {(lo, tr): _trsm(lo, tr) for lo in (False, True) for tr in (False, True)}

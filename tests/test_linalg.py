@@ -87,12 +87,25 @@ def test_leading_axes_and_failures_as_jnp():
     assert bool(jnp.isnan(linalg.cholesky(-spd[0])[0, 0]))
 
 
-def _lapack_batch_dims(fn, *args) -> list[tuple[str, str]]:
-    """(target, num_batch_dims) of every LAPACK custom call in the lowered program of `fn`."""
-    text = jax.jit(fn).lower(*args).as_text()
-    calls = re.findall(r"custom_call @(lapack_\w+)\(.*?num_batch_dims = \"(\d+)\"", text)
+def _lapack_batch_dims(fn, *args, platform: str = "cpu") -> list[tuple[str, str]]:
+    """(target, num_batch_dims) of every LAPACK / cuSOLVER custom call in the program of `fn`
+    lowered for `platform` (lowering needs no device of that platform)."""
+    lowered = jax.jit(fn).trace(*args).lower(lowering_platforms=(platform,))
+    pattern = r"custom_call @((?:lapack|cusolver)_\w+)\(.*?num_batch_dims = \"(\d+)\""
+    calls = re.findall(pattern, lowered.as_text())
     assert calls, "no LAPACK call found: the check would be empty"
     return calls
+
+
+def test_nested_vmaps_loop_on_the_cpu_and_stay_batched_on_a_gpu():
+    a, spd, b, _ = _data()
+    a2, b2 = jnp.stack([a, a]), jnp.stack([b, b])  # (2, 5, 6, 6): two vmap levels
+    twice = jax.vmap(jax.vmap(linalg.solve))
+    np.testing.assert_allclose(twice(a2, b2), jax.vmap(jax.vmap(jnp.linalg.solve))(a2, b2))
+    assert all(dims == "0" for _, dims in _lapack_batch_dims(twice, a2, b2))
+    # on a GPU the factorizations keep their batched cuSOLVER form (no loop, no such pool)
+    gpu = _lapack_batch_dims(jax.vmap(linalg.solve), a, b, platform="cuda")
+    assert ("cusolver_getrf_ffi", "1") in gpu, gpu
 
 
 def test_vmapped_operations_emit_unbatched_lapack_calls():
@@ -208,10 +221,11 @@ def test_batched_solves_in_a_sharded_scan_finish(devices):
     assert f"ok {devices}" in res.stdout
 
 
-@pytest.mark.parametrize("devices", [2, 4])
+@pytest.mark.parametrize("devices", [2, pytest.param(4, marks=pytest.mark.slow)])
 def test_montecarlo_quick_study_finishes_on_forced_devices(devices, tmp_path):
     """The command of issue 17 at its smallest setting that hung (batch 4: the LU batch is then
-    split over the pool), on 2 and 4 forced host devices."""
+    split over the pool), on 2 and 4 forced host devices (the old code hung on both; about a
+    minute each on a quiet 2-core machine: the 4-device case is marked slow)."""
     out = tmp_path / "mc"
     args = ["-m", "sccm_jax.cli", "montecarlo", "--study", "configs/studies/slit_mc.toml"]
     args += ["--quick", "--samples", "4", "--batch", "4", "--chunk", str(4 * devices)]
