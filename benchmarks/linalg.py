@@ -1,9 +1,10 @@
-"""Cost of the deadlock fix (sccm_jax/linalg.py): one LAPACK call per matrix against jaxlib's
-batched call, in the same process, on one device (where the batched call does not deadlock).
+"""Cost of the deadlock fix (sccm_jax/model/linalg.py): one LAPACK call per matrix against
+jaxlib's batched call, in the same process, on one device (where the batched call finishes).
 
-Two workloads: (1) a scan of vmapped 60 x 60 solves (the step's system size); (2) `dynamics.advance`
-of the paper arm vmapped over samples, traced once with `sccm_jax.linalg.solve` and once with it
-replaced by `jnp.linalg.solve`. Prints wall seconds per call (best of --repeat) and the ratio::
+Two workloads: (1) a scan of vmapped 60 x 60 solves (the step's system size); (2)
+`sim.rollout.advance` of the paper arm vmapped over samples, traced once with
+`sccm_jax.model.linalg.solve` and once with it replaced by `jnp.linalg.solve`. Prints wall
+seconds per call (best of --repeat, interleaved) and the ratio::
 
     python benchmarks/linalg.py --batch 8 --steps 40
 """
@@ -40,8 +41,8 @@ def main() -> int:
     import jax.numpy as jnp
 
     import sccm_jax as sj
-    from sccm_jax import dynamics as dy
-    from sccm_jax import linalg
+    from sccm_jax.model import linalg
+    from sccm_jax.sim import rollout as dy
 
     n = 60
     a = jax.random.normal(jax.random.PRNGKey(0), (args.batch, n, n)) + n * jnp.eye(n)
@@ -73,7 +74,7 @@ def main() -> int:
         batched = jax.jit(jax.vmap(lambda t: rollout(t))).lower(thetas).compile()
     finally:
         linalg.solve = original
-    rows.append(("dynamics.advance, paper arm", batched, ours, thetas))
+    rows.append(("rollout.advance, paper arm", batched, ours, thetas))
 
     dev = jax.devices()[0]
     print(f"device {dev}, batch {args.batch}, {args.steps} steps, best of {args.repeat}")

@@ -13,8 +13,8 @@ from hypothesis import strategies as st
 from jax.experimental import checkify
 
 import sccm_jax as sj
-from sccm_jax.checks import check_theta, real_array, vector
 from sccm_jax.errors import InputError
+from sccm_jax.model.checks import check_theta, real_array, vector
 
 FUZZ = settings(
     max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]

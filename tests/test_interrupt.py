@@ -1,4 +1,4 @@
-"""Ctrl-C and SIGTERM of the `sccm` command (sccm_jax/interrupt.py, issue 17): exit status 130
+"""Ctrl-C and SIGTERM of the `sccm` command (sccm_jax/app/interrupt.py, issue 17): exit status 130
 (SIGINT) or 143 (SIGTERM) within 2 s at any point, one line on stderr, no traceback, no
 "Exception ignored", no segfault, complete earlier results and no partial files."""
 
@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from sccm_jax import interrupt
+from sccm_jax.app import interrupt
 
 ROOT = Path(__file__).resolve().parents[1]
 EXIT_WITHIN_S = 2.0

@@ -1,5 +1,5 @@
-"""sccm_jax.linalg: same values and derivatives as jnp.linalg, one LAPACK call per matrix under
-vmap, and no deadlock on several forced host devices (issue 17)."""
+"""sccm_jax.model.linalg: same values and derivatives as jnp.linalg, one LAPACK call per matrix
+under vmap, and no deadlock on several forced host devices (issue 17)."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ import jax.scipy.linalg as jsl
 import numpy as np
 import pytest
 
-from sccm_jax import linalg
+from sccm_jax.model import linalg
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -126,7 +126,7 @@ def test_vmapped_operations_emit_unbatched_lapack_calls():
 def test_vmapped_dynamics_step_and_its_gradient_emit_unbatched_lapack_calls(small_arm):
     """The model's hot path as the studies run it (vmap over samples, reverse mode for the
     sensitivities): every LAPACK call is on one matrix."""
-    from sccm_jax import dynamics as dy
+    from sccm_jax.sim import rollout as dy
 
     arm = small_arm
     motor = jnp.zeros(arm.n_cables)
@@ -150,11 +150,11 @@ _LAPACK_OUTSIDE = re.compile(
 
 
 def test_model_code_uses_only_sccm_linalg():
-    """Every LAPACK call goes through sccm_jax.linalg (the deadlock fix): no jnp.linalg other
+    """Every LAPACK call goes through sccm_jax.model.linalg (the deadlock fix): no jnp.linalg other
     than `norm` (no LAPACK), no jax.scipy.linalg, no lax.linalg elsewhere in the package."""
     offenders = []
     for path in (ROOT / "sccm_jax").rglob("*.py"):
-        if path.name == "linalg.py" and path.parent.name == "sccm_jax":
+        if path.name == "linalg.py" and path.parent.name == "model":
             continue
         for i, line in enumerate(path.read_text().splitlines(), 1):
             code = line.split("#", 1)[0]
@@ -169,8 +169,8 @@ _ROLLOUT = textwrap.dedent(
     """
     import jax, jax.numpy as jnp
     import sccm_jax
-    from sccm_jax import linalg
-    from sccm_jax.sharding import map_samples
+    from sccm_jax.model import linalg
+    from sccm_jax.batch import map_samples
 
     N = 60  # 2N of the paper's 30-joint arm: the step's (2N, 2N) system
 

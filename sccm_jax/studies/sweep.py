@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import math
 from pathlib import Path
 from typing import Any
 
@@ -24,12 +23,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sccm_jax import linalg
-from sccm_jax.arm import Arm, read_toml
+from sccm_jax.config.fields import number, read_toml
 from sccm_jax.errors import ConfigError
-from sccm_jax.kinematics import joint_angles
-from sccm_jax.modal import modes
-from sccm_jax.stiffness import critical_tension, directional_stiffness, end_stiffness
+from sccm_jax.model import linalg
+from sccm_jax.model.arm import Arm
+from sccm_jax.model.kinematics import joint_angles
+from sccm_jax.model.modal import modes
+from sccm_jax.model.stiffness import critical_tension, directional_stiffness, end_stiffness
 
 TENSION_ASSUMPTION = "the same tension in all driving cables (assumed reading of the paper)"
 
@@ -193,15 +193,7 @@ def study_from_dict(data: dict, source: str = "<dict>") -> Study:
             if default is None:
                 raise ConfigError(source, where, "missing required key")
             return default
-        x = table[key]
-        ok = isinstance(x, int) if integer else isinstance(x, int | float)
-        if isinstance(x, bool) or not ok or not math.isfinite(x):
-            raise ConfigError(
-                source, where, f"must be a finite {'integer' if integer else 'number'}"
-            )
-        if lo is not None and x < lo:
-            raise ConfigError(source, where, f"must be >= {lo}, got {x}")
-        return x
+        return number(table[key], source, where, lo=lo, integer=integer)
 
     name = data.get("name")
     if (
@@ -338,7 +330,7 @@ def run_study(arm: Arm, study: Study, out_dir: Path, config: str = "") -> dict:
     """Evaluate `study` on `arm` and write results.npz, results.csv, figures and summary.json."""
     import time
 
-    from sccm_jax import io, plots
+    from sccm_jax.app import io, plots
 
     out_dir = Path(out_dir)
     seg, labels = study.configurations(arm)

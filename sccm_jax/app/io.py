@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from sccm_jax import interrupt
+from sccm_jax.app import interrupt
 
 
 def versions() -> dict[str, str]:
@@ -44,6 +44,14 @@ def _atomic(path: Path, write) -> Path:
             Path(tmp).unlink(missing_ok=True)
             raise
     return path
+
+
+def print_progress(line: str) -> None:
+    """Progress reporter for long runs (`sim.rollout.simulate_plan`'s `progress`): one line on
+    stderr. The simulation layer only calls the callback it is given; printing happens here."""
+    import sys
+
+    print(f"  simulate: {line}", file=sys.stderr, flush=True)
 
 
 def to_jsonable(obj: Any) -> Any:

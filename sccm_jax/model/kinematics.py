@@ -16,8 +16,8 @@ import jax
 import jax.numpy as jnp
 from jax.custom_derivatives import SymbolicZero
 
-from sccm_jax.arm import Arm
-from sccm_jax.checks import check_theta, vector
+from sccm_jax.model.arm import Arm
+from sccm_jax.model.checks import check_theta, vector
 
 
 def rot_x(angle: jax.Array) -> jax.Array:
