@@ -122,7 +122,7 @@ def test_install_and_uninstall_restore_the_handlers():
 
 
 def test_temporary_files_are_registered_only_while_written(tmp_path):
-    from sccm_jax import io
+    from sccm_jax.app import io
 
     io.write_json(tmp_path / "a.json", {"x": 1})
     assert not interrupt._pending

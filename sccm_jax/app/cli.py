@@ -480,6 +480,26 @@ def _join_negative_values(argv: list[str]) -> list[str]:
     return out
 
 
+def check_common_options(args: argparse.Namespace) -> None:
+    """Options shared by several commands, checked before anything is loaded or computed:
+    ``--out`` (not empty, not an existing file), ``--seed`` (0 .. 2**32 - 1, as in a study
+    file), ``--samples`` (1 .. config.fields.SAMPLES_MAX)."""
+    from sccm_jax.config.fields import SAMPLES_MAX, SEED_MAX
+
+    out = getattr(args, "out", None)
+    if out is not None:
+        if not out.strip():
+            raise InputError("--out", "must not be empty (leave it out for the default)")
+        if Path(out).exists() and not Path(out).is_dir():
+            raise InputError("--out", f"{out} exists and is not a folder")
+    seed = getattr(args, "seed", None)
+    if seed is not None and not 0 <= seed <= SEED_MAX:
+        raise InputError("--seed", f"must be an integer in [0, 2**32 - 1], got {seed}")
+    samples = getattr(args, "samples", None)
+    if samples is not None and not 1 <= samples <= SAMPLES_MAX:
+        raise InputError("--samples", f"must be in [1, {SAMPLES_MAX:g}], got {samples}")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run one command; exit status 0 on success, 2 on bad input, 130 / 143 when interrupted
     by SIGINT / SIGTERM (sccm_jax/app/interrupt.py: immediate, complete files only)."""
@@ -488,6 +508,7 @@ def main(argv: list[str] | None = None) -> int:
     _, handler, _ = _COMMANDS[args.command]
     ours = interrupt.install(f"sccm {args.command}")
     try:
+        check_common_options(args)
         return handler(args)
     except (SccmError, OSError) as e:
         if args.debug:

@@ -76,6 +76,39 @@ _SCHEMA: dict[str, dict[str, bool]] = {
 }
 _TOP_LEVEL = {"name"}
 
+# Upper bounds of magnitudes (inclusive), by the last part of the key. Far beyond any cable-driven
+# continuum arm (the paper's: 0.1 m links, 0.7 kg tool, 30 N pretension, mu 0.31), they reject
+# typos and unit slips (mm for m, 1e30) before they become overflowing or meaningless physics.
+_BOUNDS = {
+    "_m": (10.0, "10 m: a link, disc, hole or cable dimension of an arm"),
+    "_kg": (1e3, "1000 kg per link or tool"),
+    "_kg_m2": (1e3, "1000 kg m^2"),
+    "_pa": (1e13, "1e13 Pa, ten times diamond's Young's modulus"),
+    "_m2": (1e-2, "1e-2 m^2 of cable cross-section"),
+    "_n": (1e5, "1e5 N of cable tension"),
+    "_n_m_s_per_rad": (1e6, "1e6 N m s/rad of damping"),
+    "hole_mu": (5.0, "5: a friction coefficient"),
+    "_m_s": (10.0, "10 m/s of sliding-velocity scale"),
+    "_m_s2": (100.0, "100 m/s^2 of gravity"),
+}
+# Counts: beyond these the (cables x joints) arrays and the compiled chain are not a real arm.
+_COUNT_LIMITS = {
+    "structure.segments": 64,
+    "structure.joints_per_segment": 256,
+    "structure.cables_per_segment": 32,
+}
+
+
+def _bound(key: str) -> tuple[float, str] | None:
+    last = key.rsplit(".", 1)[-1]
+    for suffix in ("hole_mu", "_n_m_s_per_rad", "_kg_m2", "_m_s2", "_m_s", "_m2", "_pa", "_kg"):
+        if last.endswith(suffix):
+            return _BOUNDS[suffix]
+    for suffix in ("_n", "_m"):
+        if last.endswith(suffix):
+            return _BOUNDS[suffix]
+    return None
+
 
 def load_arm(path: str | Path = DEFAULT_CONFIG) -> Arm:
     """Read, validate and build an `Arm` from a TOML file. Raises `ConfigError` on bad input."""
@@ -87,7 +120,14 @@ def arm_from_dict(data: dict[str, Any], source: str = "<dict>") -> Arm:
     """Validate a parsed config mapping and build the `Arm` (see `configs/paper.toml`)."""
     _check_keys(data, source)
     st = data["structure"]
-    n_seg = number(st["segments"], source, "structure.segments", above=0, integer=True)
+    n_seg = number(
+        st["segments"],
+        source,
+        "structure.segments",
+        above=0,
+        integer=True,
+        hi=_COUNT_LIMITS["structure.segments"],
+    )
     v = _Validator(source, n_seg)
     jps = v.seg_counts(st["joints_per_segment"], "structure.joints_per_segment")
     cps = v.seg_counts(st["cables_per_segment"], "structure.cables_per_segment", allow_zero=True)
@@ -120,7 +160,13 @@ def arm_from_dict(data: dict[str, Any], source: str = "<dict>") -> Arm:
     offset = per_joint(v.seg(dc["disc_offset_m"], "discs.disc_offset_m", positive=True))
     radius_seg = v.seg(dc["hole_radius_m"], "discs.hole_radius_m", positive=True)
 
+    _check_geometry(source, v, lk, dc, lc, length, com, diameter, offset)
+
     # Hole angle of each cable: explicit per segment, or 2 pi k / w_s + s * step (assumed pattern).
+    if "hole_angles_deg" in dc and "hole_angle_step_deg" in dc:
+        raise ConfigError(
+            source, "discs.hole_angle_step_deg", "conflicts with discs.hole_angles_deg: give one"
+        )
     if "hole_angles_deg" in dc:
         key = "discs.hole_angles_deg"
         lists = dc["hole_angles_deg"]
@@ -216,6 +262,33 @@ def arm_from_dict(data: dict[str, Any], source: str = "<dict>") -> Arm:
     )
 
 
+def _check_geometry(source, v, lk, dc, lc, length, com, diameter, offset) -> None:
+    """Physically impossible links: the centre of mass beyond the link (0 <= com <= length), a
+    disc offset past the link's middle (two discs, one from each joint, share a link: 2 d <
+    length), linkage cables outside the link (radius <= outer radius). Not checked: holes outside
+    the link tube -- the paper's own arm has its 42 mm hole circle on discs wider than the
+    40 mm tube (Table 2), and the config has no disc diameter to check against."""
+    if np.any(com > length):
+        j = int(np.argmax(com > length))
+        raise ConfigError(
+            source, "links.com_m", f"centre of mass {com[j]} m beyond the link ({length[j]} m)"
+        )
+    if np.any(2 * offset >= length):
+        j = int(np.argmax(2 * offset >= length))
+        raise ConfigError(
+            source,
+            "discs.disc_offset_m",
+            f"{offset[j]} m: two discs must fit on a {length[j]} m link (2 d < length)",
+        )
+    for key in ("short_radius_m", "long_radius_m"):
+        r = np.asarray(v.seg(lc[key], f"linkage_cables.{key}", positive=True))
+        outer = np.asarray(v.seg(lk["outer_diameter_m"], "links.outer_diameter_m", True)) / 2
+        if np.any(r > outer):
+            raise ConfigError(
+                source, f"linkage_cables.{key}", f"{r.max()} m is outside the link (radius {outer})"
+            )
+
+
 def _check_keys(data: dict[str, Any], source: str) -> None:
     for top, value in data.items():
         if top in _TOP_LEVEL:
@@ -239,13 +312,20 @@ class _Validator:
     n_seg: int
 
     def scalar(self, x: Any, key: str, positive: bool) -> float:
-        """A number > 0 (positive) or >= 0."""
-        return number(x, self.source, key, **({"above": 0.0} if positive else {"lo": 0.0}))
+        """A number > 0 (positive) or >= 0, within the key's `_BOUNDS`."""
+        bound = _bound(key)
+        value = number(x, self.source, key, **({"above": 0.0} if positive else {"lo": 0.0}))
+        if bound is not None and value > bound[0]:
+            raise ConfigError(self.source, key, f"{value:g} exceeds {bound[1]}")
+        return value
 
     def vec3(self, x: Any, key: str, positive: bool) -> list[float]:
         if not isinstance(x, list) or len(x) != 3:
             raise ConfigError(self.source, key, "must be a list of 3 numbers")
         vals = [number(e, self.source, key) for e in x]
+        bound = _bound(key)
+        if bound is not None and max(abs(e) for e in vals) > bound[0]:
+            raise ConfigError(self.source, key, f"{vals} exceeds {bound[1]}")
         if positive and min(vals) <= 0:
             raise ConfigError(self.source, key, f"entries must be positive, got {vals}")
         return vals
@@ -269,6 +349,10 @@ class _Validator:
                 raise ConfigError(self.source, key, f"entries must be integers, got {e!r}")
             if e < 0 or (e == 0 and not allow_zero):
                 raise ConfigError(self.source, key, f"entries must be positive, got {e}")
+            if e > _COUNT_LIMITS[key]:
+                raise ConfigError(
+                    self.source, key, f"entries must be <= {_COUNT_LIMITS[key]}, got {e}"
+                )
         return vals
 
     def seg_vec3(self, x: Any, key: str) -> list[list[float]]:

@@ -30,14 +30,26 @@ def resolve_path(path: str | Path) -> Path:
 
 
 def read_toml(path: str | Path) -> tuple[dict, str]:
-    """Parsed TOML file and its name for messages; `ConfigError` when missing or malformed."""
+    """Parsed TOML file and its name for messages; `ConfigError` when missing, not a readable
+    file, not UTF-8 text, nested too deep or malformed."""
     p, src = resolve_path(path), str(path)
     if not p.exists():
         raise ConfigError(src, "<file>", "file not found")
+    if not p.is_file():
+        raise ConfigError(src, "<file>", "is not a file (a directory?)")
     try:
-        return tomllib.loads(p.read_text()), src
+        text = p.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as e:
+        reason = f"not UTF-8 text (byte {e.start}): a binary file?"
+        raise ConfigError(src, "<file>", reason) from None
+    except OSError as e:
+        raise ConfigError(src, "<file>", f"cannot be read: {e.strerror or e}") from None
+    try:
+        return tomllib.loads(text), src
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(src, "<file>", f"not valid TOML: {e}") from None
+    except RecursionError:
+        raise ConfigError(src, "<file>", "arrays or tables nested too deep") from None
 
 
 def is_int(x: Any) -> bool:
@@ -45,18 +57,38 @@ def is_int(x: Any) -> bool:
     return isinstance(x, int) and not isinstance(x, bool)
 
 
+# Largest magnitude of any integer a config may hold: beyond it a count would exhaust memory and
+# a float conversion would overflow; every real count is bounded far below (e.g. segments).
+INT_LIMIT = 2**53
+SEED_MAX = 2**32 - 1  # jax.random.PRNGKey takes an unsigned 32-bit seed
+# Most Monte-Carlo samples a study may ask for: 1e7 (days of CPU at the measured 10-100 samples/s;
+# the Wilson interval is then +-3e-4): a larger count is a typo, not a study.
+SAMPLES_MAX = 10**7
+
+
 def number(
-    x: Any, source: str, key: str, lo=None, above=None, integer: bool = False
+    x: Any, source: str, key: str, lo=None, above=None, integer: bool = False, hi=None
 ) -> float | int:
-    """A finite number (an integer when `integer`); `lo`: inclusive, `above`: exclusive bound."""
+    """A finite number (an integer when `integer`); `lo`: inclusive, `above`: exclusive lower
+    bound, `hi`: inclusive upper bound."""
     ok = is_int(x) if integer else (isinstance(x, int | float) and not isinstance(x, bool))
+    if ok and is_int(x) and abs(x) > INT_LIMIT:
+        digits = len(str(abs(x)))
+        raise ConfigError(source, key, f"is out of range (|value| > 2**53: {digits} digits)")
     if not ok or not math.isfinite(x):
         raise ConfigError(source, key, f"must be a finite {'integer' if integer else 'number'}")
     if lo is not None and x < lo:
         raise ConfigError(source, key, f"must be >= {lo}, got {x}")
     if above is not None and x <= above:
         raise ConfigError(source, key, f"must be > {above}, got {x}")
+    if hi is not None and x > hi:
+        raise ConfigError(source, key, f"must be <= {hi:g}, got {x:g}")
     return int(x) if integer else float(x)
+
+
+def seed(x: Any, source: str, key: str = "seed") -> int:
+    """A random seed: an integer in [0, 2**32 - 1] (checked before any computation)."""
+    return int(number(x, source, key, lo=0, hi=SEED_MAX, integer=True))
 
 
 class Fields:
@@ -91,15 +123,16 @@ class Fields:
             return default
         return self.data[key]
 
-    def number(self, key, default=None, lo=None, above=None, integer=False) -> float:
-        """A finite number; `lo`: inclusive lower bound, `above`: exclusive lower bound."""
-        return number(self.get(key, default), self.source, self.key(key), lo, above, integer)
+    def number(self, key, default=None, lo=None, above=None, integer=False, hi=None) -> float:
+        """A finite number; `lo`: inclusive lower bound, `above`: exclusive lower bound, `hi`:
+        inclusive upper bound."""
+        return number(self.get(key, default), self.source, self.key(key), lo, above, integer, hi)
 
     def array(self, key, shape: tuple, default=None) -> np.ndarray:
         x = self.get(key, default)
         try:
             arr = np.asarray(x, dtype=float)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError, RecursionError):
             raise self.error(key, f"must be numbers of shape {shape}") from None
         if arr.shape != tuple(shape) or not np.all(np.isfinite(arr)):
             raise self.error(key, f"must be finite numbers of shape {shape}, got {arr.shape}")

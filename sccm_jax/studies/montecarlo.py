@@ -43,7 +43,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from sccm_jax.batch import device_summary, map_samples, sample_mesh
-from sccm_jax.config.fields import Fields, read_toml
+from sccm_jax.config.fields import SAMPLES_MAX, Fields, read_toml
+from sccm_jax.config.fields import seed as config_seed
 from sccm_jax.model.arm import Arm
 from sccm_jax.model.clearance import body_names
 from sccm_jax.sim.rollout import FAILURES, Settings
@@ -219,8 +220,8 @@ def study_from_dict(data: dict, arm: Arm, source: str = "<dict>") -> MonteCarloS
         name=name,
         description=top.string("description", ""),
         scenario=top.string("scenario"),
-        samples=top.number("samples", lo=1, integer=True),
-        seed=top.number("seed", 0, lo=0, integer=True),
+        samples=top.number("samples", lo=1, integer=True, hi=SAMPLES_MAX),
+        seed=config_seed(top.get("seed", 0), top.source, top.key("seed")),
         chunk=top.number("chunk", 256, lo=1, integer=True),
         batch=top.number("batch", 16, lo=1, integer=True),
         sensitivity_samples=top.number("sensitivity_samples", 0, lo=0, integer=True),

@@ -100,6 +100,8 @@ def scenario_from_dict(data: dict, source: str = "<dict>", quick: bool = False) 
     )
     fast = top.table("quick", _SCENARIO_TIMES)
     over = fast.data if quick else {}
+    if fast.data and not quick:  # the [quick] variant is validated the same way, in every mode
+        scenario_from_dict(data, source, quick=True)
 
     def timed(table: Fields, key: str, **kw):
         return (

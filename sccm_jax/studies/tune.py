@@ -33,6 +33,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from sccm_jax.config.fields import Fields, read_toml
+from sccm_jax.config.fields import seed as config_seed
 from sccm_jax.model.arm import Arm
 from sccm_jax.model.kinematics import joint_angles
 from sccm_jax.model.modal import natural_frequencies
@@ -213,7 +214,7 @@ def study_from_dict(
     steps = top.number("steps", 100, lo=1, integer=True) if steps is None else steps
     if steps < 1:
         raise top.error("steps", f"must be at least 1, got {steps}")
-    seed = top.number("seed", 0, lo=0, integer=True) if seed is None else seed
+    seed = config_seed(top.get("seed", 0), top.source, top.key("seed")) if seed is None else seed
     return TuneStudy(
         name=name,
         description=top.string("description", ""),
