@@ -57,3 +57,47 @@ def test_export_mjcf_opens_in_mujoco(tmp_path):
     assert main(["export-mjcf", "-o", str(out), "--springs", "--out", str(tmp_path)]) == 0
     model = mujoco.MjModel.from_xml_path(str(out))
     assert model.nq == 60 and model.ntendon == 15 + 50
+
+
+# -- one run per output folder (app.io.run_folder, issue 17) ----------------------------------
+
+KIN = ["kinematics", "--segment-angles-deg", "0,0,0,0,0,0,0,0,0,0"]
+
+
+def test_a_rerun_replaces_the_earlier_run_entirely(tmp_path):
+    out = tmp_path / "k"
+    assert main([*KIN, "--out", str(out)]) == 0
+    (out / "stale.png").write_bytes(b"old")  # a file of the earlier run only
+    assert main([*KIN, "--out", str(out)]) == 0
+    assert not (out / "stale.png").exists() and (out / "summary.json").is_file()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["k"]  # no backup, no lock left
+
+
+def test_a_failed_run_leaves_the_earlier_run_intact(tmp_path):
+    out = tmp_path / "k"
+    assert main([*KIN, "--out", str(out)]) == 0
+    before = (out / "summary.json").read_text()
+    assert main(["kinematics", "--segment-angles-deg", "1,2", "--out", str(out)]) == 2
+    assert (out / "summary.json").read_text() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["k"]
+
+
+def test_a_foreign_folder_is_refused_and_left_alone(tmp_path, capsys):
+    (tmp_path / "notes.txt").write_text("mine")
+    assert main([*KIN, "--out", str(tmp_path)]) == 2
+    assert "no sccm run wrote" in capsys.readouterr().err
+    assert (tmp_path / "notes.txt").read_text() == "mine"
+    assert main([*KIN, "--out", "."]) == 2  # never the working folder
+
+
+def test_a_concurrent_writer_is_refused(tmp_path, capsys):
+    import os
+
+    out = tmp_path / "k"
+    lock = tmp_path / ".k.lock"
+    lock.write_text(f"{os.getppid()}\n")  # a live process holds it
+    assert main([*KIN, "--out", str(out)]) == 2
+    assert "being written by another sccm run" in capsys.readouterr().err
+    lock.write_text("999999999\n")  # a dead one: the stale lock is taken over
+    assert main([*KIN, "--out", str(out)]) == 0
+    assert not lock.exists()

@@ -95,18 +95,23 @@ def _wait_for_line(proc: subprocess.Popen, marker: str, limit: int = 3000) -> li
 
 
 @pytest.mark.parametrize("pause_s", [0.0, 1.5])
-def test_sigint_during_reproduce_keeps_the_finished_study(pause_s, tmp_path):
-    """`sccm reproduce --quick` signalled while its second study starts (pause 0) or compiles
-    (1.5 s later): exit 130 at once; the first study's files complete, no report, no temp."""
+def test_sigint_during_reproduce_restores_the_earlier_run(pause_s, tmp_path):
+    """`sccm reproduce --quick` signalled after its first study finished, as the second starts
+    (pause 0) or compiles (1.5 s later): exit 130 at once; the output folder is the earlier
+    run's, complete and alone (no partial study, no report, no temp file, no lock)."""
     out = tmp_path / "rep"
+    out.mkdir()
+    (out / "report.json").write_text('{"earlier": true}')
     proc = _start(["reproduce", "--quick", "--only", "kinematics,fig7", "--out", str(out)])
     _wait_for_line(proc, "[2/2] fig7")
+    assert (out / "kinematics" / "kinematics.json").is_file()  # the run writes into --out
     time.sleep(pause_s)
     if _signal_and_check(proc, signal.SIGINT) == "finished":
         pytest.skip("the study finished before the signal")
-    assert (out / "kinematics" / "kinematics.json").is_file()  # the finished study's results
+    assert sorted(p.name for p in out.iterdir()) == ["report.json"]
+    assert json.loads((out / "report.json").read_text()) == {"earlier": True}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["rep"]  # no backup, no lock
     _no_partial_files(out)
-    assert not (out / "report.md").exists()
 
 
 def test_install_and_uninstall_restore_the_handlers():

@@ -509,7 +509,10 @@ def main(argv: list[str] | None = None) -> int:
     ours = interrupt.install(f"sccm {args.command}")
     try:
         check_common_options(args)
-        return handler(args)
+        from sccm_jax.app import io
+
+        with io.run_folder(out_dir(args), args.command):
+            return handler(args)
     except (SccmError, OSError) as e:
         if args.debug:
             raise

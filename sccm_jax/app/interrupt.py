@@ -60,12 +60,30 @@ def temporary(path) -> Iterator[Path]:
         _pending.discard(key)
 
 
+_cleanups: list = []  # callables run on interruption (e.g. restore an output folder), last first
+
+
+@contextlib.contextmanager
+def on_interrupt(cleanup) -> Iterator[None]:
+    """Run `cleanup()` if the process is interrupted inside the block (fast file operations
+    only: it runs just before ``os._exit``)."""
+    _cleanups.append(cleanup)
+    try:
+        yield
+    finally:
+        with contextlib.suppress(ValueError):
+            _cleanups.remove(cleanup)
+
+
 def _terminate(signum: int) -> None:
-    """Remove pending temporary files, flush, report and ``os._exit`` (never returns)."""
+    """Remove pending temporary files, run the cleanups, flush, report and ``os._exit``."""
     _lock.acquire()  # a second caller waits here until the process is gone
     for path in list(_pending):
         with contextlib.suppress(OSError):
             os.unlink(path)
+    for cleanup in reversed(list(_cleanups)):
+        with contextlib.suppress(Exception):
+            cleanup()
     for stream in (sys.stdout, sys.stderr):
         with contextlib.suppress(Exception):  # e.g. reentrant flush inside a print
             stream.flush()

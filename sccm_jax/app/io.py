@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import platform
+import shutil
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -125,3 +127,99 @@ def write_summary(out_dir: Path, command: str, inputs: dict, results: dict) -> P
         Path(out_dir) / "summary.json",
         {"command": command, "inputs": inputs, "results": results, "versions": versions()},
     )
+
+
+# -- one run per output folder --------------------------------------------------------------
+
+MARKER = ".sccm-run.json"  # written first into every run's folder: what wrote it, and when
+_OURS = (MARKER, "summary.json", "report.json")
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _acquire_lock(lock: Path, out: Path) -> None:
+    from sccm_jax.errors import InputError
+
+    for _ in range(2):
+        try:
+            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+        except FileExistsError:
+            try:
+                pid = int(lock.read_text().split()[0])
+            except (OSError, ValueError, IndexError):
+                pid = -1
+            if pid > 0 and not _pid_alive(pid):  # a stale lock of a killed run
+                lock.unlink(missing_ok=True)
+                continue
+            raise InputError(
+                "--out", f"{out} is being written by another sccm run (pid {pid}, lock {lock})"
+            ) from None
+        with os.fdopen(fd, "w") as fh:
+            fh.write(f"{os.getpid()}\n")
+        return
+    raise InputError("--out", f"cannot take the lock {lock}")
+
+
+@contextlib.contextmanager
+def run_folder(out: Path, command: str):
+    """The output folder of one run: never two runs mixed, never a partial run left.
+
+    A lock file beside it (``.<name>.lock``, with the pid) refuses a concurrent second writer.
+    An earlier run's folder (one holding `MARKER`, ``summary.json`` or ``report.json``; any
+    other non-empty folder is refused, so ``--out ~`` moves nothing) is moved aside; the run
+    writes into a fresh folder; on success the earlier one is deleted, on an error or an
+    interrupt (`interrupt.on_interrupt`) the partial folder is deleted and the earlier one put
+    back."""
+    from sccm_jax.errors import InputError
+
+    out = Path(out)
+    here = Path.cwd().resolve()
+    if out.resolve() in (here, *here.parents, Path.home().resolve()):
+        raise InputError("--out", f"{out} is the working folder, one above it or the home folder")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    lock = out.parent / f".{out.name}.lock"
+    _acquire_lock(lock, out)
+    backup = out.parent / f".{out.name}.previous-{os.getpid()}"
+    state = {"created": False}
+
+    def restore() -> None:
+        if state["created"] and out.exists():  # only ever the folder this run made
+            shutil.rmtree(out, ignore_errors=True)
+        if backup.exists():
+            os.replace(backup, out)
+        lock.unlink(missing_ok=True)
+
+    try:
+        if out.exists():
+            if not out.is_dir():
+                raise InputError("--out", f"{out} exists and is not a folder")
+            entries = [p.name for p in out.iterdir()]
+            if entries and not any(name in entries for name in _OURS):
+                raise InputError(
+                    "--out",
+                    f"{out} is a non-empty folder that no sccm run wrote (no {MARKER}): "
+                    "choose an empty or new folder",
+                )
+            os.replace(out, backup)
+        out.mkdir()
+        state["created"] = True
+        write_json(out / MARKER, {"command": command, "pid": os.getpid()})
+    except BaseException:
+        restore()
+        raise
+    with interrupt.on_interrupt(restore):
+        try:
+            yield out
+        except BaseException:
+            restore()
+            raise
+    shutil.rmtree(backup, ignore_errors=True)
+    lock.unlink(missing_ok=True)
