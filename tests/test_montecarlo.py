@@ -230,3 +230,16 @@ def test_cli_montecarlo_end_to_end(tmp_path, case):
     again = np.load(out / "samples.npz")
     for key in first.files:
         assert np.array_equal(first[key], again[key]), key
+
+
+def test_distributions_reaching_absurd_values_are_config_errors(case):
+    """mu = 1e29 used to run and report P(contact) = 0 (issue 17)."""
+    arm = case[0]
+    for param, table, key in [
+        ("hole_mu", {"distribution": "uniform", "low": 0.25, "high": 1e29}, "high"),
+        ("pretension", {"distribution": "normal", "mean": 1e30, "std": 1.0}, "mean"),
+        ("link_mass", {"distribution": "uniform", "relative_low": 1, "relative_high": 50}, "high"),
+        ("hole_position", {"distribution": "normal", "std_m": 1.0}, "std_m"),
+    ]:
+        with pytest.raises(ConfigError, match=rf"parameters\.{param}\.\w*{key}"):
+            MC.study_from_dict(_study_dict(parameters={param: table}), arm)

@@ -123,3 +123,23 @@ def test_assumed_values_of_the_paper_config():
 
 def test_unknown_study_is_an_input_error(tmp_path):
     assert main(["reproduce", "--only", "nope", "--out", str(tmp_path)]) == 2
+
+
+def test_markdown_escapes_config_text(tmp_path):
+    """Config text (names, descriptions, comments) cannot inject HTML, links or formatting into
+    report.md, nor close a code block early (issue 17; report.html uses html.escape)."""
+    from sccm_jax.app.report import _markdown
+
+    md = _markdown(
+        [
+            ("h", 2, "arm <img src=x onerror=alert(1)>"),
+            ("p", "<script>alert(1)</script> [link](http://x) *bold*"),
+            ("table", ["key", "comment"], [["a|b", "<b>assumed</b>"]]),
+            ("code", "x = 1\n```\n# not code any more"),
+        ],
+        tmp_path,
+    )
+    assert "<script>" not in md and "<img" not in md and "<b>" not in md
+    assert "&lt;script&gt;" in md and "\\[link\\]" in md and "\\*bold\\*" in md
+    assert "a\\|b" in md
+    assert "````\nx = 1\n```\n# not code any more\n````" in md

@@ -382,8 +382,21 @@ def _document(report: dict, arm) -> list[tuple]:
     return doc
 
 
+def _md_text(text: str) -> str:
+    """Text (config names, descriptions, comments) as literal Markdown: no raw HTML, no links or
+    emphasis sneaking in from a config (report.html escapes the same text with html.escape)."""
+    text = text.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
+    return re.sub(r"([\\`*_\[\]])", r"\\\1", text)
+
+
 def _md_cell(v) -> str:
-    return _fmt(v).replace("|", "\\|").replace("\n", " ")
+    return _md_text(_fmt(v)).replace("|", "\\|").replace("\n", " ")
+
+
+def _fence(code: str) -> str:
+    """A backtick fence longer than any backtick run in `code` (it cannot be closed early)."""
+    longest = max((len(m) for m in re.findall(r"`+", code)), default=0)
+    return "`" * max(3, longest + 1)
 
 
 def _markdown(doc: list[tuple], out_dir: Path) -> str:
@@ -391,11 +404,12 @@ def _markdown(doc: list[tuple], out_dir: Path) -> str:
     for block in doc:
         kind = block[0]
         if kind == "h":
-            lines += ["#" * block[1] + " " + block[2], ""]
+            lines += ["#" * block[1] + " " + _md_text(block[2]).replace("\n", " "), ""]
         elif kind == "p":
-            lines += [block[1], ""]
+            lines += [_md_text(block[1]), ""]
         elif kind == "code":
-            lines += ["```", block[1].rstrip(), "```", ""]
+            fence = _fence(block[1])
+            lines += [fence, block[1].rstrip(), fence, ""]
         elif kind == "img":
             rel = Path(os.path.relpath(block[1], out_dir)).as_posix()
             lines += [f"![{rel}]({rel})", ""]

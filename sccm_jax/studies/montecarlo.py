@@ -162,6 +162,19 @@ _SCALAR_KEYS = {
 }
 
 
+# Largest factor on a nominal value a distribution may reach (uniform high, normal mean + 4 std):
+# a robustness study perturbs an arm, it does not replace it (mu = 1e29 is a typo, and gives
+# "P(contact) = 0" of an arm that cannot move).
+MAX_FACTOR = 10.0
+# Largest spread of the field errors: 10 mm of hole position, 0.5 rad of disc clocking.
+_FIELD_MAX = {"std_m": 1e-2, "std_rad": 0.5}
+
+
+def _reach_checked(t: Fields, key: str, reach: float) -> None:
+    if reach > MAX_FACTOR:
+        raise t.error(key, f"reaches {reach:.3g} x the nominal value (at most {MAX_FACTOR:g} x)")
+
+
 def _scalar_distribution(t: Fields, nominal: float | None) -> Distribution:
     """Factor distribution from absolute keys (need `nominal`) or relative ones."""
     kind = t.string("distribution", choices=("normal", "uniform"))
@@ -180,6 +193,7 @@ def _scalar_distribution(t: Fields, nominal: float | None) -> Distribution:
             raise t.error("std", "must be >= 0")
         if mean - 4 * std <= 0:
             raise t.error("std", "mean - 4 std must stay positive (a physical quantity)")
+        _reach_checked(t, "mean" if t.has("mean") else "std", mean + 4 * std)
         return Distribution("normal", mean=mean, std=std)
     if t.has("low") or t.has("high"):
         low, high = absolute("low"), absolute("high")
@@ -187,12 +201,13 @@ def _scalar_distribution(t: Fields, nominal: float | None) -> Distribution:
         low, high = t.number("relative_low", above=0.0), t.number("relative_high", above=0.0)
     if not 0 < low <= high:
         raise t.error("low", f"need 0 < low <= high, got factors {low}, {high}")
+    _reach_checked(t, "high" if t.has("high") else "relative_high", high)
     return Distribution("uniform", low=low, high=high)
 
 
 def _field_distribution(t: Fields, unit_key: str) -> Distribution:
     t.string("distribution", choices=("normal",))
-    return Distribution("normal", mean=0.0, std=t.number(unit_key, lo=0.0))
+    return Distribution("normal", mean=0.0, std=t.number(unit_key, lo=0.0, hi=_FIELD_MAX[unit_key]))
 
 
 def study_from_dict(data: dict, arm: Arm, source: str = "<dict>") -> MonteCarloStudy:
