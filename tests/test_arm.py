@@ -80,7 +80,10 @@ BAD = [
     ("bad inertia", lambda d: d["tool"].update(inertia_kg_m2=[1e-4, 1e-4]), "tool.inertia_kg_m2"),
     (
         "hole angles count",
-        lambda d: d["discs"].update(hole_angles_deg=[[0, 120]] * 5),
+        lambda d: (
+            d["discs"].pop("hole_angle_step_deg", None),
+            d["discs"].update(hole_angles_deg=[[0, 120]] * 5),
+        ),
         "discs.hole_angles_deg",
     ),
 ]
@@ -111,6 +114,7 @@ def test_config_describes_other_arms(tmp_path):
             for k, v in list(d[table].items()):
                 if isinstance(v, list) and len(v) == 5:
                     d[table][k] = v[:2]
+        d["discs"].pop("hole_angle_step_deg", None)  # the two keys conflict (issue 17)
         d["discs"]["hole_angles_deg"] = [[0, 90, 180, 270], [45, 165, 285]]
 
     arm = sj.load_arm(write(tmp_path, edit(mutate)))
