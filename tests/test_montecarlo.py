@@ -250,3 +250,16 @@ def test_cli_montecarlo_end_to_end(tmp_path, case):
     replayed = np.load(out / f"sample_{worst}.npz")
     assert replayed["theta"].shape[0] == replayed["time"].shape[0] and "slit_gap" in replayed
     assert (out / f"sample_{worst}.gif").stat().st_size > 0
+
+
+def test_distributions_reaching_absurd_values_are_config_errors(case):
+    """mu = 1e29 used to run and report P(contact) = 0 (issue 17)."""
+    arm = case[0]
+    for param, table, key in [
+        ("hole_mu", {"distribution": "uniform", "low": 0.25, "high": 1e29}, "high"),
+        ("pretension", {"distribution": "normal", "mean": 1e30, "std": 1.0}, "mean"),
+        ("link_mass", {"distribution": "uniform", "relative_low": 1, "relative_high": 50}, "high"),
+        ("hole_position", {"distribution": "normal", "std_m": 1.0}, "std_m"),
+    ]:
+        with pytest.raises(ConfigError, match=rf"parameters\.{param}\.\w*{key}"):
+            MC.study_from_dict(_study_dict(parameters={param: table}), arm)

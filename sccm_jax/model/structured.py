@@ -39,8 +39,8 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.scipy.linalg import solve_triangular
 
+from sccm_jax.model import linalg
 from sccm_jax.model.arm import Arm
 from sccm_jax.model.kinematics import joint_pairs
 
@@ -165,9 +165,9 @@ def segment_plan(arm: Arm) -> list[tuple[slice, np.ndarray, np.ndarray]]:
 
 
 def _lapack_factor(a: jax.Array, b: jax.Array) -> tuple[jax.Array, jax.Array]:
-    chol = jnp.linalg.cholesky(a)
+    chol = linalg.cholesky(a)
     ok = jnp.all(jnp.isfinite(chol)) & jnp.all(jnp.diagonal(chol) > 0)
-    return solve_triangular(chol, b, lower=True), ok
+    return linalg.solve_triangular(chol, b, lower=True), ok
 
 
 def _unrolled_factor(a: jax.Array, b: jax.Array) -> tuple[jax.Array, jax.Array]:
@@ -181,7 +181,7 @@ FACTORS = {"lapack": _lapack_factor, "unrolled": _unrolled_factor}
 def factor_solve(a: jax.Array, b: jax.Array, factor: str = "lapack"):
     """``(L^-1 B, a is PD)`` with ``L L^T = a`` for a small symmetric a.
 
-    factor: "lapack" (default: jnp.linalg.cholesky + solve_triangular, i.e. LAPACK on the CPU,
+    factor: "lapack" (default: `model.linalg` cholesky + solve_triangular, i.e. LAPACK on the CPU,
     cuSOLVER / cuBLAS on a GPU; the faster one on the CPU at batches of 1024 and more, measured
     in benchmarks/stiffness.py) or "unrolled" (`cholesky` / `forward_substitution`: elementwise
     work over a batch, no library call; a candidate for GPUs, not yet measured there).

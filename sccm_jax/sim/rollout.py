@@ -47,6 +47,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from sccm_jax.errors import InputError, PhysicalFailure
+from sccm_jax.model import linalg
 from sccm_jax.model.arm import Arm
 from sccm_jax.model.cables import cable_energy, cable_forces, cable_state, rest_lengths
 from sccm_jax.model.chain import bias_forces, gravity_potential, kinetic_energy, mass_matrix
@@ -170,7 +171,7 @@ def step(
     if gamma is None:
         mass = mass_matrix(arm, theta, **chain_args)
         bias = bias_forces(arm, theta, theta_dot, **chain_args)
-        theta_dot_new = theta_dot + h * jnp.linalg.solve(mass, force - bias)
+        theta_dot_new = theta_dot + h * linalg.solve(mass, force - bias)
         theta_new = theta + h * theta_dot_new
     else:
         # the chain terms at the predicted theta of the rule (midpoint or end), velocity v
@@ -182,7 +183,7 @@ def step(
         stiffness, damping = jacobians
         lhs = mass + gamma * h * damping + (gamma * h) ** 2 * stiffness
         rhs = h * (force - bias - gamma * h * stiffness @ theta_dot)
-        dv = jnp.linalg.solve(lhs, rhs)
+        dv = linalg.solve(lhs, rhs)
         theta_dot_new = theta_dot + dv
         theta_new = theta + h * (theta_dot + gamma * dv)
     energy = 0.5 * theta_dot_new @ mass @ theta_dot_new

@@ -43,7 +43,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from sccm_jax.batch import chunk_size, device_summary, is_writer, map_samples, sample_mesh
-from sccm_jax.config.fields import Fields, read_toml
+from sccm_jax.config.fields import SAMPLES_MAX, Fields, read_toml
+from sccm_jax.config.fields import seed as config_seed
 from sccm_jax.model.arm import Arm
 from sccm_jax.model.clearance import body_names
 from sccm_jax.sim.rollout import FAILURES, Settings
@@ -161,6 +162,19 @@ _SCALAR_KEYS = {
 }
 
 
+# Largest factor on a nominal value a distribution may reach (uniform high, normal mean + 4 std):
+# a robustness study perturbs an arm, it does not replace it (mu = 1e29 is a typo, and gives
+# "P(contact) = 0" of an arm that cannot move).
+MAX_FACTOR = 10.0
+# Largest spread of the field errors: 10 mm of hole position, 0.5 rad of disc clocking.
+_FIELD_MAX = {"std_m": 1e-2, "std_rad": 0.5}
+
+
+def _reach_checked(t: Fields, key: str, reach: float) -> None:
+    if reach > MAX_FACTOR:
+        raise t.error(key, f"reaches {reach:.3g} x the nominal value (at most {MAX_FACTOR:g} x)")
+
+
 def _scalar_distribution(t: Fields, nominal: float | None) -> Distribution:
     """Factor distribution from absolute keys (need `nominal`) or relative ones."""
     kind = t.string("distribution", choices=("normal", "uniform"))
@@ -179,6 +193,7 @@ def _scalar_distribution(t: Fields, nominal: float | None) -> Distribution:
             raise t.error("std", "must be >= 0")
         if mean - 4 * std <= 0:
             raise t.error("std", "mean - 4 std must stay positive (a physical quantity)")
+        _reach_checked(t, "mean" if t.has("mean") else "std", mean + 4 * std)
         return Distribution("normal", mean=mean, std=std)
     if t.has("low") or t.has("high"):
         low, high = absolute("low"), absolute("high")
@@ -186,12 +201,13 @@ def _scalar_distribution(t: Fields, nominal: float | None) -> Distribution:
         low, high = t.number("relative_low", above=0.0), t.number("relative_high", above=0.0)
     if not 0 < low <= high:
         raise t.error("low", f"need 0 < low <= high, got factors {low}, {high}")
+    _reach_checked(t, "high" if t.has("high") else "relative_high", high)
     return Distribution("uniform", low=low, high=high)
 
 
 def _field_distribution(t: Fields, unit_key: str) -> Distribution:
     t.string("distribution", choices=("normal",))
-    return Distribution("normal", mean=0.0, std=t.number(unit_key, lo=0.0))
+    return Distribution("normal", mean=0.0, std=t.number(unit_key, lo=0.0, hi=_FIELD_MAX[unit_key]))
 
 
 def study_from_dict(data: dict, arm: Arm, source: str = "<dict>") -> MonteCarloStudy:
@@ -219,8 +235,8 @@ def study_from_dict(data: dict, arm: Arm, source: str = "<dict>") -> MonteCarloS
         name=name,
         description=top.string("description", ""),
         scenario=top.string("scenario"),
-        samples=top.number("samples", lo=1, integer=True),
-        seed=top.number("seed", 0, lo=0, integer=True),
+        samples=top.number("samples", lo=1, integer=True, hi=SAMPLES_MAX),
+        seed=config_seed(top.get("seed", 0), top.source, top.key("seed")),
         chunk=top.number("chunk", 256, lo=1, integer=True),
         batch=top.number("batch", 16, lo=1, integer=True),
         sensitivity_samples=top.number("sensitivity_samples", 0, lo=0, integer=True),

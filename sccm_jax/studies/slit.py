@@ -14,6 +14,7 @@ import numpy as np
 
 from sccm_jax.config.fields import Fields, read_toml
 from sccm_jax.errors import ConfigError, InputError, PhysicalFailure
+from sccm_jax.model import linalg
 from sccm_jax.model.arm import Arm
 from sccm_jax.model.clearance import (
     Slit,
@@ -102,6 +103,8 @@ def scenario_from_dict(data: dict, source: str = "<dict>", quick: bool = False) 
     )
     fast = top.table("quick", _SCENARIO_TIMES)
     over = fast.data if quick else {}
+    if fast.data and not quick:  # the [quick] variant is validated the same way, in every mode
+        scenario_from_dict(data, source, quick=True)
 
     def timed(table: Fields, key: str, **kw):
         return (
@@ -210,7 +213,7 @@ def _aligned(arm: Arm, q0, target, direction, damping, iterations: int):
     def iterate(_, q):
         jac = jax.jacfwd(residual)(q)
         lhs = jac.T @ jac + lam2 * jnp.eye(q.shape[0])
-        return q - jnp.linalg.solve(lhs, jac.T @ residual(q))
+        return q - linalg.solve(lhs, jac.T @ residual(q))
 
     q = jax.lax.fori_loop(0, iterations, iterate, q0)
     return q, jnp.linalg.norm(residual(q))
@@ -307,7 +310,7 @@ def start_equilibrium(arm: Arm, theta: jax.Array, motor: jax.Array):
     def residual(th):
         return static_residual(arm, th, motor)
 
-    theta = theta0 - jnp.linalg.solve(jax.jacfwd(residual)(theta0), residual(theta0))
+    theta = theta0 - linalg.solve(jax.jacfwd(residual)(theta0), residual(theta0))
     return theta, eq.residual_norm
 
 
