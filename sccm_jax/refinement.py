@@ -1,0 +1,189 @@
+"""Gradient refinement of a motor profile through the differentiable slit-crossing rollout.
+
+The feedforward (`compensation`) is quasi-static: it does not see the inertia, the linkage
+damping, nor the transients when a hole's sliding direction flips. A smooth correction on top of
+it is optimized through the rollout (`studies.slit.crossing_rollout`, reverse mode with the
+rollout's per-window checkpointing)::
+
+    l_m(t) = l_ff(t) + sum_i B_i(t) c_i,        c_i in R^W  [m],
+
+B_i the clamped cubic B-splines on `n_knots` uniform knots over the horizon, without the one
+that is non-zero at t = 0 (the start equilibrium stays that of the feedforward). Objective
+(`crossing_objective`), with d_k = tool centre - planned tool centre in slit coordinates at
+output sample k [m] and g_k the smallest clearance of any body to either plate at k [m]::
+
+    J(c) = mean_k |d_k|^2 / (1 mm)^2  -  (w / K) sum_k log(g_k / g_ref)
+
+the second term `optim.log_barrier` (infinite once any body touches; g_ref = the slit's
+tolerance (gap - tool height) / 2, w = `barrier_weight`). Minimized by the project's Adam
+(`optim.adam`, box |c| <= `bound`). The barrier needs a contact-free start: when the
+feedforward touches, a first phase minimizes the tracking term alone and the barrier phase
+starts from its best contact-free iterate (`refine_crossing`).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from sccm_jax.arm import Arm
+from sccm_jax.clearance import trajectory_clearances
+from sccm_jax.dynamics import Settings
+from sccm_jax.errors import InputError
+from sccm_jax.optim import adam, log_barrier
+from sccm_jax.studies.slit import Crossing, crossing_rollout, tool_track
+
+MM2 = 1e-6  # (1 mm)^2 [m^2]: unit of the tracking term
+
+
+def spline_basis(time, n_knots: int) -> np.ndarray:
+    """(K, n_knots - 1) clamped cubic B-splines on `n_knots` uniform knots over [time[0],
+    time[-1]] (Cox-de Boor), without the first (the only one non-zero at time[0])."""
+    time = np.asarray(time, dtype=float)
+    if not (isinstance(n_knots, int) and n_knots >= 2):
+        raise InputError("n_knots", f"must be an integer >= 2, got {n_knots}")
+    degree = 3
+    inner = np.linspace(time[0], time[-1], n_knots - degree + 1) if n_knots > degree else None
+    if inner is None:
+        raise InputError("n_knots", f"a cubic spline needs n_knots >= 4, got {n_knots}")
+    knots = np.concatenate([[time[0]] * degree, inner, [time[-1]] * degree])
+    x = np.clip(time, time[0], np.nextafter(time[-1], -np.inf))
+    basis = ((knots[:-1][None] <= x[:, None]) & (x[:, None] < knots[1:][None])).astype(float)
+    for p in range(1, degree + 1):
+        new = np.zeros((x.size, knots.size - p - 1))
+        for i in range(knots.size - p - 1):
+            left = knots[i + p] - knots[i]
+            right = knots[i + p + 1] - knots[i + 1]
+            if left > 0:
+                new[:, i] += (x - knots[i]) / left * basis[:, i]
+            if right > 0:
+                new[:, i] += (knots[i + p + 1] - x) / right * basis[:, i + 1]
+        basis = new
+    return basis[:, 1:]
+
+
+def corrected_motor(base: jax.Array, basis: jax.Array, coeffs: jax.Array) -> jax.Array:
+    """(K, W) take-up ``base + basis @ coeffs`` [m]; coeffs flat ((n_knots - 1) W,) [m]."""
+    return base + basis @ jnp.reshape(coeffs, (basis.shape[1], base.shape[1]))
+
+
+class CrossingTerms(NamedTuple):
+    """The parts of `crossing_objective` (a pytree)."""
+
+    tracking: jax.Array  # () mean |d|^2 [mm^2]
+    min_clearance: jax.Array  # (K,) smallest clearance per sample [m]
+    deviation: jax.Array  # (K, 2) tool - plan in slit coordinates [m]
+    failure: jax.Array  # () dynamics failure code
+
+
+def crossing_terms(
+    arm: Arm, crossing: Crossing, settings: Settings, motor: jax.Array
+) -> CrossingTerms:
+    """Rollout of the crossing under `motor` (K, W) and the terms of the objective."""
+    theta, carry, _ = crossing_rollout(arm, crossing, settings, motor)
+    deviation = tool_track(arm, crossing.slit, theta) - crossing.tool_plan
+    clear = jnp.min(trajectory_clearances(arm, crossing.slit, theta), axis=(1, 2))
+    tracking = jnp.mean(jnp.sum(deviation**2, axis=1)) / MM2
+    return CrossingTerms(tracking, clear, deviation, carry.failure)
+
+
+def crossing_objective(
+    arm: Arm,
+    crossing: Crossing,
+    settings: Settings,
+    base: jax.Array,
+    basis: jax.Array,
+    coeffs: jax.Array,
+    barrier_weight=0.0,
+    clearance_scale=1.0,
+) -> jax.Array:
+    """J(c) of the module docstring; barrier_weight 0: the tracking term alone."""
+    terms = crossing_terms(arm, crossing, settings, corrected_motor(base, basis, coeffs))
+    k = terms.min_clearance.shape[0]
+    barrier = log_barrier(terms.min_clearance / clearance_scale, barrier_weight / k)
+    barrier = jnp.where(barrier_weight > 0, barrier, 0.0)
+    return jnp.where(terms.failure == 0, terms.tracking + barrier, jnp.inf)
+
+
+class Refinement(NamedTuple):
+    """Outcome of `refine_crossing`: the refined take-up and the optimizer's record."""
+
+    motor: np.ndarray  # (K, W) [m]
+    coeffs: np.ndarray  # ((n_knots - 1) W,) [m]
+    objective: float  # J at the result (barrier included where that phase ran)
+    tracking_history: np.ndarray  # (evaluations,) objective values, both phases
+    phase: np.ndarray  # (evaluations,) 1: tracking only, 2: with the barrier
+    contact_free_start: bool  # the barrier phase ran
+
+
+def refine_crossing(
+    arm: Arm,
+    crossing: Crossing,
+    settings: Settings,
+    base: jax.Array,
+    *,
+    n_knots: int = 16,
+    steps: int = 30,
+    barrier_steps: int = 10,
+    learning_rate: float = 0.02,
+    bound: float = 5e-4,
+    barrier_weight: float = 1.0,
+    clearance_scale: float | None = None,
+) -> Refinement:
+    """Adam on the spline correction (module docstring): `steps` on the tracking term, then
+    `barrier_steps` with the clearance barrier from the best contact-free iterate (skipped, and
+    `contact_free_start` False, when none was found). bound: box on every coefficient [m];
+    learning_rate: fraction of the box per step (decaying 100x, `optim.adam`)."""
+    basis = jnp.asarray(spline_basis(crossing.time, n_knots))
+    base = jnp.asarray(base)
+    n = basis.shape[1] * base.shape[1]
+    if clearance_scale is None:
+        clearance_scale = 0.5 * float(crossing.slit.gap - arm.tool_height)
+    box = dict(lower=-bound * jnp.ones(n), upper=bound * jnp.ones(n))
+
+    def objective(weight):
+        return jax.jit(
+            lambda c: crossing_objective(
+                arm, crossing, settings, base, basis, c, weight, clearance_scale
+            )
+        )
+
+    first = adam(objective(0.0), jnp.zeros(n), steps=steps, learning_rate=learning_rate, **box)
+    values = [np.asarray(first.history_value)]
+    phase = [np.ones(values[0].size, int)]
+    # contact-free iterates of phase 1 (clearance evaluated once more for the candidates)
+    clear_min = jax.jit(
+        lambda c: jnp.min(
+            crossing_terms(arm, crossing, settings, corrected_motor(base, basis, c)).min_clearance
+        )
+    )
+    order = np.argsort(np.where(np.asarray(first.history_accepted), values[0], np.inf))
+    start, result = None, first
+    for i in order[: min(5, order.size)]:
+        if np.isfinite(values[0][i]) and float(clear_min(first.history_x[i])) > 0:
+            start = first.history_x[i]
+            break
+    if start is not None and barrier_steps > 0:
+        second = adam(
+            objective(barrier_weight),
+            start,
+            steps=barrier_steps,
+            learning_rate=0.25 * learning_rate,
+            **box,
+        )
+        values.append(np.asarray(second.history_value))
+        phase.append(np.full(values[-1].size, 2))
+        if np.isfinite(float(second.value)):
+            result = second
+    coeffs = np.asarray(result.x)
+    return Refinement(
+        motor=np.asarray(corrected_motor(base, basis, jnp.asarray(coeffs))),
+        coeffs=coeffs,
+        objective=float(result.value),
+        tracking_history=np.concatenate(values),
+        phase=np.concatenate(phase),
+        contact_free_start=start is not None,
+    )
