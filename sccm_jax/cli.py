@@ -240,6 +240,13 @@ def _slit_args(p: argparse.ArgumentParser) -> None:
         help="slit-crossing scenario TOML (output: out/<scenario name>)",
     )
     p.add_argument("--quick", action="store_true", help="the scenario's [quick] horizon and step")
+    p.add_argument(
+        "--plan",
+        choices=("open_loop", "compensated"),
+        default="open_loop",
+        help="compensated: also the friction-aware plan (feedforward + refinement, the "
+        "scenario's [compensation] table), in results['compensated']",
+    )
 
 
 @command(
@@ -252,7 +259,7 @@ def cmd_slit(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario, quick=args.quick)
     arm = sj.load_arm(args.config)
     out = Path(args.out) if args.out else Path("out") / scenario.name
-    res = run_scenario(arm, scenario, out, config=args.config)
+    res = run_scenario(arm, scenario, out, config=args.config, plan=args.plan)
     c = res["contact"]
     print(
         f"scenario {scenario.name}: {res['steps']} steps in {res['wall_seconds']:.1f} s, "
@@ -271,6 +278,18 @@ def cmd_slit(args: argparse.Namespace) -> int:
         else f"CONTACT: {first['body']} touches the {first['surface']} surface at "
         f"t = {first['time_s']:.2f} s"
     )
+    for label, r in (
+        ("feedforward only", res.get("compensated", {}).get("feedforward_only")),
+        ("compensated", res.get("compensated")),
+    ):
+        if r is not None:
+            first = r["contact"]["first_contact"]
+            print(
+                f"{label}: amplitude {1e3 * r['amplitude_m']:.2f} mm, largest deviation "
+                f"{1e3 * r['max_deviation_m']:.2f} mm, smallest clearance "
+                f"{1e3 * r['contact']['smallest_clearance_m']:.2f} mm, "
+                + ("no contact" if first is None else f"CONTACT at t = {first['time_s']:.2f} s")
+            )
     print(f"wrote {', '.join(res['files'])} and summary.json to {out}")
     return 0
 

@@ -39,6 +39,7 @@ errors, the dynamics of the transitions between sliding directions) it does not 
 
 from __future__ import annotations
 
+import dataclasses
 from typing import NamedTuple
 
 import jax
@@ -48,10 +49,10 @@ import numpy as np
 from sccm_jax.arm import Arm
 from sccm_jax.cables import cable_state
 from sccm_jax.clearance import tool_centre
-from sccm_jax.errors import InputError
+from sccm_jax.errors import InputError, PhysicalFailure
 from sccm_jax.friction import hole_sliding_velocity, sliding_direction
 from sccm_jax.kinematics import crossing_gradients, end_pose
-from sccm_jax.statics import equilibrium, holding_tensions, static_residual
+from sccm_jax.statics import Equilibrium, equilibrium, holding_tensions, static_residual
 
 
 class Feedforward(NamedTuple):
@@ -124,15 +125,18 @@ def _correct_sample(arm, theta_plan, kappa, motor, common, iterations, eq_iter):
         tension = cable_state(arm, theta, None, motor, sliding=kappa).motor_tension
         return jnp.concatenate([tool_pose(arm, theta) - target, means @ tension - common])
 
-    def body(carry, _):
-        motor, theta_eq = carry
-        eq = solve(motor, theta_eq)
+    def body(carry, i):
+        motor, _ = carry
+        eq = solve(motor, theta_plan)
         jac = jax.jacfwd(residual)(motor, eq.theta)
         step = -jnp.linalg.pinv(jac) @ residual(motor, eq.theta)
-        return (motor + step, eq.theta), None
+        # the last pass only solves (one traced equilibrium: a smaller compiled program)
+        return (motor + jnp.where(i < iterations, step, 0.0), eq), None
 
-    (motor, _), _ = jax.lax.scan(body, (motor, theta_plan), None, length=iterations)
-    eq = solve(motor, theta_plan)
+    n2 = theta_plan.shape[0]
+    zero = jnp.zeros((), theta_plan.dtype)
+    eq0 = Equilibrium(theta_plan, jnp.zeros(n2), zero, jnp.asarray(0), jnp.asarray(False), kappa)
+    (motor, eq), _ = jax.lax.scan(body, (motor, eq0), jnp.arange(iterations + 1))
     pose = tool_pose(arm, eq.theta) - target
     return motor, eq, jnp.linalg.norm(pose[:3]), jnp.linalg.norm(pose[3:])
 
@@ -174,3 +178,47 @@ def feedforward_motor(
 
     motor, theta, pos, axis, res, ok = jax.vmap(one)(theta_plan, sliding)
     return Feedforward(motor, jnp.asarray(sliding), theta, pos, axis, res, ok)
+
+
+@dataclasses.dataclass(frozen=True)
+class CompensationOptions:
+    """How a crossing's compensated plan is made (scenario table ``[compensation]``).
+
+    common_tension: mean motor-end tension of each segment's own cables [N] (None: the mean
+    pretension); gauss_newton_iterations: pose-correction steps of the feedforward; n_knots,
+    refine_steps, barrier_steps, learning_rate, bound, barrier_weight: the gradient refinement
+    (`refinement.refine_crossing`; refine_steps = 0: the feedforward alone).
+    """
+
+    common_tension: float | None = None
+    gauss_newton_iterations: int = 3
+    n_knots: int = 16
+    refine_steps: int = 30
+    barrier_steps: int = 10
+    learning_rate: float = 0.02
+    bound: float = 5e-4
+    barrier_weight: float = 1.0
+
+
+_feedforward_jit = jax.jit(
+    feedforward_motor, static_argnames=("iterations", "equilibrium_iterations")
+)
+_plan_sliding_jit = jax.jit(plan_sliding)
+
+
+def crossing_feedforward(arm: Arm, time, theta_plan, options: CompensationOptions) -> Feedforward:
+    """`feedforward_motor` along a plan sampled on `time`, kappa from `plan_sliding`; raises
+    PhysicalFailure naming the first sample time where the inverse statics fails."""
+    kappa = _plan_sliding_jit(arm, time, theta_plan)
+    ff = _feedforward_jit(
+        arm, theta_plan, kappa, options.common_tension, iterations=options.gauss_newton_iterations
+    )
+    bad = ~np.asarray(ff.converged)
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise PhysicalFailure(
+            f"feedforward: no equilibrium holds the planned pose at t = {float(time[k]):.3f} s "
+            f"(force residual {float(ff.force_residual[k]):.3g} N m, or a holding tension "
+            "outside its bounds)"
+        )
+    return ff

@@ -187,3 +187,59 @@ def refine_crossing(
         phase=np.concatenate(phase),
         contact_free_start=start is not None,
     )
+
+
+def compensate_crossing(arm: Arm, crossing: Crossing, settings: Settings, options) -> dict:
+    """The compensated plan of a crossing: feedforward, then (refine_steps > 0) the refinement.
+
+    options: `compensation.CompensationOptions`. Returns the take-ups ``feedforward`` and
+    ``compensated`` (K, W) [m], the `Feedforward` and the `Refinement` (None when not run) and
+    the wall time [s].
+    """
+    import time as _time
+
+    from sccm_jax.compensation import crossing_feedforward
+
+    t0 = _time.perf_counter()
+    ff = crossing_feedforward(arm, crossing.time, crossing.theta_plan, options)
+    ref = None
+    if options.refine_steps > 0:
+        ref = refine_crossing(
+            arm,
+            crossing,
+            settings,
+            ff.motor,
+            n_knots=options.n_knots,
+            steps=options.refine_steps,
+            barrier_steps=options.barrier_steps,
+            learning_rate=options.learning_rate,
+            bound=options.bound,
+            barrier_weight=options.barrier_weight,
+        )
+    motor = np.asarray(ff.motor) if ref is None else ref.motor
+    return {
+        "feedforward": np.asarray(ff.motor),
+        "compensated": motor,
+        "feedforward_result": ff,
+        "refinement": ref,
+        "wall_seconds": _time.perf_counter() - t0,
+    }
+
+
+def compensation_numbers(result: dict) -> dict:
+    """JSON-ready record of `compensate_crossing` (the method's own residuals and history)."""
+    ff, ref = result["feedforward_result"], result["refinement"]
+    out = {
+        "feedforward_static_pose_error_max_m": float(np.max(ff.pose_error)),
+        "feedforward_static_axis_error_max": float(np.max(ff.axis_error)),
+        "feedforward_force_residual_max_n_m": float(np.max(ff.force_residual)),
+        "wall_seconds": result["wall_seconds"],
+    }
+    if ref is not None:
+        out["refinement"] = {
+            "objective": ref.objective,
+            "objective_history": [float(v) for v in ref.tracking_history],
+            "phase": [int(p) for p in ref.phase],
+            "barrier_phase_ran": ref.contact_free_start,
+        }
+    return out

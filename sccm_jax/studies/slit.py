@@ -21,6 +21,7 @@ from sccm_jax.clearance import (
     tool_centre,
     trajectory_clearances,
 )
+from sccm_jax.compensation import CompensationOptions
 from sccm_jax.dynamics import (
     FAILURES,
     INTEGRATORS,
@@ -134,6 +135,7 @@ class SlitScenario:
     settle_time: float
     settings: Settings
     source: str
+    compensation: CompensationOptions = CompensationOptions()
 
     @property
     def horizon(self) -> float:
@@ -146,7 +148,10 @@ _SCENARIO_TIMES = {"duration_s", "settle_s", "time_step_s", "output_every", "jac
 def scenario_from_dict(data: dict, source: str = "<dict>", quick: bool = False) -> SlitScenario:
     """Validate a parsed scenario mapping; `quick` applies its ``[quick]`` overrides."""
     top = Fields(
-        data, source, "", {"name", "description", "slit", "approach", "simulation", "quick"}
+        data,
+        source,
+        "",
+        {"name", "description", "slit", "approach", "simulation", "quick", "compensation"},
     )
     name = top.string("name")
     sl = top.table(
@@ -162,7 +167,7 @@ def scenario_from_dict(data: dict, source: str = "<dict>", quick: bool = False) 
     sim = top.table(
         "simulation", {"integrator", "time_step_s", "output_every", "jacobian_every", "tool"}
     )
-    fast = top.table("quick", _SCENARIO_TIMES)
+    fast = top.table("quick", _SCENARIO_TIMES | _COMPENSATION_STEPS)
     over = fast.data if quick else {}
 
     def timed(table: Fields, key: str, **kw):
@@ -208,6 +213,45 @@ def scenario_from_dict(data: dict, source: str = "<dict>", quick: bool = False) 
         settle_time=timed(ap, "settle_s", lo=0.0),
         settings=settings,
         source=source,
+        compensation=_compensation_options(top, Fields(over, source, "quick")),
+    )
+
+
+_COMPENSATION_STEPS = {"refine_steps", "barrier_steps"}
+
+
+def _compensation_options(top: Fields, quick: Fields) -> CompensationOptions:
+    """The ``[compensation]`` table (`compensation.CompensationOptions`; defaults where absent),
+    with the ``[quick]`` overrides of its step counts."""
+    t = top.table(
+        "compensation",
+        {
+            "common_tension_n",
+            "gauss_newton_iterations",
+            "n_knots",
+            "learning_rate",
+            "bound_m",
+            "barrier_weight",
+        }
+        | _COMPENSATION_STEPS,
+    )
+    d = CompensationOptions()
+    steps = {
+        k: (quick if quick.has(k) else t).number(k, getattr(d, k), lo=0, integer=True)
+        for k in sorted(_COMPENSATION_STEPS)
+    }
+    return CompensationOptions(
+        common_tension=t.number("common_tension_n", above=0.0)
+        if t.has("common_tension_n")
+        else None,
+        gauss_newton_iterations=t.number(
+            "gauss_newton_iterations", d.gauss_newton_iterations, lo=0, integer=True
+        ),
+        n_knots=t.number("n_knots", d.n_knots, lo=4, integer=True),
+        learning_rate=t.number("learning_rate", d.learning_rate, above=0.0),
+        bound=t.number("bound_m", d.bound, above=0.0),
+        barrier_weight=t.number("barrier_weight", d.barrier_weight, above=0.0),
+        **steps,
     )
 
 
@@ -560,7 +604,8 @@ def crossing_figure(sims: dict[str, dict], scenario: SlitScenario, tool_height: 
     gap = 1e3 * scenario.gap
     first = next(iter(sims.values()))
     ax.plot(1e3 * first["tool_plan"][:, 0], 1e3 * first["tool_plan"][:, 1], "k:", label="plan")
-    for (label, sim), color in zip(sims.items(), ("tab:blue", "tab:green"), strict=False):
+    colors = ("tab:blue", "tab:green", "tab:orange")
+    for (label, sim), color in zip(sims.items(), colors, strict=False):
         x, y = 1e3 * sim["tool"][:, 0], 1e3 * sim["tool"][:, 1]
         ax.plot(x, y, color=color, label=f"tool centre ({label})")
         ax.plot(x, y + half, "--", color=color, lw=0.8)
@@ -573,7 +618,7 @@ def crossing_figure(sims: dict[str, dict], scenario: SlitScenario, tool_height: 
     ax.set_ylabel("Y: height above the lower surface [mm]")
     ax.set_title(f"slit crossing ({scenario.name}): {gap:.0f} mm gap, safety lines in red")
     ax.legend(fontsize=8, loc="best")
-    for (label, sim), color in zip(sims.items(), ("tab:blue", "tab:green"), strict=False):
+    for (label, sim), color in zip(sims.items(), colors, strict=False):
         dev = 1e3 * (sim["tool"][:, 1] - sim["tool_plan"][:, 1])
         axes[1].plot(sim["time"], dev, color=color, label=label)
         clear = 1e3 * sim["clearances"].min(axis=2)
@@ -595,28 +640,62 @@ def crossing_figure(sims: dict[str, dict], scenario: SlitScenario, tool_height: 
     return save_figure(fig, path)
 
 
-def run_scenario(arm: Arm, scenario: SlitScenario, out_dir, config: str = "") -> dict:
-    """Simulate the crossing, write series.npz, crossing.png and summary.json; return numbers."""
+def compensated_simulations(arm: Arm, scenario: SlitScenario, crossing: Crossing) -> dict:
+    """The compensated plan of the crossing (`refinement.compensate_crossing`, the scenario's
+    ``[compensation]`` options) and its simulations: ``{"feedforward": sim, "compensated": sim,
+    "method": numbers}`` (``compensated`` is the feedforward when no refinement ran)."""
+    from sccm_jax.refinement import compensate_crossing, compensation_numbers
+
+    comp = compensate_crossing(arm, crossing, scenario.settings, scenario.compensation)
+    out = {"method": compensation_numbers(comp)}
+    for key in ("feedforward", "compensated"):
+        motor = jnp.asarray(comp[key])
+        out[key] = simulate_crossing(arm, scenario, crossing._replace(motor=motor))
+    return out
+
+
+def run_scenario(
+    arm: Arm, scenario: SlitScenario, out_dir, config: str = "", plan: str = "open_loop"
+) -> dict:
+    """Simulate the crossing, write series.npz, crossing.png and summary.json; return numbers.
+
+    plan "compensated": also the friction-aware plan (`compensated_simulations`); its numbers go
+    to ``results["compensated"]`` (with ``feedforward_only`` and ``method``), the figure shows
+    open loop against compensated, series.npz gets ``tool_compensated``.
+    """
     from pathlib import Path
 
     from sccm_jax import io
 
+    if plan not in ("open_loop", "compensated"):
+        raise InputError("plan", f"must be 'open_loop' or 'compensated', got {plan!r}")
     out_dir = Path(out_dir)
-    sim = simulate_crossing(arm, scenario)
+    crossing = prepare_crossing(arm, scenario)
+    sim = simulate_crossing(arm, scenario, crossing)
+    sims, extra = {"open loop": sim}, {}
+    if plan == "compensated":
+        comp = compensated_simulations(arm, scenario, crossing)
+        sims["compensated"] = comp["compensated"]
+        extra = {"tool_compensated": comp["compensated"]["tool"]}
     io.write_npz(
         out_dir / "series.npz",
         **{k: sim[k] for k in ("time", "theta", "tool", "tool_plan", "clearances")},
+        **extra,
         body_names=np.asarray(body_names(arm)),
     )
-    fig = crossing_figure(
-        {"model": sim}, scenario, float(arm.tool_height), out_dir / "crossing.png"
-    )
+    fig = crossing_figure(sims, scenario, float(arm.tool_height), out_dir / "crossing.png")
     results = crossing_numbers(sim) | {"files": ["series.npz", Path(fig).name]}
+    if plan == "compensated":
+        results["compensated"] = crossing_numbers(comp["compensated"]) | {
+            "feedforward_only": crossing_numbers(comp["feedforward"]),
+            "method": comp["method"],
+        }
     inputs = {
         "scenario_file": scenario.source,
         "scenario": dataclasses.asdict(scenario),
         "config": config,
         "arm": arm.name,
+        "plan": plan,
     }
     io.write_summary(out_dir, "slit", inputs, results)
     return results
@@ -644,7 +723,8 @@ def _scaled_to(arm: Arm, scenario: SlitScenario) -> SlitScenario:
 
 
 def reproduce(arm: Arm, out_dir, quick: bool) -> dict:
-    """`sccm reproduce` study slit_crossing (Sec. 5.5, Fig. 22-23), with and without friction."""
+    """`sccm reproduce` study slit_crossing (Sec. 5.5, Fig. 22-23), with and without friction,
+    and the friction-aware compensated plan (feedforward alone in the quick report)."""
     from pathlib import Path
 
     from sccm_jax import io
@@ -658,13 +738,20 @@ def reproduce(arm: Arm, out_dir, quick: bool) -> dict:
         f"mu = {float(arm.hole_mu):.3f}": simulate_crossing(arm, scenario, crossing),
         "mu = 0": simulate_crossing(arm.replace(hole_mu=jnp.zeros(())), scenario, crossing),
     }
+    # the friction-aware plan (issue 15); the quick report runs its feedforward alone
+    if quick:
+        options = dataclasses.replace(scenario.compensation, refine_steps=0)
+        scenario = dataclasses.replace(scenario, compensation=options)
+    comp = compensated_simulations(arm, scenario, crossing)
+    comp_label = "compensated" + (" (feedforward only)" if quick else "")
+    sims[comp_label] = comp["compensated"]
     fig = crossing_figure(sims, scenario, float(arm.tool_height), out_dir / "crossing.png")
     numbers = {k: crossing_numbers(s) for k, s in sims.items()}
     io.write_json(
         out_dir / "slit_crossing.json",
         {"scenario": dataclasses.asdict(scenario), "results": numbers},
     )
-    fric, free = (numbers[k] for k in sims)
+    fric, free, compensated = (numbers[k] for k in sims)
     tol = 0.5 * (scenario.gap - float(arm.tool_height))
     cause_amp = (
         f"with friction (mu = {float(arm.hole_mu):.3f}) the largest deviation from the plan is "
@@ -705,6 +792,29 @@ def reproduce(arm: Arm, out_dir, quick: bool) -> dict:
             "quantity": "smallest clearance [mm] (negative: penetration)",
             "paper": "not reported",
             "model": round(1e3 * fric["contact"]["smallest_clearance_m"], 2),
+            "difference": "",
+            "cause": "",
+        },
+        {
+            "quantity": f"{comp_label} plan: largest oscillation amplitude after entry [mm]",
+            "paper": paper.SLIT_AMPLITUDE_MM,
+            "model": round(1e3 * compensated["amplitude_m"], 2),
+            "difference": round(1e3 * compensated["amplitude_m"] - paper.SLIT_AMPLITUDE_MM, 2),
+            "cause": "friction-aware feedforward (inverse statics along the plan)"
+            + ("" if quick else " + gradient refinement through the rollout")
+            + " (sccm_jax.compensation, sccm_jax.refinement; docs/studies.md)",
+        },
+        {
+            "quantity": f"{comp_label} plan: largest deviation from the plan after entry [mm]",
+            "paper": f"tolerance {paper.SLIT_TOLERANCE_MM:g}",
+            "model": round(1e3 * compensated["max_deviation_m"], 2),
+            "difference": "",
+            "cause": "",
+        },
+        {
+            "quantity": f"{comp_label} plan: smallest clearance [mm] (negative: penetration)",
+            "paper": "not reported",
+            "model": round(1e3 * compensated["contact"]["smallest_clearance_m"], 2),
             "difference": "",
             "cause": "",
         },
