@@ -305,6 +305,12 @@ def _montecarlo_args(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--quick", action="store_true", help="use the scenario's [quick] settings")
     p.add_argument(
+        "--plan",
+        choices=("open_loop", "compensated"),
+        default=None,
+        help="override the study's plan (compensated: friction-aware plan of the nominal arm)",
+    )
+    p.add_argument(
         "--distributed",
         action="store_true",
         help="multi-host: call jax.distributed.initialize() first (cluster auto-detection, or "
@@ -351,6 +357,8 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
         if v < (0 if k in ("seed", "sensitivity_samples") else 1):
             raise InputError(f"--{k.replace('_', '-')}", f"must not be {v}")
     study = dataclasses.replace(study, quick=study.quick or args.quick, **changes)
+    if args.plan is not None:
+        study = dataclasses.replace(study, plan=args.plan)
     out = Path(args.out) if args.out else Path("out") / study.name
 
     def progress(done: int, n: int) -> None:
@@ -360,7 +368,7 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     lo, hi = res["p_contact_wilson95"]
     p = res["p_contact"]
     print(
-        f"study {study.name}: {res['samples']} samples, seed {study.seed}, "
+        f"study {study.name} ({study.plan} plan): {res['samples']} samples, seed {study.seed}, "
         f"{res['samples_per_second']:.2f} samples/s"
     )
     print(

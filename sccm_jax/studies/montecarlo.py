@@ -132,6 +132,7 @@ class MonteCarloStudy:
     quick: bool
     parameters: tuple[tuple[str, Distribution], ...]
     source: str
+    plan: str = "open_loop"  # or "compensated": the friction-aware plan of the nominal arm
 
     def distribution(self, name: str) -> Distribution | None:
         return dict(self.parameters).get(name)
@@ -148,7 +149,9 @@ _STUDY_KEYS = {
     "sensitivity_samples",
     "quick",
     "parameters",
+    "plan",
 }
+PLANS = ("open_loop", "compensated")
 _SCALAR_KEYS = {
     "distribution",
     "mean",
@@ -227,6 +230,7 @@ def study_from_dict(data: dict, arm: Arm, source: str = "<dict>") -> MonteCarloS
         quick=top.boolean("quick", False),
         parameters=tuple(dists),
         source=source,
+        plan=top.string("plan", "open_loop", PLANS),
     )
 
 
@@ -377,9 +381,20 @@ def _sensitivity(settings: Settings, data, index):
 
 
 def prepare(study: MonteCarloStudy, arm: Arm, scenario=None) -> Setup:
-    """Load the study's scenario (or take `scenario`) and plan the crossing on the nominal arm."""
+    """Load the study's scenario (or take `scenario`) and plan the crossing on the nominal arm.
+
+    ``study.plan == "compensated"``: the motors follow the friction-aware plan
+    (`refinement.compensate_crossing` with the scenario's ``[compensation]`` options), made
+    once for the nominal arm; every sample replays it.
+    """
     sc = load_scenario(study.scenario, quick=study.quick) if scenario is None else scenario
-    return Setup(arm, prepare_crossing(arm, sc), sc.settings)
+    crossing = prepare_crossing(arm, sc)
+    if study.plan == "compensated":
+        from sccm_jax.refinement import compensate_crossing
+
+        comp = compensate_crossing(arm, crossing, sc.settings, sc.compensation)
+        crossing = crossing._replace(motor=jnp.asarray(comp["compensated"]))
+    return Setup(arm, crossing, sc.settings)
 
 
 def run_samples(
@@ -579,6 +594,7 @@ def run_study(
         grads = run_sensitivities(small, setup, n_sens, min(study.chunk, n_sens), mesh)
     t_sens = time.perf_counter() - t0
     summary = summarize(study, arm, res, grads)
+    summary["plan"] = study.plan
     summary["seconds"] = {"plan": t_plan, "samples": t_samples, "sensitivities": t_sens}
     summary["samples_per_second"] = study.samples / t_samples  # compilation included
     if len(stamps) > 1:  # the chunks after the first (compiled) one
