@@ -48,6 +48,7 @@ import numpy as np
 
 from sccm_jax.arm import Arm
 from sccm_jax.cables import cable_state
+from sccm_jax.chain import bias_forces, mass_matrix
 from sccm_jax.clearance import tool_centre
 from sccm_jax.errors import InputError, PhysicalFailure
 from sccm_jax.friction import hole_sliding_velocity, sliding_direction
@@ -86,13 +87,33 @@ def plan_sliding(arm: Arm, time: jax.Array, theta_plan: jax.Array) -> jax.Array:
         raise InputError(
             "theta_plan", f"must be (K, {2 * arm.n_joints}) on a time grid (K,) with K >= 2"
         )
-    rates = jnp.gradient(theta_plan, time, axis=0)
+    rates = plan_rates(time, theta_plan)[0]
 
     def one(theta, theta_dot):
         velocity = hole_sliding_velocity(arm, crossing_gradients(arm, theta), theta_dot)
         return sliding_direction(arm, velocity)
 
     return jax.vmap(one)(theta_plan, rates)
+
+
+def plan_rates(time: jax.Array, theta_plan: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """Joint rates and accelerations (K, 2N) of a plan on a uniform grid `time` (K,) [rad/s,
+    rad/s^2]: central differences, one-sided at the ends."""
+    rates = jnp.gradient(theta_plan, time, axis=0)
+    return rates, jnp.gradient(rates, time, axis=0)
+
+
+def inertial_load(arm: Arm, time: jax.Array, theta_plan: jax.Array, tool: bool = True) -> jax.Array:
+    """(K, 2N) d'Alembert force ``-(M(theta) theta_dd + bias(theta, theta_dot))`` of the planned
+    motion [N m] (Eq. 28 read backwards; `chain.mass_matrix`, `chain.bias_forces`, the tool
+    included when `tool`): the load the cables must carry on top of the statics."""
+    rates, accel = plan_rates(time, theta_plan)
+
+    def one(theta, theta_dot, theta_dd):
+        mass = mass_matrix(arm, theta, tool=tool)
+        return -(mass @ theta_dd + bias_forces(arm, theta, theta_dot, tool=tool))
+
+    return jax.vmap(one)(theta_plan, rates, accel)
 
 
 def tool_pose(arm: Arm, theta: jax.Array) -> jax.Array:
@@ -108,19 +129,20 @@ def _segment_means(arm: Arm) -> np.ndarray:
     return rows.astype(float)
 
 
-def _correct_sample(arm, theta_plan, kappa, motor, common, iterations, eq_iter):
+def _correct_sample(arm, theta_plan, kappa, load, motor, common, iterations, eq_iter):
     """Gauss-Newton pose correction of one sample's take-up (module docstring, step 3)."""
     target = tool_pose(arm, theta_plan)
     means = jnp.asarray(_segment_means(arm))
 
     def solve(motor, theta_start):
-        eq = equilibrium(arm, motor, theta0=theta_start, sliding=kappa, max_iter=eq_iter)
-        return eq
+        return equilibrium(
+            arm, motor, theta0=theta_start, sliding=kappa, max_iter=eq_iter, joint_load=load
+        )
 
     def residual(motor, theta_eq):
         # theta*(motor) to first order about the converged theta_eq (implicit function theorem)
         th0 = jax.lax.stop_gradient(theta_eq)
-        r = lambda th: static_residual(arm, th, motor, sliding=kappa)  # noqa: E731
+        r = lambda th: static_residual(arm, th, motor, sliding=kappa, joint_load=load)  # noqa: E731
         theta = th0 - jnp.linalg.solve(jax.jacfwd(r)(th0), r(th0))
         tension = cable_state(arm, theta, None, motor, sliding=kappa).motor_tension
         return jnp.concatenate([tool_pose(arm, theta) - target, means @ tension - common])
@@ -146,15 +168,18 @@ def feedforward_motor(
     theta_plan: jax.Array,
     sliding: jax.Array,
     common_tension=None,
+    joint_load=None,
     *,
-    iterations: int = 4,
+    iterations: int = 3,
     equilibrium_iterations: int = 60,
 ) -> Feedforward:
     """Friction-aware take-up along a plan (module docstring, steps 2-3), a `Feedforward`.
 
     theta_plan (K, 2N) [rad]; sliding (K, W, N, 2) kappa per sample (`plan_sliding`);
     common_tension: mean motor-end tension of each segment's own cables, scalar or (S,) [N]
-    (default: the mean pretension); iterations: Gauss-Newton steps of the pose correction.
+    (default: the mean pretension); joint_load: (K, 2N) generalized load on top of the cables
+    [N m] (`inertial_load`: the balance is then the dynamic one of Eq. 28 along the plan;
+    default none: statics); iterations: Gauss-Newton steps of the pose correction.
     Pure; vmap over the K samples; jit with the iteration counts static.
     """
     theta_plan = jnp.asarray(theta_plan, dtype=jnp.float64)
@@ -167,16 +192,19 @@ def feedforward_motor(
     if common_tension is None:
         common_tension = jnp.mean(arm.cable_pretension)
     common = jnp.broadcast_to(jnp.asarray(common_tension, jnp.float64), (arm.n_segments,))
+    load = jnp.zeros_like(theta_plan) if joint_load is None else jnp.asarray(joint_load)
+    if load.shape != theta_plan.shape:
+        raise InputError("joint_load", f"must be {theta_plan.shape}, got {load.shape}")
 
-    def one(theta, kappa):
+    def one(theta, kappa, tau):
         held = holding_tensions(arm, theta, common, sliding=kappa)
         motor, eq, pos, axis = _correct_sample(
-            arm, theta, kappa, held.motor, common, iterations, equilibrium_iterations
+            arm, theta, kappa, tau, held.motor, common, iterations, equilibrium_iterations
         )
         ok = eq.converged & jnp.all(held.bounds_met)
         return motor, eq.theta, pos, axis, eq.residual_norm, ok
 
-    motor, theta, pos, axis, res, ok = jax.vmap(one)(theta_plan, sliding)
+    motor, theta, pos, axis, res, ok = jax.vmap(one)(theta_plan, sliding, load)
     return Feedforward(motor, jnp.asarray(sliding), theta, pos, axis, res, ok)
 
 
@@ -185,12 +213,14 @@ class CompensationOptions:
     """How a crossing's compensated plan is made (scenario table ``[compensation]``).
 
     common_tension: mean motor-end tension of each segment's own cables [N] (None: the mean
-    pretension); gauss_newton_iterations: pose-correction steps of the feedforward; n_knots,
+    pretension); inertia: balance the planned motion's d'Alembert force too (`inertial_load`);
+    gauss_newton_iterations: pose-correction steps of the feedforward; n_knots,
     refine_steps, barrier_steps, learning_rate, bound, barrier_weight: the gradient refinement
     (`refinement.refine_crossing`; refine_steps = 0: the feedforward alone).
     """
 
     common_tension: float | None = None
+    inertia: bool = True
     gauss_newton_iterations: int = 3
     n_knots: int = 16
     refine_steps: int = 30
@@ -204,14 +234,24 @@ _feedforward_jit = jax.jit(
     feedforward_motor, static_argnames=("iterations", "equilibrium_iterations")
 )
 _plan_sliding_jit = jax.jit(plan_sliding)
+_inertial_load_jit = jax.jit(inertial_load, static_argnames="tool")
 
 
-def crossing_feedforward(arm: Arm, time, theta_plan, options: CompensationOptions) -> Feedforward:
-    """`feedforward_motor` along a plan sampled on `time`, kappa from `plan_sliding`; raises
-    PhysicalFailure naming the first sample time where the inverse statics fails."""
+def crossing_feedforward(
+    arm: Arm, time, theta_plan, options: CompensationOptions, tool: bool = True
+) -> Feedforward:
+    """`feedforward_motor` along a plan sampled on `time`, kappa from `plan_sliding`, the
+    d'Alembert load when ``options.inertia`` (tool included when `tool`); raises PhysicalFailure
+    naming the first sample time where the inverse statics fails."""
     kappa = _plan_sliding_jit(arm, time, theta_plan)
+    load = _inertial_load_jit(arm, time, theta_plan, tool) if options.inertia else None
     ff = _feedforward_jit(
-        arm, theta_plan, kappa, options.common_tension, iterations=options.gauss_newton_iterations
+        arm,
+        theta_plan,
+        kappa,
+        options.common_tension,
+        load,
+        iterations=options.gauss_newton_iterations,
     )
     bad = ~np.asarray(ff.converged)
     if bad.any():

@@ -201,7 +201,7 @@ def compensate_crossing(arm: Arm, crossing: Crossing, settings: Settings, option
     from sccm_jax.compensation import crossing_feedforward
 
     t0 = _time.perf_counter()
-    ff = crossing_feedforward(arm, crossing.time, crossing.theta_plan, options)
+    ff = crossing_feedforward(arm, crossing.time, crossing.theta_plan, options, settings.tool)
     ref = None
     if options.refine_steps > 0:
         ref = refine_crossing(

@@ -72,9 +72,15 @@ def sliding_since(arm: Arm, theta, previous, slide_length) -> jax.Array:
     return jnp.tanh(hole_shortening(arm, change) / slide_length)
 
 
-def static_residual(arm: Arm, theta, motor, external_wrench=None, sliding=None) -> jax.Array:
-    """(2N,) force imbalance ``tau_cable + J^T w`` at rest [N m] (zero at an equilibrium)."""
+def static_residual(
+    arm: Arm, theta, motor, external_wrench=None, sliding=None, joint_load=None
+) -> jax.Array:
+    """(2N,) force imbalance ``tau_cable + J^T w + tau_load`` at rest [N m] (zero at an
+    equilibrium); joint_load: an optional generalized force tau_load (2N,) [N m], e.g. the
+    d'Alembert force ``-(M theta_dd + bias)`` of a planned motion."""
     tau = cable_forces(arm, theta, None, motor, sliding=sliding)
+    if joint_load is not None:
+        tau = tau + joint_load
     if external_wrench is None:
         return tau
     return tau + end_jacobian(arm, theta).T @ external_wrench
@@ -101,6 +107,7 @@ def equilibrium(
     tol: float = 1e-9,
     max_iter: int = 60,
     max_step: float = 0.05,
+    joint_load=None,
 ) -> Equilibrium:
     """Static equilibrium of the arm under motor take-up `motor` (W,) [m] and an end wrench.
 
@@ -108,8 +115,10 @@ def equilibrium(
     start (default: straight). sliding: imposed kappa (scalar, (W,), (W, N, 2)); previous:
     configuration (2N,) of the preceding quasi-static step, kappa from the motion since then
     (module doc); at most one of the two; neither: frictionless. tol: on max |residual| [N m].
-    max_step: cap on max |Newton step| [rad]. Pure and jit/vmap compatible (a `lax.while_loop`;
-    not reverse-differentiable); check ``converged`` or call ``.raise_if_failed()``.
+    max_step: cap on max |Newton step| [rad]. joint_load: constant generalized force (2N,)
+    [N m] added to the balance (`static_residual`). Pure and jit/vmap compatible (a
+    `lax.while_loop`; not reverse-differentiable); check ``converged`` or call
+    ``.raise_if_failed()``.
     """
     n2 = 2 * arm.n_joints
     motor = _vector(motor, (arm.n_cables,), "motor")
@@ -130,7 +139,7 @@ def equilibrium(
         return sliding_array(arm, 0.0)
 
     def residual(theta):
-        return static_residual(arm, theta, motor, wrench, kappa(theta))
+        return static_residual(arm, theta, motor, wrench, kappa(theta), joint_load)
 
     def merit(r):
         return jnp.max(jnp.abs(r))

@@ -227,6 +227,7 @@ def _compensation_options(top: Fields, quick: Fields) -> CompensationOptions:
         "compensation",
         {
             "common_tension_n",
+            "inertia",
             "gauss_newton_iterations",
             "n_knots",
             "learning_rate",
@@ -244,6 +245,7 @@ def _compensation_options(top: Fields, quick: Fields) -> CompensationOptions:
         common_tension=t.number("common_tension_n", above=0.0)
         if t.has("common_tension_n")
         else None,
+        inertia=t.boolean("inertia", d.inertia),
         gauss_newton_iterations=t.number(
             "gauss_newton_iterations", d.gauss_newton_iterations, lo=0, integer=True
         ),
