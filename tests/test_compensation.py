@@ -1,5 +1,8 @@
 """Friction-aware feedforward (`compensation`) and its gradient refinement (`refinement`)."""
 
+import dataclasses
+import json
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -12,7 +15,7 @@ from sccm_jax import compensation as C
 from sccm_jax import refinement as R
 from sccm_jax import statics
 from sccm_jax.cables import cable_state
-from sccm_jax.errors import InputError
+from sccm_jax.errors import ConfigError, InputError
 from sccm_jax.studies import slit as S
 
 
@@ -21,9 +24,6 @@ def small_crossing():
     arm = sj.arm_from_dict(small_dict(3, 2), source="small3x2")
     sc = S.scenario_from_dict(_scenario_dict())
     return arm, sc, S.prepare_crossing(arm, sc)
-
-
-_feedforward = jax.jit(C.feedforward_motor, static_argnames=("iterations",))
 
 
 def test_plan_sliding_flips_with_the_direction_of_motion(small_crossing):
@@ -37,40 +37,37 @@ def test_plan_sliding_flips_with_the_direction_of_motion(small_crossing):
 
 
 def test_feedforward_gives_the_planned_equilibrium(small_crossing):
-    """The take-up holds the planned tool pose in statics with the plan's kappa imposed.
+    """The take-up holds the planned tool pose with the plan's kappa imposed and the planned
+    motion's d'Alembert load (the balance of Eq. 28 along the plan; statics where it rests).
 
-    At the reported equilibrium the force residual, evaluated afresh, is <= 1e-9 N m, the tool
-    centre within 1e-9 m and the end axis within 1e-9 of the plan, and the mean motor-end tension
-    of every segment's own cables is the requested 30 N; the open-loop take-up leaves more than
-    1e-2 N m unbalanced at the planned posture under the same kappa.
+    At the reported equilibria the force residual, evaluated afresh, is <= 1e-9 N m, the tool
+    centre within 1e-9 m and the end axis within 1e-9 of the plan at every sample, and the mean
+    motor-end tension of every segment's own cables is the requested 30 N; the open-loop
+    take-up leaves more than 1e-2 N m unbalanced at the planned posture.
     """
-    arm, _, cr = small_crossing
+    arm, sc, cr = small_crossing
+    options = C.CompensationOptions()  # common-mode tension: the mean pretension, 30 N
+    assert float(jnp.mean(arm.cable_pretension)) == pytest.approx(30.0)
+    ff = C.crossing_feedforward(arm, cr.time, cr.theta_plan, options, sc.settings.tool)
     kappa = C.plan_sliding(arm, cr.time, cr.theta_plan)
-    idx = np.array([0, 12, 20, 28, 40, 50])  # rest, accelerating, fastest, braking, held
-    theta_plan, kappa = cr.theta_plan[idx], kappa[idx]
-    ff = _feedforward(arm, theta_plan, kappa, 30.0, iterations=3)
-    assert bool(jnp.all(ff.converged))
-    # the equilibrium it reports: residual evaluated afresh, pose against the plan
-    residual = jax.vmap(lambda th, m, k: statics.static_residual(arm, th, m, sliding=k))(
-        ff.theta, ff.motor, kappa
+    load = C.inertial_load(arm, cr.time, cr.theta_plan, sc.settings.tool)
+    assert bool(jnp.all(ff.converged)) and float(jnp.max(jnp.abs(load))) > 0
+    balance = jax.vmap(
+        lambda th, m, k, tau: statics.static_residual(arm, th, m, sliding=k, joint_load=tau)
     )
-    assert float(jnp.max(jnp.abs(residual))) <= 1e-9
-    assert float(jnp.max(jnp.abs(ff.theta - theta_plan))) < 0.05  # the plan's branch
+    assert float(jnp.max(jnp.abs(balance(ff.theta, ff.motor, kappa, load)))) <= 1e-9
+    assert float(jnp.max(jnp.abs(ff.theta - cr.theta_plan))) < 0.05  # the plan's branch
     pose = jax.vmap(lambda th: C.tool_pose(arm, th))
-    err = np.asarray(pose(ff.theta) - pose(theta_plan))
+    err = np.asarray(pose(ff.theta) - pose(cr.theta_plan))
     assert np.linalg.norm(err[:, :3], axis=1).max() < 1e-9
     assert np.linalg.norm(err[:, 3:], axis=1).max() < 1e-9
-    assert np.asarray(ff.pose_error).max() < 1e-9
     tension = jax.vmap(lambda th, m, k: cable_state(arm, th, None, m, k).motor_tension)(
         ff.theta, ff.motor, kappa
     )
     owner = np.asarray(arm.cable_segment)
     for s in range(arm.n_segments):
         assert np.asarray(tension)[:, owner == s].mean(axis=1) == pytest.approx(30.0, abs=1e-6)
-    # the open-loop take-up is far from balancing the planned posture under this friction
-    open_loop = jax.vmap(lambda th, m, k: statics.static_residual(arm, th, m, sliding=k))(
-        theta_plan, cr.motor[idx], kappa
-    )
+    open_loop = balance(cr.theta_plan, cr.motor, kappa, load)
     assert float(jnp.max(jnp.abs(open_loop))) > 1e-2
 
 
@@ -87,10 +84,19 @@ def test_spline_basis_is_a_partition_of_unity_without_the_start():
         R.spline_basis(t, 3)
 
 
-def test_refinement_gradient_matches_finite_differences(small_crossing):
+def test_refinement_gradient_matches_finite_differences():
     """d J / d c by reverse mode through the whole rollout (barrier included) against central
-    differences along a random direction, at two step sizes."""
-    arm, sc, cr = small_crossing
+    differences along a random direction, at two step sizes.
+
+    As in tests/test_montecarlo.py the friction smoothing v_s is raised to 1e-3 m/s: with the
+    config's 1e-4 at h = 2 ms the rollout is sensitive to the last bit of its arithmetic, which
+    finite differences cannot resolve (the derivative itself is the same code either way).
+    """
+    d = small_dict(3, 2)
+    d["friction"]["sliding_velocity_scale_m_s"] = 1e-3
+    arm = sj.arm_from_dict(d, source="small3x2")
+    sc = S.scenario_from_dict(_scenario_dict())
+    cr = S.prepare_crossing(arm, sc)
     basis = jnp.asarray(R.spline_basis(cr.time, 6))
     n = basis.shape[1] * arm.n_cables
     c0 = jnp.asarray(np.random.default_rng(3).normal(0.0, 2e-6, n))
@@ -108,3 +114,71 @@ def test_refinement_gradient_matches_finite_differences(small_crossing):
     assert abs(analytic) > 1.0  # a non-trivial slope [mm^2 / m]
     for fd in fds:
         assert fd == pytest.approx(analytic, rel=1e-4)
+
+
+def test_compensation_table_is_read_and_checked():
+    d = _scenario_dict()
+    d["compensation"] = {"n_knots": 8, "refine_steps": 5, "bound_m": 1e-4}
+    d["quick"] = {"refine_steps": 2}
+    assert S.scenario_from_dict(d).compensation.n_knots == 8
+    assert S.scenario_from_dict(d).compensation.refine_steps == 5
+    assert S.scenario_from_dict(d, quick=True).compensation.refine_steps == 2
+    assert S.scenario_from_dict(d).compensation.bound == pytest.approx(1e-4)
+    d["compensation"] = {"n_knots": 2}
+    with pytest.raises(ConfigError, match=r"compensation\.n_knots.*>= 4"):
+        S.scenario_from_dict(d)
+    d["compensation"] = {"knots": 8}
+    with pytest.raises(ConfigError, match=r"compensation\.knots.*unknown key"):
+        S.scenario_from_dict(d)
+    shipped = S.load_scenario("configs/scenarios/slit_crossing.toml", quick=True)
+    assert shipped.compensation.refine_steps >= 1  # the quick crossing is refined
+
+
+def test_run_scenario_reports_the_compensated_plan(small_crossing, tmp_path):
+    """`sccm slit --plan compensated` on the small crossing (feedforward alone, to stay fast):
+    results["compensated"] has the metrics of the open-loop entry, and the figure both runs."""
+    arm, sc, _ = small_crossing
+    sc = dataclasses.replace(sc, compensation=dataclasses.replace(sc.compensation, refine_steps=0))
+    res = S.run_scenario(arm, sc, tmp_path, plan="compensated")
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    comp = summary["results"]["compensated"]
+    assert summary["inputs"]["plan"] == "compensated"
+    for key in ("max_deviation_m", "amplitude_m"):
+        assert np.isfinite(comp[key]) and np.isfinite(comp["feedforward_only"][key])
+    assert isinstance(comp["contact"]["contact"], bool)
+    assert np.isfinite(comp["contact"]["smallest_clearance_m"])
+    assert comp["method"]["feedforward_static_pose_error_max_m"] < 1e-9
+    assert comp["max_deviation_m"] == res["compensated"]["max_deviation_m"]
+    assert (tmp_path / "crossing.png").stat().st_size > 0
+    with np.load(tmp_path / "series.npz") as series:
+        assert series["tool_compensated"].shape == series["tool"].shape
+    with pytest.raises(InputError, match="plan"):
+        S.run_scenario(arm, sc, tmp_path, plan="closed_loop")
+
+
+def test_montecarlo_study_plan_key(small_crossing):
+    from sccm_jax.studies import montecarlo as MC
+
+    arm = small_crossing[0]
+    data, _ = S.read_toml("configs/studies/slit_mc_compensated.toml")
+    assert MC.study_from_dict(data, arm).plan == "compensated"
+    data.pop("plan")
+    assert MC.study_from_dict(data, arm).plan == "open_loop"  # the default
+    with pytest.raises(ConfigError, match=r"plan.*open_loop"):
+        MC.study_from_dict(data | {"plan": "feedback"}, arm)
+
+
+@pytest.mark.slow
+def test_compensated_quick_crossing_stays_within_tolerance(paper_arm):
+    """Issue 15's target on the paper arm (mu = 0.309), quick crossing: the compensated plan
+    (the scenario's [compensation] options) keeps the tool within the 6 mm tolerance of the
+    path after entry, with no contact; the open-loop plan does not."""
+    sc = S.load_scenario("configs/scenarios/slit_crossing.toml", quick=True)
+    cr = S.prepare_crossing(paper_arm, sc)
+    open_loop = S.crossing_numbers(S.simulate_crossing(paper_arm, sc, cr))
+    comp = S.crossing_numbers(S.compensated_simulations(paper_arm, sc, cr)["compensated"])
+    tol = 0.5 * (sc.gap - float(paper_arm.tool_height))
+    assert open_loop["max_deviation_m"] > tol and open_loop["contact"]["contact"]
+    assert comp["failure"] == "none" and comp["entered"]
+    assert comp["max_deviation_m"] < tol
+    assert not comp["contact"]["contact"]
