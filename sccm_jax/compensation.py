@@ -214,8 +214,9 @@ class CompensationOptions:
 
     common_tension: mean motor-end tension of each segment's own cables [N] (None: the mean
     pretension); inertia: balance the planned motion's d'Alembert force too (`inertial_load`);
-    gauss_newton_iterations: pose-correction steps of the feedforward; n_knots,
-    refine_steps, barrier_steps, learning_rate, bound, barrier_weight: the gradient refinement
+    gauss_newton_iterations: pose-correction steps of the feedforward; n_knots, refine_steps
+    (Adam steps with the clearance barrier), recovery_steps (tracking-only steps, run only when
+    the feedforward touches), learning_rate, bound, barrier_weight: the gradient refinement
     (`refinement.refine_crossing`; refine_steps = 0: the feedforward alone).
     """
 
@@ -223,9 +224,9 @@ class CompensationOptions:
     inertia: bool = True
     gauss_newton_iterations: int = 3
     n_knots: int = 16
-    refine_steps: int = 30
-    barrier_steps: int = 10
-    learning_rate: float = 0.02
+    refine_steps: int = 10
+    recovery_steps: int = 10
+    learning_rate: float = 3e-3
     bound: float = 5e-4
     barrier_weight: float = 1.0
 

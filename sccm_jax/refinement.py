@@ -17,8 +17,9 @@ output sample k [m] and g_k the smallest clearance of any body to either plate a
 the second term `optim.log_barrier` (infinite once any body touches; g_ref = the slit's
 tolerance (gap - tool height) / 2, w = `barrier_weight`). Minimized by the project's Adam
 (`optim.adam`, box |c| <= `bound`). The barrier needs a contact-free start: when the
-feedforward touches, a first phase minimizes the tracking term alone and the barrier phase
-starts from its best contact-free iterate (`refine_crossing`).
+feedforward touches, a recovery phase minimizes the tracking term alone and the barrier phase
+starts from its best contact-free iterate (`refine_crossing`). When no refinement step is
+accepted (or none is contact-free) the correction is zero: the feedforward stands.
 """
 
 from __future__ import annotations
@@ -126,17 +127,18 @@ def refine_crossing(
     base: jax.Array,
     *,
     n_knots: int = 16,
-    steps: int = 30,
-    barrier_steps: int = 10,
-    learning_rate: float = 0.02,
+    steps: int = 10,
+    recovery_steps: int = 10,
+    learning_rate: float = 3e-3,
     bound: float = 5e-4,
     barrier_weight: float = 1.0,
     clearance_scale: float | None = None,
 ) -> Refinement:
-    """Adam on the spline correction (module docstring): `steps` on the tracking term, then
-    `barrier_steps` with the clearance barrier from the best contact-free iterate (skipped, and
+    """Adam on the spline correction (module docstring): `steps` with the clearance barrier
+    from a contact-free start. When the base touches, first `recovery_steps` on the tracking
+    term alone, and the barrier phase starts from their best contact-free iterate (skipped, and
     `contact_free_start` False, when none was found). bound: box on every coefficient [m];
-    learning_rate: fraction of the box per step (decaying 100x, `optim.adam`)."""
+    learning_rate: fraction of the box per step (decaying 10x over each phase, `optim.adam`)."""
     basis = jnp.asarray(spline_basis(crossing.time, n_knots))
     base = jnp.asarray(base)
     n = basis.shape[1] * base.shape[1]
@@ -145,46 +147,58 @@ def refine_crossing(
     box = dict(lower=-bound * jnp.ones(n), upper=bound * jnp.ones(n))
 
     def objective(weight):
-        return jax.jit(
-            lambda c: crossing_objective(
-                arm, crossing, settings, base, basis, c, weight, clearance_scale
-            )
+        return lambda c: crossing_objective(
+            arm, crossing, settings, base, basis, c, weight, clearance_scale
         )
 
-    first = adam(objective(0.0), jnp.zeros(n), steps=steps, learning_rate=learning_rate, **box)
-    values = [np.asarray(first.history_value)]
-    phase = [np.ones(values[0].size, int)]
-    # contact-free iterates of phase 1 (clearance evaluated once more for the candidates)
     clear_min = jax.jit(
         lambda c: jnp.min(
             crossing_terms(arm, crossing, settings, corrected_motor(base, basis, c)).min_clearance
         )
     )
-    order = np.argsort(np.where(np.asarray(first.history_accepted), values[0], np.inf))
-    start, result = None, first
-    for i in order[: min(5, order.size)]:
-        if np.isfinite(values[0][i]) and float(clear_min(first.history_x[i])) > 0:
-            start = first.history_x[i]
-            break
-    if start is not None and barrier_steps > 0:
-        second = adam(
-            objective(barrier_weight),
+    values, phase = [], []
+    start = jnp.zeros(n)
+    if not float(clear_min(start)) > 0 and recovery_steps > 0:
+        first = adam(
+            objective(0.0),
             start,
-            steps=barrier_steps,
-            learning_rate=0.25 * learning_rate,
+            steps=recovery_steps,
+            learning_rate=learning_rate,
+            final_learning_rate=0.1 * learning_rate,
             **box,
         )
-        values.append(np.asarray(second.history_value))
+        values.append(np.asarray(first.history_value))
+        phase.append(np.ones(values[0].size, int))
+        order = np.argsort(np.where(np.asarray(first.history_accepted), values[0], np.inf))
+        start = None
+        for i in order[: min(5, order.size)]:
+            if np.isfinite(values[0][i]) and float(clear_min(first.history_x[i])) > 0:
+                start = first.history_x[i]
+                break
+    elif not float(clear_min(start)) > 0:
+        start = None
+    result = None
+    if start is not None and steps > 0:
+        result = adam(
+            objective(barrier_weight),
+            start,
+            steps=steps,
+            learning_rate=learning_rate,
+            final_learning_rate=0.1 * learning_rate,
+            **box,
+        )
+        values.append(np.asarray(result.history_value))
         phase.append(np.full(values[-1].size, 2))
-        if np.isfinite(float(second.value)):
-            result = second
-    coeffs = np.asarray(result.x)
+    if result is None or not np.isfinite(float(result.value)):
+        coeffs, value = np.zeros(n), float("nan")
+    else:
+        coeffs, value = np.asarray(result.x), float(result.value)
     return Refinement(
         motor=np.asarray(corrected_motor(base, basis, jnp.asarray(coeffs))),
         coeffs=coeffs,
-        objective=float(result.value),
-        tracking_history=np.concatenate(values),
-        phase=np.concatenate(phase),
+        objective=value,
+        tracking_history=np.concatenate(values) if values else np.zeros(0),
+        phase=np.concatenate(phase) if phase else np.zeros(0, int),
         contact_free_start=start is not None,
     )
 
@@ -211,7 +225,7 @@ def compensate_crossing(arm: Arm, crossing: Crossing, settings: Settings, option
             ff.motor,
             n_knots=options.n_knots,
             steps=options.refine_steps,
-            barrier_steps=options.barrier_steps,
+            recovery_steps=options.recovery_steps,
             learning_rate=options.learning_rate,
             bound=options.bound,
             barrier_weight=options.barrier_weight,

@@ -217,7 +217,7 @@ def scenario_from_dict(data: dict, source: str = "<dict>", quick: bool = False) 
     )
 
 
-_COMPENSATION_STEPS = {"refine_steps", "barrier_steps"}
+_COMPENSATION_STEPS = {"refine_steps", "recovery_steps"}
 
 
 def _compensation_options(top: Fields, quick: Fields) -> CompensationOptions:
