@@ -11,11 +11,11 @@ from conftest import small_dict
 from test_slit import _scenario_dict
 
 import sccm_jax as sj
-from sccm_jax import compensation as C
-from sccm_jax import refinement as R
-from sccm_jax import statics
-from sccm_jax.cables import cable_state
 from sccm_jax.errors import ConfigError, InputError
+from sccm_jax.model import statics
+from sccm_jax.model.cables import cable_state
+from sccm_jax.sim import compensation as C
+from sccm_jax.studies import refinement as R
 from sccm_jax.studies import slit as S
 
 

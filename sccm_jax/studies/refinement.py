@@ -30,11 +30,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sccm_jax.arm import Arm
-from sccm_jax.clearance import trajectory_clearances
-from sccm_jax.dynamics import Settings
 from sccm_jax.errors import InputError
-from sccm_jax.optim import adam, log_barrier
+from sccm_jax.model.arm import Arm
+from sccm_jax.model.clearance import trajectory_clearances
+from sccm_jax.sim.optim import adam, log_barrier
+from sccm_jax.sim.rollout import Settings
 from sccm_jax.studies.slit import Crossing, crossing_rollout, tool_track
 
 MM2 = 1e-6  # (1 mm)^2 [m^2]: unit of the tracking term
@@ -212,7 +212,7 @@ def compensate_crossing(arm: Arm, crossing: Crossing, settings: Settings, option
     """
     import time as _time
 
-    from sccm_jax.compensation import crossing_feedforward
+    from sccm_jax.sim.compensation import crossing_feedforward
 
     t0 = _time.perf_counter()
     ff = crossing_feedforward(arm, crossing.time, crossing.theta_plan, options, settings.tool)

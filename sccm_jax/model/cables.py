@@ -4,7 +4,7 @@ Driving cable y (Eq. 31-32): elongation ``dl_y = l_y(theta) - l0_y - l_m,y`` wit
 motor take-up (negative = cable reeled in) and ``l0_y = l_y(0) - F0_y / k_y``, so the tension is
 the pretension ``F0 = arm.cable_pretension`` at theta = 0 with zero take-up; the motor-end
 tension is ``F_y = c(k_y dl_y)``, ``k_y = arm.driving_cable_stiffness``. It then decreases (or
-grows) hole by hole towards the anchor by capstan friction (`sccm_jax.friction`, Eq. 30).
+grows) hole by hole towards the anchor by capstan friction (`sccm_jax.model.friction`, Eq. 30).
 
 The zero clamp ``c(x) = s softplus(x / s)`` (s = ``arm.slack_sharpness`` [N]) is smooth; it
 equals x to machine precision once x exceeds ~40 s and vanishes as exp(-|x|/s) below zero. A
@@ -30,15 +30,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sccm_jax.arm import Arm, driving_cable_stiffness
 from sccm_jax.errors import InputError
-from sccm_jax.friction import (
+from sccm_jax.model.arm import Arm, driving_cable_stiffness
+from sccm_jax.model.friction import (
     capstan_factors,
     hole_sliding_velocity,
     hole_wrap_angles,
     sliding_direction,
 )
-from sccm_jax.kinematics import cable_lengths, crossing_gradients
+from sccm_jax.model.kinematics import cable_lengths, crossing_gradients
 
 # Bernoulli numbers B_n (n = 0, 1, 2, 4, ..., 16) for the dilogarithm series in `_softplus_integral`
 _BERNOULLI = (
@@ -105,9 +105,15 @@ def rest_lengths(arm: Arm) -> jax.Array:
     return cable_lengths(arm, zero) - arm.cable_pretension / driving_cable_stiffness(arm)
 
 
-def driving_elongation(arm: Arm, theta: jax.Array, motor: jax.Array) -> jax.Array:
-    """(W,) total deformation ``l(theta) - l0 - l_m`` of every driving cable (Eq. 32) [m]."""
-    return cable_lengths(arm, theta) - rest_lengths(arm) - motor
+def driving_elongation(
+    arm: Arm, theta: jax.Array, motor: jax.Array, rest: jax.Array | None = None
+) -> jax.Array:
+    """(W,) total deformation ``l(theta) - l0 - l_m`` of every driving cable (Eq. 32) [m].
+
+    rest: `rest_lengths(arm)` when the caller computed it once for the arm (a rollout), else None.
+    """
+    rest = rest_lengths(arm) if rest is None else rest
+    return cable_lengths(arm, theta) - rest - motor
 
 
 def _linkage_geometry(arm: Arm, theta: jax.Array, theta_dot: jax.Array):
@@ -172,13 +178,13 @@ def _check_inputs(arm: Arm, theta, theta_dot, motor, sliding):
     return theta, theta_dot, motor, sliding
 
 
-def _state_and_gradients(arm, theta, theta_dot, motor, sliding):
+def _state_and_gradients(arm, theta, theta_dot, motor, sliding, rest=None):
     theta, theta_dot, motor, sliding = _check_inputs(arm, theta, theta_dot, motor, sliding)
     grads = crossing_gradients(arm, theta)
     wrap = hole_wrap_angles(arm, theta)
     if sliding is None:
         sliding = sliding_direction(arm, hole_sliding_velocity(arm, grads, theta_dot))
-    elongation = driving_elongation(arm, theta, motor)
+    elongation = driving_elongation(arm, theta, motor, rest)
     elastic = driving_cable_stiffness(arm) * elongation
     motor_tension = smooth_tension(arm, elastic)
     tension = motor_tension[:, None] * capstan_factors(arm, wrap, sliding)
@@ -221,15 +227,17 @@ def cable_forces(
     theta_dot: jax.Array | None,
     motor: jax.Array,
     sliding: jax.Array | None = None,
+    rest: jax.Array | None = None,
 ) -> jax.Array:
     """(2N,) generalized force of the cable network on the joints [N m] (Eq. 18, 29, 30).
 
     ``tau = -sum_y sum_j T_yj dl_yj/dtheta - sum_linkage T dstretch/dtheta``: driving cables with
     the local (capstan-reduced) tension of each crossing, linkage cables with elasticity and
     damping C_c. Arguments as `cable_state`. Without friction (mu = 0 or kappa = 0) this is
-    ``-grad cable_energy``.
+    ``-grad cable_energy``. rest: the arm-only `rest_lengths(arm)`, computed once per arm by a
+    rollout (None: computed here).
     """
-    state, grads, radius = _state_and_gradients(arm, theta, theta_dot, motor, sliding)
+    state, grads, radius = _state_and_gradients(arm, theta, theta_dot, motor, sliding, rest)
     driving = -jnp.einsum("wn,wnk->nk", state.driving_tension, grads)
     pair_torque = -radius * (state.linkage_tension[..., 0] - state.linkage_tension[..., 1])
     pairs = arm.linkage_pairs

@@ -46,14 +46,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sccm_jax.arm import Arm
-from sccm_jax.cables import cable_state
-from sccm_jax.chain import bias_forces, mass_matrix
-from sccm_jax.clearance import tool_centre
 from sccm_jax.errors import InputError, PhysicalFailure
-from sccm_jax.friction import hole_sliding_velocity, sliding_direction
-from sccm_jax.kinematics import crossing_gradients, end_pose
-from sccm_jax.statics import Equilibrium, equilibrium, holding_tensions, static_residual
+from sccm_jax.model.arm import Arm
+from sccm_jax.model.cables import cable_state
+from sccm_jax.model.chain import bias_forces, mass_matrix
+from sccm_jax.model.clearance import tool_centre
+from sccm_jax.model.friction import hole_sliding_velocity, sliding_direction
+from sccm_jax.model.kinematics import crossing_gradients, end_pose
+from sccm_jax.model.statics import Equilibrium, equilibrium, holding_tensions, static_residual
 
 
 class Feedforward(NamedTuple):
