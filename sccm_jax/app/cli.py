@@ -326,6 +326,13 @@ def _slit_args(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--quick", action="store_true", help="the scenario's [quick] horizon and step")
     _animation_arg(p)
+    p.add_argument(
+        "--plan",
+        choices=("open_loop", "compensated"),
+        default="open_loop",
+        help="compensated: also the friction-aware plan (feedforward + refinement, the "
+        "scenario's [compensation] table), in results['compensated']",
+    )
 
 
 @command(
@@ -339,7 +346,7 @@ def cmd_slit(args: argparse.Namespace) -> int:
     arm = sj.load_arm(args.config)
     out = out_dir(args)
     with _phase(args, f"slit crossing {scenario.name} (compilation included)", args.scenario):
-        res = run_scenario(arm, scenario, out, config=args.config)
+        res = run_scenario(arm, scenario, out, config=args.config, plan=args.plan)
     write_animation(args, arm, out / "series.npz", out / "animation.gif")
     c = res["contact"]
     print(
@@ -359,6 +366,18 @@ def cmd_slit(args: argparse.Namespace) -> int:
         else f"CONTACT: {first['body']} touches the {first['surface']} surface at "
         f"t = {first['time_s']:.2f} s"
     )
+    for label, r in (
+        ("feedforward only", res.get("compensated", {}).get("feedforward_only")),
+        ("compensated", res.get("compensated")),
+    ):
+        if r is not None:
+            first = r["contact"]["first_contact"]
+            print(
+                f"{label}: amplitude {1e3 * r['amplitude_m']:.2f} mm, largest deviation "
+                f"{1e3 * r['max_deviation_m']:.2f} mm, smallest clearance "
+                f"{1e3 * r['contact']['smallest_clearance_m']:.2f} mm, "
+                + ("no contact" if first is None else f"CONTACT at t = {first['time_s']:.2f} s")
+            )
     print(f"wrote {', '.join(res['files'])} and summary.json to {out}")
     return 0
 
@@ -379,6 +398,12 @@ def _montecarlo_args(p: argparse.ArgumentParser) -> None:
         metavar="I",
         help="also simulate sample I again and write sample_I.npz and sample_I.gif "
         "('worst': the sample with the smallest clearance)",
+    )
+    p.add_argument(
+        "--plan",
+        choices=("open_loop", "compensated"),
+        default=None,
+        help="override the study's plan (compensated: friction-aware plan of the nominal arm)",
     )
     from sccm_jax.app import distributed
 
@@ -416,6 +441,8 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
         if v < (0 if k in ("seed", "sensitivity_samples") else 1):
             raise InputError(f"--{k.replace('_', '-')}", f"must not be {v}")
     study = dataclasses.replace(study, quick=study.quick or args.quick, **changes)
+    if args.plan is not None:
+        study = dataclasses.replace(study, plan=args.plan)
     out = out_dir(args)
 
     from sccm_jax.app.progress import Progress
@@ -445,7 +472,7 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     sizes, sec = res["sizes"], res["seconds"]
     padded = sizes["samples_computed"] - sizes["samples"]
     print(
-        f"study {study.name}: {res['samples']} samples, seed {study.seed}, "
+        f"study {study.name} ({study.plan} plan): {res['samples']} samples, seed {study.seed}, "
         f"{res['samples_per_second']:.2f} samples/s ({sec['samples']:.1f} s, compilation included)"
     )
     if sizes["batch_used"] != sizes["batch_requested"] or padded:
