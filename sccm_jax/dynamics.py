@@ -29,6 +29,12 @@ Integrators (one step of size h from (theta, v) = (theta_n, theta_dot_n); ``g = 
   Jacobians may be reused for `Settings.jacobian_every` steps (a W-method: still consistent
   and stable while K and D change slowly; they cost most of a step).
 
+* ``"generalized_alpha"`` (`sccm_jax.integrators`): Chung-Hulbert generalized-alpha, second
+  order, numerical dissipation set by `Settings.rho_inf`, Newton iterations to
+  `Settings.newton_tol` with one LU of ``M + gamma' h D + beta' h^2 K`` reused over them (and
+  over `jacobian_every` steps); the only integrator of the sticking friction law
+  (`Settings.friction_law = "stick_slip"`, `sccm_jax.stick_slip`), whose slip state it carries.
+
 Divergence is detected, not hidden: after every step the state must be finite, every joint
 angle within `Settings.angle_limit` and the kinetic energy ``0.5 v'^T M v'`` within
 `Settings.energy_limit`. The first step that fails is recorded (time and reason) and the state
@@ -59,11 +65,20 @@ INTEGRATORS: dict[str, float | None] = {
     "semi_implicit_euler": None,
     "linear_implicit_euler": 1.0,
     "linear_implicit_midpoint": 0.5,
+    "generalized_alpha": None,  # sccm_jax.integrators (dispatched before gamma is used)
 }
-DEFAULT_INTEGRATOR = "linear_implicit_euler"  # measured choice, docs/dynamics.md
+DEFAULT_INTEGRATOR = "generalized_alpha"  # measured choice, docs/dynamics.md
+FRICTION_LAWS = ("stick_slip", "regularized")  # sccm_jax.stick_slip / cables.cable_forces
+DEFAULT_FRICTION_LAW = "stick_slip"  # measured choice, docs/dynamics.md
 
 # failure codes of `Carry.failure`
-FAILURES = {0: "none", 1: "non-finite state", 2: "joint angle limit", 3: "kinetic energy limit"}
+FAILURES = {
+    0: "none",
+    1: "non-finite state",
+    2: "joint angle limit",
+    3: "kinetic energy limit",
+    4: "Newton did not converge",
+}
 
 ForceFn = Callable[[jax.Array, jax.Array, jax.Array], jax.Array]
 
@@ -80,7 +95,12 @@ class Settings:
     diverged [J]; checkpoint: rematerialize each Jacobian window in reverse mode (memory
     O(windows x state) instead of every intermediate of every step); unroll: steps per loop
     iteration of the innermost `lax.scan` (same arithmetic, longer compile; measured no faster
-    on the CPU or an H100, docs/performance.md, hence 1).
+    on the CPU or an H100, docs/performance.md, hence 1). friction_law: "stick_slip" (hole
+    slip states, generalized_alpha only) or "regularized" (kappa = tanh(v / v_s)); None: the
+    former for generalized_alpha, the latter for the other integrators; rho_inf:
+    generalized-alpha spectral radius at infinite frequency in [0, 1] (1: no numerical
+    dissipation); newton_tol: generalized-alpha Newton tolerance on the angle correction [rad];
+    newton_max_iter: iterations after which a step counts as failed.
     """
 
     integrator: str = DEFAULT_INTEGRATOR
@@ -93,11 +113,36 @@ class Settings:
     energy_limit: float = 10.0
     checkpoint: bool = True
     unroll: int = 1
+    friction_law: str | None = None
+    rho_inf: float = 0.8
+    newton_tol: float = 1e-9
+    newton_max_iter: int = 20
 
     def __post_init__(self):
         if self.integrator not in INTEGRATORS:
             raise InputError(
                 "integrator", f"must be one of {list(INTEGRATORS)}, got {self.integrator!r}"
+            )
+        if self.friction_law is None:  # the law each integrator supports best
+            law = DEFAULT_FRICTION_LAW if self.integrator == "generalized_alpha" else "regularized"
+            object.__setattr__(self, "friction_law", law)
+        if self.friction_law not in FRICTION_LAWS:
+            raise InputError(
+                "friction_law", f"must be one of {list(FRICTION_LAWS)}, got {self.friction_law!r}"
+            )
+        if self.friction_law == "stick_slip" and self.integrator != "generalized_alpha":
+            raise InputError(
+                "friction_law",
+                f"'stick_slip' needs the generalized_alpha integrator (got {self.integrator!r}); "
+                "use friction_law = 'regularized' with the older integrators",
+            )
+        if not 0.0 <= self.rho_inf <= 1.0:
+            raise InputError("rho_inf", f"must lie in [0, 1], got {self.rho_inf}")
+        if not self.newton_tol > 0:
+            raise InputError("newton_tol", f"must be positive, got {self.newton_tol}")
+        if not (isinstance(self.newton_max_iter, int) and self.newton_max_iter >= 1):
+            raise InputError(
+                "newton_max_iter", f"must be an integer >= 1, got {self.newton_max_iter}"
             )
         if not (np.isfinite(self.time_step) and self.time_step > 0):
             raise InputError("time_step", f"must be a positive time [s], got {self.time_step}")
@@ -200,8 +245,13 @@ def advance(
     `output_every` steps. The implicit schemes refresh the force Jacobians every
     `jacobian_every` steps (when that is a multiple of `output_every`, `n_samples` must be a
     multiple of the samples per Jacobian window). A failed step freezes the state and records
-    `failure` (module docstring); later steps keep it.
+    `failure` (module docstring); later steps keep it. generalized_alpha: `force_fn` may be an
+    `integrators.ForceModel` (with a state) and `carry` an `integrators.AlphaCarry`
+    (`start_carry`); a plain `Carry` is converted.
     """
+    if settings.integrator == "generalized_alpha":
+        carry, (theta, theta_dot, _) = _alpha_advance(arm, force_fn, carry, n_samples, settings, t0)
+        return carry, (theta, theta_dot)
     h = settings.time_step
     implicit = INTEGRATORS[settings.integrator] is not None
 
@@ -279,6 +329,45 @@ def advance(
     return carry, (theta.reshape(n_samples, n2), theta_dot.reshape(n_samples, n2))
 
 
+def _as_model(force_fn):
+    from sccm_jax import integrators
+
+    return (
+        force_fn
+        if isinstance(force_fn, integrators.ForceModel)
+        else integrators.stateless(force_fn)
+    )
+
+
+def start_carry(arm: Arm, force_fn, theta0, theta_dot0, settings: Settings, t0=0.0):
+    """The integrator's carry at (theta0, theta_dot0): `Carry`, or for generalized_alpha an
+    `integrators.AlphaCarry` (acceleration and force-model state at the start)."""
+    if settings.integrator != "generalized_alpha":
+        return initial_carry(theta0, theta_dot0)
+    from sccm_jax import integrators
+
+    return integrators.initial_carry(arm, _as_model(force_fn), theta0, theta_dot0, settings, t0)
+
+
+def _alpha_advance(arm, force_fn, carry, n_samples, settings, t0):
+    from sccm_jax import integrators
+
+    model = _as_model(force_fn)
+    if isinstance(carry, Carry):
+        carry = integrators.initial_carry(arm, model, carry.theta, carry.theta_dot, settings, t0)
+    return integrators.advance(arm, model, carry, n_samples, settings, t0)
+
+
+def cable_force_model(arm: Arm, plan_time: jax.Array, motor: jax.Array, settings: Settings):
+    """The cable network as the integrator takes it: `cable_force_fn` for the older
+    integrators, an `integrators.ForceModel` of `Settings.friction_law` for generalized_alpha."""
+    if settings.integrator != "generalized_alpha":
+        return cable_force_fn(arm, plan_time, motor)
+    from sccm_jax import integrators
+
+    return integrators.cable_force_model(arm, plan_time, motor, settings.friction_law)
+
+
 def cable_force_fn(arm: Arm, plan_time: jax.Array, motor: jax.Array) -> ForceFn:
     """f(theta, theta_dot, t) of the cable network (`cables.cable_forces`) driven by the motor
     take-up knots `motor` (K, W) [m] at `plan_time` (K,) [s], linear in between (`motor_at`)."""
@@ -303,12 +392,26 @@ def motor_rollout(
     Differentiable in every arm leaf (pretension, friction, ...), the motor knots `motor`
     (K, W) and the initial state; jit with `n_samples` and `settings` static.
     """
-    force_fn = cable_force_fn(arm, plan_time, motor)
-    return advance(arm, force_fn, initial_carry(theta0, theta_dot0), n_samples, settings)
+    force_fn = cable_force_model(arm, plan_time, motor, settings)
+    carry = start_carry(arm, force_fn, theta0, theta_dot0, settings)
+    return advance(arm, force_fn, carry, n_samples, settings)
 
 
 def _chunk_advance(arm, plan_time, motor, carry, n_samples, settings):
-    return advance(arm, cable_force_fn(arm, plan_time, motor), carry, n_samples, settings)
+    """Samples (theta, theta_dot, force-model state: (n, 0) without one) of one chunk."""
+    force_fn = cable_force_model(arm, plan_time, motor, settings)
+    if settings.integrator == "generalized_alpha":
+        return _alpha_advance(arm, force_fn, carry, n_samples, settings, 0.0)
+    carry, (theta, theta_dot) = advance(arm, force_fn, carry, n_samples, settings)
+    return carry, (theta, theta_dot, jnp.zeros((n_samples, 0)))
+
+
+_start_jit = jax.jit(
+    lambda arm, plan_time, motor, theta0, settings: start_carry(
+        arm, cable_force_model(arm, plan_time, motor, settings), theta0, None, settings
+    ),
+    static_argnames="settings",
+)
 
 
 _chunk = jax.jit(_chunk_advance, static_argnames=("n_samples", "settings"))
@@ -353,22 +456,30 @@ def _interp_rows(t_new, t_old, rows):
     return out.reshape((len(t_new),) + rows.shape[1:])
 
 
-def _observe(arm: Arm, theta, theta_dot, motor, tool: bool):
-    """Per-sample cable tensions, end position and energies (vmap over samples)."""
+def _hole_states(friction):
+    """The q of a stick-slip `FrictionState` (samples or one), else the empty array."""
+    return getattr(friction, "q", friction)
 
-    def one(th, td, m):
-        state = cable_state(arm, th, td, m)
+
+def _observe(arm: Arm, theta, theta_dot, motor, q, tool: bool):
+    """Per-sample cable tensions, end position and energies (vmap over samples); `q`
+    (T, W, N, 2) the hole states of the stick-slip law, or (T, 0) for the regularized law."""
+    from sccm_jax.stick_slip import kappa_of
+
+    def one(th, td, m, s):
+        sliding = None if s.ndim == 1 else kappa_of(arm, th, s)
+        state, elastic = cable_state(arm, th, td, m, sliding), cable_energy(arm, th, m)
         return (
             state.motor_tension,
             state.anchor_tension,
             state.linkage_tension,
             end_pose(arm, th)[0],
             kinetic_energy(arm, th, td, tool=tool),
-            cable_energy(arm, th, m),
+            elastic,
             gravity_potential(arm, th, tool=tool),
         )
 
-    return jax.vmap(one)(theta, theta_dot, motor)
+    return jax.vmap(one)(theta, theta_dot, motor, q)
 
 
 _observe_jit = jax.jit(_observe, static_argnames=("tool",))
@@ -399,15 +510,23 @@ def simulate_plan(
     n_total = int(np.ceil(t_end / settings.output_dt - 1e-9))
     per_window = max(1, settings.jacobian_every // settings.output_every)
     per_chunk = per_window * int(np.ceil(n_total / (chunks * per_window)))
-    carry = initial_carry(plan.joint_angles[0], None)
     motor = jnp.asarray(plan.motor)
-    thetas, rates = [], []
+    if settings.backend == "mjx":
+        force_fn = cable_force_model(arm, plan_time, motor, settings)
+        carry = start_carry(arm, force_fn, plan.joint_angles[0], None, settings)
+    else:
+        carry = _start_jit(arm, plan_time, motor, jnp.asarray(plan.joint_angles[0]), settings)
+    slip0 = _hole_states(getattr(carry, "friction", jnp.zeros((0,))))
+    thetas, rates, slips = [], [], []
     run = _chunk_runner(arm, settings)
     wall0 = _time.perf_counter()
     for c in range(chunks):
-        carry, (th, td) = run(arm, plan_time, motor, carry, n_samples=per_chunk, settings=settings)
+        carry, (th, td, sl) = run(
+            arm, plan_time, motor, carry, n_samples=per_chunk, settings=settings
+        )
         thetas.append(np.asarray(th))
         rates.append(np.asarray(td))
+        slips.append(np.asarray(_hole_states(sl)))
         if progress is not None:
             t_now = min((c + 1) * per_chunk, n_total) * settings.output_dt
             wall = _time.perf_counter() - wall0
@@ -421,11 +540,12 @@ def simulate_plan(
     theta0 = np.asarray(plan.joint_angles[0])[None]
     theta = np.concatenate([theta0] + thetas)[: n_total + 1]
     theta_dot = np.concatenate([np.zeros_like(theta0)] + rates)[: n_total + 1]
+    slip = np.concatenate([np.asarray(slip0)[None]] + slips)[: n_total + 1]
     t = np.arange(theta.shape[0]) * settings.output_dt
     failure, failure_time = FAILURES[int(carry.failure)], float(carry.failure_time)
     if failure != "none":
         keep = t < failure_time
-        t, theta, theta_dot = t[keep], theta[keep], theta_dot[keep]
+        t, theta, theta_dot, slip = t[keep], theta[keep], theta_dot[keep], slip[keep]
         if raise_on_failure:
             raise PhysicalFailure(
                 f"simulation diverged at t = {failure_time:.4f} s ({failure}; integrator "
@@ -434,7 +554,12 @@ def simulate_plan(
             )
     motor_t = np.asarray(jax.vmap(lambda s: motor_at(plan_time, motor, s))(jnp.asarray(t)))
     obs = _observe_jit(
-        arm, jnp.asarray(theta), jnp.asarray(theta_dot), jnp.asarray(motor_t), settings.tool
+        arm,
+        jnp.asarray(theta),
+        jnp.asarray(theta_dot),
+        jnp.asarray(motor_t),
+        jnp.asarray(slip),
+        settings.tool,
     )
     obs = [np.asarray(o) for o in obs]
     plan_t = np.asarray(plan_time)

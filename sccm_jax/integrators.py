@@ -1,0 +1,288 @@
+"""Generalized-alpha time integration of Eq. 28 with Newton iterations to a tolerance.
+
+Chung & Hulbert's generalized-alpha method in the form of Arnold & Bruls (2007) for
+``M(theta) theta_dd + bias(theta, theta_dot) = f(theta, theta_dot, t, s)``, where the true
+acceleration q_dd satisfies the equation of motion at every step end and an auxiliary
+acceleration a carries the method's memory::
+
+    theta' = theta + h v + h^2 (1/2 - beta) a + h^2 beta a'
+    v'     = v + h (1 - gamma) a + h gamma a'
+    (1 - alpha_m) a' + alpha_m a = (1 - alpha_f) q_dd' + alpha_f q_dd
+    M(theta') q_dd' + bias(theta', v') = f(theta', v', t + h, s')
+
+with, from the spectral radius at infinite frequency rho_inf in [0, 1],
+``alpha_m = (2 rho - 1) / (rho + 1)``, ``alpha_f = rho / (rho + 1)``,
+``gamma = 1/2 + alpha_f - alpha_m``, ``beta = (gamma + 1/2)^2 / 4``: second order for every
+rho_inf; rho_inf = 1 is the trapezoidal rule (no numerical dissipation), rho_inf = 0 annihilates
+the highest frequencies in one step. f may carry an internal state s (the slip state of the
+sticking capstan friction, `sccm_jax.stick_slip`): it is updated by the force model from the
+committed s of the step start at every iterate (a backward-Euler return mapping), and
+committed with the step.
+
+The unknown q_dd' is found by Newton iterations on the residual r above with the iteration
+matrix ``A = M + gamma' h D + beta' h^2 K`` (``gamma' = gamma (1 - alpha_f) / (1 - alpha_m)``,
+likewise beta'; K = -df/dtheta, D = -df/dtheta_dot by forward-mode autodiff at the predictor),
+LU-factored once and reused over the iterations and over `Settings.jacobian_every` steps
+(modified Newton). The iterations stop when the angle correction ``beta' h^2 |A^-1 r|`` is below
+`Settings.newton_tol` [rad]; a step that needs more than `Settings.newton_max_iter` is a failure
+(code 4, "Newton did not converge"), as are the checks of `dynamics.advance` (non-finite
+state, angle limit, kinetic-energy limit). Reverse-mode derivatives: the iterations run on
+stop-gradient values and one last Newton step from the converged point carries the
+derivatives (exact when A is the Jacobian at that point, e.g. ``jacobian_every = 1``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import jax.scipy.linalg as jsl
+
+from sccm_jax.arm import Arm
+from sccm_jax.chain import bias_forces, mass_matrix
+
+_HALVINGS = 6  # backtracking halvings of one Newton correction
+
+# f(theta, theta_dot, t, state) -> (force (2N,), new state)
+StatefulForce = Callable[[jax.Array, jax.Array, jax.Array, jax.Array], tuple[jax.Array, jax.Array]]
+
+
+class ForceModel(NamedTuple):
+    """A generalized force with an internal state: ``force(theta, theta_dot, t, state) ->
+    (f, state')`` and ``initial(theta0, t0) -> state`` (the state a rollout starts from)."""
+
+    force: StatefulForce
+    initial: Callable[[jax.Array, jax.Array], jax.Array]
+
+
+def stateless(force_fn) -> ForceModel:
+    """A `ForceModel` of a plain ``f(theta, theta_dot, t)`` (empty state)."""
+    return ForceModel(lambda th, td, t, s: (force_fn(th, td, t), s), lambda th, t: jnp.zeros((0,)))
+
+
+def cable_force_model(arm: Arm, plan_time, motor, law: str, presliding=1.0) -> ForceModel:
+    """The cable network driven by the motor knots `motor` (K, W) at `plan_time` (K,) under
+    the friction law: "stick_slip" (`stick_slip.stick_slip_forces`, slip state starting from
+    the frictionless tension distribution) or "regularized" (`cables.cable_forces`,
+    kappa = tanh(v / v_s), no state)."""
+    from sccm_jax.cables import cable_forces
+    from sccm_jax.planning import motor_at
+    from sccm_jax.stick_slip import relaxed_state, stick_slip_forces
+
+    if law == "regularized":
+        return stateless(lambda th, td, t: cable_forces(arm, th, td, motor_at(plan_time, motor, t)))
+
+    def force(theta, theta_dot, t, state):
+        m = motor_at(plan_time, motor, t)
+        return stick_slip_forces(arm, theta, theta_dot, m, state, presliding)
+
+    def initial(theta0, t0):
+        return relaxed_state(arm, theta0, motor_at(plan_time, motor, t0))
+
+    return ForceModel(force, initial)
+
+
+def coefficients(rho_inf: float) -> tuple[float, float, float, float]:
+    """(alpha_m, alpha_f, gamma, beta) of generalized-alpha for rho_inf in [0, 1]."""
+    alpha_m = (2.0 * rho_inf - 1.0) / (rho_inf + 1.0)
+    alpha_f = rho_inf / (rho_inf + 1.0)
+    gamma = 0.5 + alpha_f - alpha_m
+    beta = 0.25 * (gamma + 0.5) ** 2
+    return alpha_m, alpha_f, gamma, beta
+
+
+class AlphaCarry(NamedTuple):
+    """State between steps. theta, theta_dot (2N,); acceleration: q_dd at the step end;
+    auxiliary: a; friction: the force model's state; step, failure, failure_time as
+    `dynamics.Carry`; newton: iterations of the last step; lu: the factored iteration matrix
+    (LU, pivots) in use. friction is any pytree (`stick_slip.FrictionState`, or (0,))."""
+
+    theta: jax.Array
+    theta_dot: jax.Array
+    step: jax.Array
+    failure: jax.Array
+    failure_time: jax.Array
+    acceleration: jax.Array
+    auxiliary: jax.Array
+    friction: jax.Array
+    newton: jax.Array
+    lu: tuple[jax.Array, jax.Array]
+
+
+def initial_carry(arm: Arm, model: ForceModel, theta0, theta_dot0, settings, t0=0.0):
+    """Carry at rest-or-not (theta0, theta_dot0): q_dd from the equation of motion, a = q_dd."""
+    theta0 = jnp.asarray(theta0, dtype=jnp.float64)
+    v0 = jnp.zeros_like(theta0) if theta_dot0 is None else jnp.asarray(theta_dot0, jnp.float64)
+    chain = dict(tool=settings.tool, backend=settings.backend)
+    force, state = model.force(theta0, v0, jnp.asarray(t0), model.initial(theta0, t0))
+    mass = mass_matrix(arm, theta0, **chain)
+    qdd = jnp.linalg.solve(mass, force - bias_forces(arm, theta0, v0, **chain))
+    n2 = theta0.shape[0]
+    lu = (jnp.eye(n2), jnp.arange(n2, dtype=jnp.int32))
+    zero = jnp.asarray(0)
+    return AlphaCarry(theta0, v0, zero, zero, jnp.asarray(jnp.inf), qdd, qdd, state, zero, lu)
+
+
+def _kinematics(carry: AlphaCarry, qdd_new, h, coef):
+    """theta', v', a' of the step for the end acceleration q_dd'."""
+    alpha_m, alpha_f, gamma, beta = coef
+    a = carry.auxiliary
+    a_new = ((1 - alpha_f) * qdd_new + alpha_f * carry.acceleration - alpha_m * a) / (1 - alpha_m)
+    theta = carry.theta + h * carry.theta_dot + h * h * ((0.5 - beta) * a + beta * a_new)
+    v = carry.theta_dot + h * ((1 - gamma) * a + gamma * a_new)
+    return theta, v, a_new
+
+
+def iteration_matrix(arm, model: ForceModel, carry: AlphaCarry, t, settings, qdd=None):
+    """LU of ``M + gamma' h D + beta' h^2 K`` at the step's end for the end acceleration `qdd`
+    (default: the predictor q_dd' = q_dd)."""
+    from sccm_jax.dynamics import force_jacobians  # noqa: PLC0415 (dynamics imports us)
+
+    h = settings.time_step
+    coef = coefficients(settings.rho_inf)
+    alpha_m, alpha_f, gamma, beta = coef
+    qdd = carry.acceleration if qdd is None else qdd
+    theta, v, _ = _kinematics(carry, qdd, h, coef)
+    t_new = t + h
+
+    def force(th, td, tt):
+        return model.force(th, td, tt, carry.friction)[0]
+
+    stiffness, damping = force_jacobians(force, theta, v, t_new)
+    ratio = (1 - alpha_f) / (1 - alpha_m)
+    mass = mass_matrix(arm, theta, tool=settings.tool, backend=settings.backend)
+    lhs = mass + ratio * gamma * h * damping + ratio * beta * h * h * stiffness
+    return jax.tree.map(jax.lax.stop_gradient, jsl.lu_factor(lhs))
+
+
+def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu):
+    """One generalized-alpha step from `carry` at time t with the factored matrix `lu`.
+
+    Returns (theta', v', q_dd', a', state', iterations, converged, kinetic energy [J], the
+    LU in use at the end: refactored at the iterate when the corrections shrink by less than 4x
+    per iteration).
+    """
+    h = settings.time_step
+    coef = coefficients(settings.rho_inf)
+    alpha_m, alpha_f, _, beta = coef
+    angle_scale = beta * h * h * (1 - alpha_f) / (1 - alpha_m)
+    chain = dict(tool=settings.tool, backend=settings.backend)
+    t_new = t + h
+
+    def residual(c: AlphaCarry, qdd):
+        theta, v, _ = _kinematics(c, qdd, h, coef)
+        force, state = model.force(theta, v, t_new, c.friction)
+        mass = mass_matrix(arm, theta, **chain)
+        r = mass @ qdd + bias_forces(arm, theta, v, **chain) - force
+        return r, (theta, v, state, mass)
+
+    sg = jax.lax.stop_gradient
+    frozen = jax.tree.map(sg, carry)
+
+    def correction(qdd, lu_k):
+        r, _ = residual(frozen, qdd)
+        dq = jsl.lu_solve(lu_k, r)
+        return dq, angle_scale * jnp.max(jnp.abs(dq))
+
+    def cond(c):
+        _, _, _, change, it = c
+        return (change > settings.newton_tol) & (it < settings.newton_max_iter)
+
+    def body(c):
+        qdd, lu_k, dq, change, it = c
+
+        # backtracking on the scaled correction: plain Newton can cycle where holes switch
+        # between sticking and sliding (a kink of the force in theta)
+        def shorter(b):
+            return (b[2] >= change) & (b[3] < _HALVINGS)
+
+        def halve(b):
+            k = b[3] + 1
+            trial = qdd - 0.5**k * dq
+            return (trial, *correction(trial, lu_k), k)
+
+        trial = qdd - dq
+        start = (trial, *correction(trial, lu_k), jnp.asarray(0))
+        new, dq_new, change_new, _ = jax.lax.while_loop(shorter, halve, start)
+        # slow contraction: the matrix is stale (a hole switched between sticking and
+        # sliding, a cable went slack): refactor at the new iterate
+        slow = (change_new > 0.25 * change) & (change_new > settings.newton_tol)
+
+        def refresh():
+            lu_new = iteration_matrix(arm, model, frozen, t, settings, new)
+            return (lu_new, *correction(new, lu_new))
+
+        lu_k, dq_new, change_new = jax.lax.cond(slow, refresh, lambda: (lu_k, dq_new, change_new))
+        return new, lu_k, dq_new, change_new, it + 1
+
+    q0 = frozen.acceleration
+    start = (q0, lu, *correction(q0, lu), jnp.asarray(0))
+    qdd, lu, _, change, iterations = jax.lax.while_loop(cond, body, start)
+    converged = change <= settings.newton_tol
+    # one differentiable Newton step from the converged point (implicit-function derivative)
+    r, _ = residual(carry, sg(qdd))
+    qdd = sg(qdd) - jsl.lu_solve(lu, r)
+    _, (theta, v, state, mass) = residual(carry, qdd)
+    _, _, a_new = _kinematics(carry, qdd, h, coef)
+    energy = 0.5 * v @ mass @ v
+    return theta, v, qdd, a_new, state, iterations, converged, energy, lu
+
+
+def advance(
+    arm: Arm, model: ForceModel, carry: AlphaCarry, n_samples: int, settings, t0=0.0
+) -> tuple[AlphaCarry, tuple[jax.Array, jax.Array, jax.Array]]:
+    """``n_samples * output_every`` steps; samples (theta, theta_dot, state) after every
+    `output_every` steps. The iteration matrix is refreshed on steps ``k % jacobian_every == 0``
+    (k counted in `carry.step`; `lax.cond` on the scan index, so a batch shares the branch).
+    A failed step (module doc, `dynamics.FAILURES`) freezes the state and is recorded."""
+    h = settings.time_step
+    every, reuse = settings.output_every, settings.jacobian_every
+
+    def one(c: AlphaCarry, k):
+        t = t0 + c.step * h
+        lu = jax.lax.cond(
+            k % reuse == 0,
+            lambda: iteration_matrix(arm, model, c, t, settings),
+            lambda: c.lu,
+        )
+        theta, v, qdd, a, state, its, ok, energy, lu = step(arm, model, c, t, settings, lu)
+        finite = jnp.all(jnp.isfinite(theta)) & jnp.all(jnp.isfinite(v))
+        code = jnp.where(
+            ~finite,
+            1,
+            jnp.where(
+                jnp.max(jnp.abs(theta)) > settings.angle_limit,
+                2,
+                jnp.where(energy > settings.energy_limit, 3, jnp.where(ok, 0, 4)),
+            ),
+        )
+        fresh = (c.failure == 0) & (code > 0)
+        good = (c.failure == 0) & (code == 0)
+
+        def keep(new, old):
+            return jax.tree.map(lambda a, b: jnp.where(good, a, b), new, old)
+
+        return AlphaCarry(
+            keep(theta, c.theta),
+            keep(v, c.theta_dot),
+            c.step + 1,
+            jnp.where(fresh, code, c.failure),
+            jnp.where(fresh, t + h, c.failure_time),
+            keep(qdd, c.acceleration),
+            keep(a, c.auxiliary),
+            keep(state, c.friction),
+            its,
+            lu,
+        )
+
+    def sample(c: AlphaCarry, k0):
+        ks = k0 + jnp.arange(every)
+        c, _ = jax.lax.scan(lambda cc, k: (one(cc, k), None), c, ks, unroll=settings.unroll)
+        return c, (c.theta, c.theta_dot, c.friction)
+
+    if settings.checkpoint:
+        sample = jax.checkpoint(sample)
+    starts = jnp.arange(n_samples) * every
+    return jax.lax.scan(sample, carry, starts)
