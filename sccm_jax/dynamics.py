@@ -116,7 +116,7 @@ class Settings:
     friction_law: str | None = None
     rho_inf: float = 0.8
     newton_tol: float = 1e-9
-    newton_max_iter: int = 20
+    newton_max_iter: int = 30
 
     def __post_init__(self):
         if self.integrator not in INTEGRATORS:
@@ -669,6 +669,8 @@ _SCENARIO_KEYS = {
         "angle_limit_rad",
         "energy_limit_j",
         "chunks",
+        "friction_law",
+        "rho_inf",
     },
 }
 
@@ -784,7 +786,21 @@ def scenario_from_dict(data: dict, source: str = "<dict>") -> Scenario:
     if not isinstance(name, str):
         fail("name", "must be a string")
     limit = plan.get("joint_limit_deg")
+    law = sim.get("friction_law")
+    if law is not None and (
+        law not in FRICTION_LAWS or (law == "stick_slip") != (integ == "generalized_alpha")
+    ):
+        fail(
+            "simulation.friction_law",
+            f"must be one of {list(FRICTION_LAWS)} ('stick_slip' with the generalized_alpha "
+            f"integrator, 'regularized' with the others), got {law!r}",
+        )
+    rho = number(sim, "rho_inf", "simulation", 0.8, positive=False)
+    if not 0.0 <= rho <= 1.0:
+        fail("simulation.rho_inf", f"must lie in [0, 1], got {rho}")
     settings = Settings(
+        friction_law=law,
+        rho_inf=rho,
         integrator=integ,
         time_step=h,
         output_every=every,

@@ -119,10 +119,9 @@ def initial_carry(arm: Arm, model: ForceModel, theta0, theta_dot0, settings, t0=
     force, state = model.force(theta0, v0, jnp.asarray(t0), model.initial(theta0, t0))
     mass = mass_matrix(arm, theta0, **chain)
     qdd = jnp.linalg.solve(mass, force - bias_forces(arm, theta0, v0, **chain))
-    n2 = theta0.shape[0]
-    lu = (jnp.eye(n2), jnp.arange(n2, dtype=jnp.int32))
     zero = jnp.asarray(0)
-    return AlphaCarry(theta0, v0, zero, zero, jnp.asarray(jnp.inf), qdd, qdd, state, zero, lu)
+    carry = AlphaCarry(theta0, v0, zero, zero, jnp.asarray(jnp.inf), qdd, qdd, state, zero, None)
+    return carry._replace(lu=iteration_matrix(arm, model, carry, jnp.asarray(t0), settings))
 
 
 def _kinematics(carry: AlphaCarry, qdd_new, h, coef):
@@ -157,12 +156,15 @@ def iteration_matrix(arm, model: ForceModel, carry: AlphaCarry, t, settings, qdd
     return jax.tree.map(jax.lax.stop_gradient, jsl.lu_factor(lhs))
 
 
-def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu):
-    """One generalized-alpha step from `carry` at time t with the factored matrix `lu`.
+def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refresh):
+    """One generalized-alpha step from `carry` at time t with the factored matrix `lu`
+    (refactored at the predictor when `refresh`, and at any iterate where the corrections
+    shrink by less than 4x: the matrix is stale, a hole switched between sticking and sliding
+    or a cable went slack). Each Newton correction is backtracked (halved up to `_HALVINGS`
+    times) until the scaled correction at the new iterate is smaller: plain Newton can cycle
+    at the kinks of the friction law.
 
-    Returns (theta', v', q_dd', a', state', iterations, converged, kinetic energy [J], the
-    LU in use at the end: refactored at the iterate when the corrections shrink by less than 4x
-    per iteration).
+    Returns (theta', v', q_dd', a', state', evaluations, converged, kinetic energy [J], LU).
     """
     h = settings.time_step
     coef = coefficients(settings.rho_inf)
@@ -181,45 +183,38 @@ def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu):
     sg = jax.lax.stop_gradient
     frozen = jax.tree.map(sg, carry)
 
-    def correction(qdd, lu_k):
-        r, _ = residual(frozen, qdd)
-        dq = jsl.lu_solve(lu_k, r)
-        return dq, angle_scale * jnp.max(jnp.abs(dq))
-
     def cond(c):
-        _, _, _, change, it = c
-        return (change > settings.newton_tol) & (it < settings.newton_max_iter)
+        change, evals = c[2], c[5]
+        return (change > settings.newton_tol) & (evals < settings.newton_max_iter)
 
     def body(c):
-        qdd, lu_k, dq, change, it = c
+        qdd, dq, change, lu_k, halvings, evals = c
+        trial = qdd - 0.5**halvings * dq
+        r, _ = residual(frozen, trial)
+        dq_t = jsl.lu_solve(lu_k, r)
+        change_t = angle_scale * jnp.max(jnp.abs(dq_t))
+        accept = (change_t < change) | (halvings >= _HALVINGS)
+        stale = (change_t > 0.25 * change) | (refresh & (evals == 0))
+        renew = accept & stale & (change_t > settings.newton_tol)
 
-        # backtracking on the scaled correction: plain Newton can cycle where holes switch
-        # between sticking and sliding (a kink of the force in theta)
-        def shorter(b):
-            return (b[2] >= change) & (b[3] < _HALVINGS)
+        def refactor():
+            lu_new = iteration_matrix(arm, model, frozen, t, settings, trial)
+            dq_new = jsl.lu_solve(lu_new, r)
+            return lu_new, dq_new, angle_scale * jnp.max(jnp.abs(dq_new))
 
-        def halve(b):
-            k = b[3] + 1
-            trial = qdd - 0.5**k * dq
-            return (trial, *correction(trial, lu_k), k)
-
-        trial = qdd - dq
-        start = (trial, *correction(trial, lu_k), jnp.asarray(0))
-        new, dq_new, change_new, _ = jax.lax.while_loop(shorter, halve, start)
-        # slow contraction: the matrix is stale (a hole switched between sticking and
-        # sliding, a cable went slack): refactor at the new iterate
-        slow = (change_new > 0.25 * change) & (change_new > settings.newton_tol)
-
-        def refresh():
-            lu_new = iteration_matrix(arm, model, frozen, t, settings, new)
-            return (lu_new, *correction(new, lu_new))
-
-        lu_k, dq_new, change_new = jax.lax.cond(slow, refresh, lambda: (lu_k, dq_new, change_new))
-        return new, lu_k, dq_new, change_new, it + 1
+        lu_k, dq_t, change_t = jax.lax.cond(renew, refactor, lambda: (lu_k, dq_t, change_t))
+        return (
+            jnp.where(accept, trial, qdd),
+            jnp.where(accept, dq_t, dq),
+            jnp.where(accept, change_t, change),
+            lu_k,
+            jnp.where(accept, 0, halvings + 1),
+            evals + 1,
+        )
 
     q0 = frozen.acceleration
-    start = (q0, lu, *correction(q0, lu), jnp.asarray(0))
-    qdd, lu, _, change, iterations = jax.lax.while_loop(cond, body, start)
+    start = (q0, jnp.zeros_like(q0), jnp.asarray(jnp.inf), lu, jnp.asarray(0), jnp.asarray(0))
+    qdd, _, change, lu, _, evaluations = jax.lax.while_loop(cond, body, start)
     converged = change <= settings.newton_tol
     # one differentiable Newton step from the converged point (implicit-function derivative)
     r, _ = residual(carry, sg(qdd))
@@ -227,27 +222,26 @@ def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu):
     _, (theta, v, state, mass) = residual(carry, qdd)
     _, _, a_new = _kinematics(carry, qdd, h, coef)
     energy = 0.5 * v @ mass @ v
-    return theta, v, qdd, a_new, state, iterations, converged, energy, lu
+    return theta, v, qdd, a_new, state, evaluations, converged, energy, lu
 
 
 def advance(
     arm: Arm, model: ForceModel, carry: AlphaCarry, n_samples: int, settings, t0=0.0
 ) -> tuple[AlphaCarry, tuple[jax.Array, jax.Array, jax.Array]]:
     """``n_samples * output_every`` steps; samples (theta, theta_dot, state) after every
-    `output_every` steps. The iteration matrix is refreshed on steps ``k % jacobian_every == 0``
-    (k counted in `carry.step`; `lax.cond` on the scan index, so a batch shares the branch).
+    `output_every` steps. The iteration matrix is refreshed at the predictor on steps
+    ``k % jacobian_every == 0`` (k counted from the start of this call) and wherever Newton
+    contracts slowly (`step`).
     A failed step (module doc, `dynamics.FAILURES`) freezes the state and is recorded."""
     h = settings.time_step
     every, reuse = settings.output_every, settings.jacobian_every
 
     def one(c: AlphaCarry, k):
         t = t0 + c.step * h
-        lu = jax.lax.cond(
-            k % reuse == 0,
-            lambda: iteration_matrix(arm, model, c, t, settings),
-            lambda: c.lu,
+        refresh = k % reuse == 0
+        theta, v, qdd, a, state, its, ok, energy, lu = step(
+            arm, model, c, t, settings, c.lu, refresh
         )
-        theta, v, qdd, a, state, its, ok, energy, lu = step(arm, model, c, t, settings, lu)
         finite = jnp.all(jnp.isfinite(theta)) & jnp.all(jnp.isfinite(v))
         code = jnp.where(
             ~finite,

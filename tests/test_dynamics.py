@@ -219,7 +219,7 @@ def test_halving_the_step_converges(arm2):
     plan = dy.plan_scenario(arm2, scenario)
     runs = {}
     for h in (2e-3, 1e-3, 5e-4):
-        settings = dy.Settings(time_step=h, output_every=int(round(0.01 / h)))
+        settings = dy.Settings("linear_implicit_euler", h, output_every=int(round(0.01 / h)))
         runs[h] = dy.simulate_plan(arm2, plan, settings).theta
     coarse = np.abs(runs[2e-3] - runs[1e-3]).max()
     fine = np.abs(runs[1e-3] - runs[5e-4]).max()
@@ -265,7 +265,7 @@ def test_mjx_backend_gives_the_same_rollout(rng):
     theta0 = jnp.asarray(rng.uniform(-1e-3, 1e-3, 2 * arm.n_joints))
     runs = {}
     for backend in ("recursive", "mjx"):
-        settings = dy.Settings(time_step=1e-3, output_every=5, backend=backend)  # implicit Euler
+        settings = dy.Settings("linear_implicit_euler", 1e-3, 5, backend=backend)
         force_fn = dy.cable_force_fn(arm, *holding(arm, jnp.zeros(arm.n_cables)))
         carry = dy.initial_carry(theta0, None)
         _, (theta, _) = jax.jit(lambda c, s=settings, f=force_fn: dy.advance(arm, f, c, 20, s))(
@@ -331,6 +331,8 @@ def test_gradients_match_finite_differences(arm2):
         ({"simulation": {"jacobian_every": 3}}, "simulation.jacobian_every"),
         ({"simulation": {"wobble": 1}}, "simulation.wobble"),
         ({"simulation": {"gravity_m_s2": [0, 0]}}, "simulation.gravity_m_s2"),
+        ({"simulation": {"friction_law": "stick_slip"}}, "simulation.friction_law"),
+        ({"simulation": {"rho_inf": 2.0}}, "simulation.rho_inf"),
         ({"plan": {"sample_dt_s": -1}}, "plan.sample_dt_s"),
     ],
 )
@@ -352,6 +354,12 @@ def test_settings_validation():
         dy.Settings(time_step=0.0)
     with pytest.raises(InputError, match="jacobian_every"):
         dy.Settings(output_every=5, jacobian_every=2)
+    with pytest.raises(InputError, match="friction_law"):
+        dy.Settings("linear_implicit_euler", friction_law="stick_slip")
+    with pytest.raises(InputError, match="rho_inf"):
+        dy.Settings(rho_inf=1.5)
+    assert dy.Settings().friction_law == "stick_slip"
+    assert dy.Settings("linear_implicit_euler").friction_law == "regularized"
 
 
 def test_sccm_simulate_writes_series_summary_and_figures(arm2, tmp_path, capsys):

@@ -22,7 +22,9 @@ from sccm_jax.clearance import (
     trajectory_clearances,
 )
 from sccm_jax.dynamics import (
+    DEFAULT_INTEGRATOR,
     FAILURES,
+    FRICTION_LAWS,
     INTEGRATORS,
     Settings,
     motor_rollout,
@@ -160,7 +162,16 @@ def scenario_from_dict(data: dict, source: str = "<dict>", quick: bool = False) 
         required=True,
     )
     sim = top.table(
-        "simulation", {"integrator", "time_step_s", "output_every", "jacobian_every", "tool"}
+        "simulation",
+        {
+            "integrator",
+            "time_step_s",
+            "output_every",
+            "jacobian_every",
+            "tool",
+            "friction_law",
+            "rho_inf",
+        },
     )
     fast = top.table("quick", _SCENARIO_TIMES)
     over = fast.data if quick else {}
@@ -184,7 +195,11 @@ def scenario_from_dict(data: dict, source: str = "<dict>", quick: bool = False) 
         direction = tuple(d / np.linalg.norm(d))
     try:
         settings = Settings(
-            integrator=sim.string("integrator", "linear_implicit_euler", tuple(INTEGRATORS)),
+            integrator=sim.string("integrator", DEFAULT_INTEGRATOR, tuple(INTEGRATORS)),
+            friction_law=sim.string("friction_law", None, FRICTION_LAWS)
+            if sim.has("friction_law")
+            else None,
+            rho_inf=sim.number("rho_inf", 0.8, lo=0.0),
             time_step=timed(sim, "time_step_s", default=2e-3, above=0.0),
             output_every=timed(sim, "output_every", default=10, lo=1, integer=True),
             jacobian_every=timed(sim, "jacobian_every", default=1, lo=1, integer=True),

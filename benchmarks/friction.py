@@ -1,0 +1,142 @@
+"""Friction law and integrator: speed and convergence on the 20 s paper trajectory (printed).
+
+    python benchmarks/friction.py speed          # new law vs old, same process
+    python benchmarks/friction.py convergence    # h = 4, 2, 1, 0.5 ms; tool deviation, order
+
+Speed: compile and wall time of the compiled 20 s rollout (`dynamics.motor_rollout`, one
+`lax.scan`), the stick-slip law with generalized-alpha against the regularized law (tanh(v / v_s))
+under generalized-alpha and under the former default (linearly implicit Euler, Jacobian every
+25 steps). Convergence: tool-centre position (P_N + tool) against the finest step, the observed
+order ``log2(e(2h) / e(h))``.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import sccm_jax as sj
+from sccm_jax import dynamics as dy
+from sccm_jax.clearance import tool_centre
+
+SCENARIO = "configs/scenarios/paper_trajectory.toml"
+
+
+def setup():
+    arm = sj.load_arm("configs/paper.toml")
+    scenario = dy.load_scenario(SCENARIO)
+    arm = scenario.arm_for(arm)
+    plan = dy.plan_scenario(arm, scenario)
+    return arm, scenario, plan
+
+
+def run(arm, plan, settings, end=20.0):
+    n = int(round(end / settings.output_dt))
+
+    def f(arm, motor, theta0):
+        return dy.motor_rollout(arm, plan.time, motor, theta0, None, n, settings)
+
+    t0 = time.perf_counter()
+    exe = jax.jit(f).lower(arm, plan.motor, plan.joint_angles[0]).compile()
+    compile_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    carry, (theta, _) = exe(arm, plan.motor, plan.joint_angles[0])
+    theta = np.asarray(jax.block_until_ready(theta))
+    wall = time.perf_counter() - t0
+    return theta, carry, compile_s, wall, n * settings.output_every
+
+
+def tool_track(arm, theta):
+    return np.asarray(jax.jit(jax.vmap(lambda th: tool_centre(arm, *sj.end_pose(arm, th))))(theta))
+
+
+def speed():
+    arm, scenario, plan = setup()
+    cases = [
+        ("generalized_alpha, stick_slip", dy.Settings("generalized_alpha", 2e-3, 5, 25)),
+        (
+            "generalized_alpha, regularized",
+            dy.Settings("generalized_alpha", 2e-3, 5, 25, friction_law="regularized"),
+        ),
+        ("linear_implicit_euler, regularized", dy.Settings("linear_implicit_euler", 2e-3, 5, 25)),
+    ]
+    for name, s in cases:
+        theta, carry, c, w, steps = run(arm, plan, s)
+        dev = np.abs(theta - np.asarray(plan.joint_angles[1 : theta.shape[0] + 1])).max()
+        print(
+            f"{name:36s} h=2 ms: compile {c:6.1f} s, wall {w:6.2f} s ({w / steps * 1e3:.3f} ms/step), "
+            f"failure {dy.FAILURES[int(carry.failure)]}, max|theta - plan| {dev:.3e} rad",
+            flush=True,
+        )
+
+
+def convergence(law="stick_slip", integrator="generalized_alpha"):
+    arm, scenario, plan = setup()
+    tracks = {}
+    for h in (4e-3, 2e-3, 1e-3, 5e-4):
+        s = dy.Settings(
+            integrator, h, int(round(0.01 / h)), max(1, int(round(0.05 / h))), friction_law=law
+        )
+        theta, carry, c, w, _ = run(arm, plan, s)
+        tracks[h] = tool_track(arm, theta)
+        print(
+            f"  h = {h * 1e3:g} ms: failure {dy.FAILURES[int(carry.failure)]}, wall {w:.1f} s",
+            flush=True,
+        )
+    ref = tracks[5e-4]
+    plan_tool = tool_track(arm, jnp.asarray(plan.joint_angles[1 : ref.shape[0] + 1]))
+    print(
+        f"{integrator}, {law}: max |tool - plan| at 0.5 ms {1e3 * np.abs(ref - plan_tool).max():.4f} mm"
+    )
+    errs = {}
+    for h in (4e-3, 2e-3, 1e-3):
+        errs[h] = np.linalg.norm(tracks[h] - tracks[h / 2], axis=1).max()
+    for h in (4e-3, 2e-3, 1e-3):
+        order = np.log2(errs[h] / errs[h / 2]) if h / 2 in errs else float("nan")
+        print(f"| {h * 1e3:g} vs {h * 0.5e3:g} ms | {1e3 * errs[h]:.3e} mm | {order:.2f} |")
+
+
+def slit(law="stick_slip", integrator="generalized_alpha", steps="4,2,1,0.5"):
+    """Slit crossing (configs/scenarios/slit_crossing.toml, full horizon) at several steps:
+    first contact, smallest clearance, largest tool deviation, amplitude (20 ms output grid)."""
+    import dataclasses
+
+    from sccm_jax.studies import slit as sl
+
+    arm = sj.load_arm("configs/paper.toml")
+    scenario = sl.load_scenario("configs/scenarios/slit_crossing.toml")
+    crossing = sl.prepare_crossing(arm, scenario)
+    print(f"slit crossing, {integrator}, {law}")
+    print(
+        "| h [ms] | first contact [s] | smallest clearance [mm] | max deviation [mm] | amplitude [mm] | failure | wall [s] |"
+    )
+    for h_ms in (float(x) for x in steps.split(",")):
+        h = h_ms * 1e-3
+        s = dataclasses.replace(
+            scenario.settings,
+            integrator=integrator,
+            friction_law=law,
+            time_step=h,
+            output_every=int(round(0.02 / h)),
+            jacobian_every=max(1, int(round(0.02 / h))),
+        )
+        t0 = time.perf_counter()
+        m = jax.tree.map(
+            np.asarray, jax.jit(sl.crossing_sample, static_argnames="settings")(arm, crossing, s)
+        )
+        w = time.perf_counter() - t0
+        print(
+            f"| {h_ms:g} | {float(m.first_contact_time):.3f} | {1e3 * float(m.min_clearance):.4f} | "
+            f"{1e3 * float(m.max_deviation):.4f} | {1e3 * float(m.amplitude):.4f} | "
+            f"{dy.FAILURES[int(m.failure)]} | {w:.0f} |",
+            flush=True,
+        )
+
+
+if __name__ == "__main__":
+    what = sys.argv[1] if len(sys.argv) > 1 else "speed"
+    {"speed": speed, "convergence": convergence, "slit": slit}[what](*sys.argv[2:])

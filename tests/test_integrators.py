@@ -1,0 +1,186 @@
+"""Generalized-alpha (sccm_jax.integrators): coefficients, order, energy, dissipation, failure
+reporting, gradients through a friction rollout, holding with sticking friction."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from conftest import small_dict
+
+import sccm_jax as sj
+from sccm_jax import cables, chain
+from sccm_jax import dynamics as dy
+from sccm_jax import integrators as ig
+from sccm_jax.planning import Waypoint, motor_at, plan_trajectory
+from sccm_jax.statics import equilibrium
+
+
+@pytest.fixture(scope="module")
+def arm2():
+    return sj.arm_from_dict(small_dict(2, 2), source="small")
+
+
+def frictionless(arm):
+    return arm.replace(hole_mu=jnp.zeros(()), linkage_damping=jnp.zeros(()))
+
+
+def test_coefficients():
+    np.testing.assert_allclose(ig.coefficients(1.0), (0.5, 0.5, 0.5, 0.25))
+    np.testing.assert_allclose(ig.coefficients(0.0), (-1.0, 0.0, 1.5, 1.0))
+    am, af, g, b = ig.coefficients(0.6)
+    assert g == pytest.approx(0.5 + af - am) and b == pytest.approx(0.25 * (g + 0.5) ** 2)
+
+
+_equilibrium = jax.jit(lambda arm, motor, theta0: equilibrium(arm, motor, theta0=theta0))
+
+
+def released(arm, rng, kick_deg, noise):
+    """Motors holding a bend; released at rest from a perturbed posture (theta0, motor)."""
+    seg = np.deg2rad(rng.uniform(-8.0, 8.0, (arm.n_segments, 2)))
+    bent = sj.joint_angles(arm, jnp.asarray(seg))
+    motor = sj.cable_lengths(arm, bent) - sj.cable_lengths(arm, jnp.zeros_like(bent))
+    eq = _equilibrium(arm, motor, bent).raise_if_failed().theta
+    kick = np.deg2rad(rng.uniform(-kick_deg, kick_deg, (arm.n_segments, 2)))
+    theta0 = eq + sj.joint_angles(arm, jnp.asarray(kick)) + rng.uniform(-noise, noise, eq.shape)
+    return theta0, motor, float(cables.cable_energy(arm, eq, motor))
+
+
+def rollout(arm, theta0, motor, settings, n):
+    force_fn = dy.cable_force_model(arm, jnp.array([0.0, 1.0]), jnp.stack([motor, motor]), settings)
+    carry = dy.start_carry(arm, force_fn, jnp.asarray(theta0), None, settings)
+    carry, (theta, theta_dot) = jax.jit(lambda c: dy.advance(arm, force_fn, c, n, settings))(carry)
+    return carry, np.asarray(theta), np.asarray(theta_dot)
+
+
+@jax.jit
+def energies(arm, theta, theta_dot, motor):
+    kinetic = jax.vmap(lambda q, v: chain.kinetic_energy(arm, q, v, tool=True))(theta, theta_dot)
+    elastic = jax.vmap(lambda q: cables.cable_energy(arm, q, motor))(theta)
+    return kinetic + elastic
+
+
+@jax.jit
+def slack_share(arm, theta):
+    link = jax.vmap(lambda q: cables.cable_state(arm, q, None, jnp.zeros(arm.n_cables)))(theta)
+    return jnp.mean(link.linkage_tension < 1.0)
+
+
+def energy_drift(arm, rng, seconds, h, rho=1.0):
+    """Frictionless, undamped, large release (linkage cables go slack): max |E - E0| over the
+    vibration energy above the static equilibrium, and the share of slack linkage samples."""
+    arm = frictionless(arm)
+    theta0, motor, e_min = released(arm, rng, 1.5, 3e-3)
+    settings = dy.Settings("generalized_alpha", h, int(round(0.01 / h)), rho_inf=rho)
+    carry, theta, theta_dot = rollout(arm, theta0, motor, settings, int(round(seconds / 0.01)))
+    assert int(carry.failure) == 0
+    energy = np.asarray(energies(arm, theta, theta_dot, motor))
+    e0 = float(cables.cable_energy(arm, jnp.asarray(theta0), motor))
+    vibration = e0 - e_min
+    assert vibration > 1e-3
+    return np.abs(energy - e0).max() / vibration, (energy[-1] - e0) / vibration, theta
+
+
+def test_energy_is_conserved_through_slack_linkage_cables(arm2, rng):
+    """rho_inf = 1 (trapezoidal rule), 2 s at 1 ms: the vibration energy stays within 0.5 %
+    while linkage cables go slack and taut again (measured: see docs/dynamics.md)."""
+    drift, _, theta = energy_drift(arm2, rng, 2.0, 1e-3)
+    assert float(slack_share(frictionless(arm2), jnp.asarray(theta))) > 0.01  # slack occurs
+    assert drift < 5e-3
+
+
+@pytest.mark.slow
+def test_energy_is_conserved_over_20_s(arm2, rng):
+    drift, _, _ = energy_drift(arm2, rng, 20.0, 1e-3)
+    assert drift < 5e-3
+
+
+def test_numerical_dissipation_grows_as_rho_inf_falls(arm2, rng):
+    """Same release, 1 s at 2 ms: energy lost to the integrator increases from rho_inf = 1 to
+    0.5 and 0 (the high-frequency content is damped)."""
+    losses = []
+    for rho in (1.0, 0.5, 0.0):
+        _, final, _ = energy_drift(arm2, np.random.default_rng(1), 1.0, 2e-3, rho)
+        losses.append(-final)
+    assert abs(losses[0]) < 5e-3
+    assert losses[0] < losses[1] < losses[2]
+
+
+def test_second_order_convergence(arm2):
+    """Frictionless released arm, 0.2 s: the error against h / 8 falls ~4x per halving."""
+    arm = frictionless(arm2)
+    theta0, motor, _ = released(arm, np.random.default_rng(3), 0.3, 0.0)
+    runs = {}
+    for h in (4e-3, 2e-3, 1e-3, 5e-4):
+        s = dy.Settings("generalized_alpha", h, int(round(0.02 / h)), rho_inf=0.8, newton_tol=1e-12)
+        runs[h] = rollout(arm, theta0, motor, s, 10)[1]
+    e1 = np.abs(runs[4e-3] - runs[5e-4]).max()
+    e2 = np.abs(runs[2e-3] - runs[5e-4]).max()
+    e3 = np.abs(runs[1e-3] - runs[5e-4]).max()
+    assert e1 > 1e-7
+    assert 3.0 < e1 / e2 < 6.0 and 3.0 < e2 / e3 < 6.0
+
+
+def test_newton_failure_is_reported_with_its_time(arm2, rng):
+    theta0, motor, _ = released(arm2, rng, 0.3, 0.0)
+    s = dy.Settings("generalized_alpha", 2e-3, 5, newton_max_iter=1, newton_tol=1e-15)
+    carry, _, _ = rollout(arm2, theta0, motor, s, 4)
+    assert dy.FAILURES[int(carry.failure)] == "Newton did not converge"
+    assert np.isfinite(float(carry.failure_time))
+
+
+def test_gradients_through_a_stick_slip_rollout_match_finite_differences(arm2):
+    """d(tracking loss)/d(pretension, mu, motor knot) through 40 ms of the stick-slip law."""
+    bent = np.deg2rad([[8.0, 5.0], [-6.0, 4.0]])
+    plan = plan_trajectory(arm2, [Waypoint(0.0, bent), Waypoint(0.3, 1.5 * bent, leg="joint")])
+    settings = dy.Settings("generalized_alpha", 1e-3, 5, newton_tol=1e-12)
+    n = 8
+    bump = jnp.zeros_like(plan.motor).at[2:5, 1].set(1.0)
+    times = settings.output_dt * jnp.arange(1, n + 1)
+    target = jax.vmap(lambda t: motor_at(plan.time, plan.joint_angles, t))(times)
+
+    def loss(params):
+        pretension, mu, shift = params
+        arm = arm2.replace(cable_pretension=jnp.full(arm2.n_cables, pretension), hole_mu=mu)
+        _, (theta, _) = dy.motor_rollout(
+            arm,
+            plan.time,
+            plan.motor + shift * bump,
+            plan.joint_angles[0] + 1e-3,
+            None,
+            n,
+            settings,
+        )
+        return jnp.sum((theta - target) ** 2) * 1e6
+
+    x = jnp.array([30.0, 0.309, 2e-4])
+    grad = np.asarray(jax.jit(jax.grad(loss))(x))
+    f = jax.jit(loss)
+    fd = []
+    for i, e in enumerate([1e-4, 1e-5, 1e-7]):
+        d = np.zeros(3)
+        d[i] = e
+        fd.append((float(f(x + d)) - float(f(x - d))) / (2 * e))
+    assert np.all(np.abs(grad) > 1e-6)
+    np.testing.assert_allclose(grad, fd, rtol=1e-3)
+
+
+def hold_run(arm, seconds):
+    bent = np.deg2rad([[12.0, 0.0], [0.0, 0.0]])
+    plan = plan_trajectory(arm, [Waypoint(0.0, np.zeros((2, 2))), Waypoint(1.0, bent, leg="joint")])
+    s = dy.Settings("generalized_alpha", 2e-3, 5, jacobian_every=5)
+    sim = dy.simulate_plan(arm, plan, s, end_time=1.0 + seconds)
+    return sim
+
+
+@pytest.mark.parametrize("seconds", [pytest.param(10.0, marks=pytest.mark.slow), 4.0])
+def test_sticking_friction_holds_the_pose(arm2, seconds):
+    """Bend one segment in 1 s with mu = 0.309, then the motors stop. After the stop
+    transient (1 s), the pose drifts by < 1e-6 rad for the rest of the run; with mu = 0 the arm
+    keeps moving (its vibration decays only through the linkage damping) and ends elsewhere."""
+    held = hold_run(arm2, seconds)
+    free = hold_run(arm2.replace(hole_mu=jnp.zeros(())), seconds)
+    k = np.searchsorted(held.time, 2.0)
+    drift = np.abs(held.theta[k:] - held.theta[-1]).max()
+    assert drift < 1e-6
+    assert np.abs(free.theta[k:] - free.theta[-1]).max() > 1e-5
+    assert np.abs(held.theta[-1] - free.theta[-1]).max() > 1e-5  # friction holds it elsewhere
