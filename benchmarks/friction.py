@@ -137,6 +137,56 @@ def slit(law="stick_slip", integrator="generalized_alpha", steps="4,2,1,0.5"):
         )
 
 
+def hysteresis(periods="4,8,16"):
+    """Dynamic bend-and-return cycles of segment 0 (first segment of the paper arm, its three
+    cables; joint legs with minimum-jerk timing, motors on l(theta_plan) - l(0)) at several
+    periods: loop area of the bending angle against the pulling cable's take-up, and the
+    pulling cable's motor/anchor tension ratio against the capstan bounds
+    ``exp(+-mu sum eta)`` (sliding: on the bound; after the reversal: inside)."""
+    from sccm_jax import friction
+    from sccm_jax.planning import Waypoint, plan_trajectory
+    from sccm_jax.studies.hysteresis import leading_segments, loop_area
+
+    arm = leading_segments(sj.load_arm("configs/paper.toml"), 1)
+    amp = np.deg2rad(20.0)
+    top = np.array([[amp, 0.0]])
+    horizon = 2 * max(float(x) for x in periods.split(",")) + 2.0
+    settings = dy.Settings("generalized_alpha", 2e-3, 5, 5)
+    print(f"hysteresis, {arm.name}, 20 deg bend and back, {settings.integrator} 2 ms")
+    print(
+        "| period [s] | loop area [mm deg] | ratio/bound mid-up | ratio/bound mid-down |"
+        " max ratio/bound | min ratio/bound | failure |"
+    )
+    for period in (float(x) for x in periods.split(",")):
+        wps = [
+            Waypoint(0.0, np.zeros((1, 2))),
+            Waypoint(period / 2, top, leg="joint"),
+            Waypoint(period, np.zeros((1, 2)), leg="joint"),
+            Waypoint(horizon, np.zeros((1, 2)), leg="joint"),
+        ]
+        plan = plan_trajectory(arm, wps)
+        sim = dy.simulate_plan(arm, plan, settings, end_time=horizon, raise_on_failure=False)
+        take = -np.asarray(sim.motor)
+        y = int(np.argmax(take[np.searchsorted(sim.time, period / 2)]))
+        bend = np.degrees(
+            np.asarray(jax.vmap(lambda th: sj.segment_angles(arm, th)[0, 0])(sim.theta))
+        )
+        keep = sim.time <= period
+        area = loop_area(1e3 * take[keep, y], bend[keep])
+        wrap = np.asarray(jax.vmap(lambda th: friction.hole_wrap_angles(arm, th))(sim.theta))
+        total = float(arm.hole_mu) * wrap[:, y].sum(axis=(1, 2))
+        ratio = sim.motor_tension[:, y] / sim.anchor_tension[:, y]
+        use = np.log(ratio) / np.where(total > 0, total, np.inf)  # +1 / -1: on the bound
+        up, down = np.searchsorted(sim.time, [period / 4, 3 * period / 4])
+        print(
+            f"| {period:g} | {area:.4f} | {use[up]:+.6f} | {use[down]:+.6f} | "
+            f"{use[keep].max():+.6f} | {use[keep].min():+.6f} | {sim.failure} |",
+            flush=True,
+        )
+
+
 if __name__ == "__main__":
     what = sys.argv[1] if len(sys.argv) > 1 else "speed"
-    {"speed": speed, "convergence": convergence, "slit": slit}[what](*sys.argv[2:])
+    {"speed": speed, "convergence": convergence, "slit": slit, "hysteresis": hysteresis}[what](
+        *sys.argv[2:]
+    )

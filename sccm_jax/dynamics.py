@@ -67,9 +67,9 @@ INTEGRATORS: dict[str, float | None] = {
     "linear_implicit_midpoint": 0.5,
     "generalized_alpha": None,  # sccm_jax.integrators (dispatched before gamma is used)
 }
-DEFAULT_INTEGRATOR = "generalized_alpha"  # measured choice, docs/dynamics.md
+DEFAULT_INTEGRATOR = "linear_implicit_euler"  # measured choice, docs/dynamics.md
 FRICTION_LAWS = ("stick_slip", "regularized")  # sccm_jax.stick_slip / cables.cable_forces
-DEFAULT_FRICTION_LAW = "stick_slip"  # measured choice, docs/dynamics.md
+DEFAULT_FRICTION_LAW = "stick_slip"  # the law of generalized_alpha (docs/dynamics.md)
 
 # failure codes of `Carry.failure`
 FAILURES = {

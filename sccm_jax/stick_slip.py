@@ -134,7 +134,11 @@ def update(
     slide = slide + _beyond_compliance(arm, p) * (t0 - state.motor_tension)[:, None, None]
     lam = jax.lax.stop_gradient(presliding_stiffness(arm, state, p)) * presliding
     bound = arm.hole_mu * hole_wrap_angles(arm, theta)
-    q = jnp.clip(state.q + lam * slide, -bound, bound)
+    safe = jnp.maximum(bound, 1e-12)
+    # Dahl's law dq/dw = lambda (1 - q sign(w) / bound), integrated exactly over the slide
+    target = jnp.where(slide >= 0, bound, -bound)
+    q = target + (state.q - target) * jnp.exp(-lam * jnp.abs(slide) / safe)
+    q = jnp.clip(q, -bound, bound)
     return FrictionState(jnp.where(hole_mask(arm), q, 0.0), crossing, t0)
 
 

@@ -358,8 +358,8 @@ def test_settings_validation():
         dy.Settings("linear_implicit_euler", friction_law="stick_slip")
     with pytest.raises(InputError, match="rho_inf"):
         dy.Settings(rho_inf=1.5)
-    assert dy.Settings().friction_law == "stick_slip"
-    assert dy.Settings("linear_implicit_euler").friction_law == "regularized"
+    assert dy.Settings("generalized_alpha").friction_law == "stick_slip"
+    assert dy.Settings().friction_law == "regularized"
 
 
 def test_sccm_simulate_writes_series_summary_and_figures(arm2, tmp_path, capsys):
