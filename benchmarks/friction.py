@@ -20,15 +20,16 @@ import jax.numpy as jnp
 import numpy as np
 
 import sccm_jax as sj
-from sccm_jax import dynamics as dy
-from sccm_jax.clearance import tool_centre
+from sccm_jax.config.scenario import load_scenario
+from sccm_jax.model.clearance import tool_centre
+from sccm_jax.sim import rollout as dy
 
 SCENARIO = "configs/scenarios/paper_trajectory.toml"
 
 
 def setup():
     arm = sj.load_arm("configs/paper.toml")
-    scenario = dy.load_scenario(SCENARIO)
+    scenario = load_scenario(SCENARIO)
     arm = scenario.arm_for(arm)
     plan = dy.plan_scenario(arm, scenario)
     return arm, scenario, plan
@@ -68,7 +69,8 @@ def speed():
         theta, carry, c, w, steps = run(arm, plan, s)
         dev = np.abs(theta - np.asarray(plan.joint_angles[1 : theta.shape[0] + 1])).max()
         print(
-            f"{name:36s} h=2 ms: compile {c:6.1f} s, wall {w:6.2f} s ({w / steps * 1e3:.3f} ms/step), "
+            f"{name:36s} h=2 ms: compile {c:6.1f} s, wall {w:6.2f} s "
+            f"({w / steps * 1e3:.3f} ms/step), "
             f"failure {dy.FAILURES[int(carry.failure)]}, max|theta - plan| {dev:.3e} rad",
             flush=True,
         )
@@ -90,7 +92,8 @@ def convergence(law="stick_slip", integrator="generalized_alpha"):
     ref = tracks[5e-4]
     plan_tool = tool_track(arm, jnp.asarray(plan.joint_angles[1 : ref.shape[0] + 1]))
     print(
-        f"{integrator}, {law}: max |tool - plan| at 0.5 ms {1e3 * np.abs(ref - plan_tool).max():.4f} mm"
+        f"{integrator}, {law}: max |tool - plan| at 0.5 ms "
+        f"{1e3 * np.abs(ref - plan_tool).max():.4f} mm"
     )
     errs = {}
     for h in (4e-3, 2e-3, 1e-3):
@@ -112,7 +115,8 @@ def slit(law="stick_slip", integrator="generalized_alpha", steps="4,2,1,0.5"):
     crossing = sl.prepare_crossing(arm, scenario)
     print(f"slit crossing, {integrator}, {law}")
     print(
-        "| h [ms] | first contact [s] | smallest clearance [mm] | max deviation [mm] | amplitude [mm] | failure | wall [s] |"
+        "| h [ms] | first contact [s] | smallest clearance [mm] | max deviation [mm] "
+        "| amplitude [mm] | failure | wall [s] |"
     )
     for h_ms in (float(x) for x in steps.split(",")):
         h = h_ms * 1e-3
@@ -130,7 +134,8 @@ def slit(law="stick_slip", integrator="generalized_alpha", steps="4,2,1,0.5"):
         )
         w = time.perf_counter() - t0
         print(
-            f"| {h_ms:g} | {float(m.first_contact_time):.3f} | {1e3 * float(m.min_clearance):.4f} | "
+            f"| {h_ms:g} | {float(m.first_contact_time):.3f} | "
+            f"{1e3 * float(m.min_clearance):.4f} | "
             f"{1e3 * float(m.max_deviation):.4f} | {1e3 * float(m.amplitude):.4f} | "
             f"{dy.FAILURES[int(m.failure)]} | {w:.0f} |",
             flush=True,
@@ -143,8 +148,9 @@ def hysteresis(periods="4,8,16"):
     periods: loop area of the bending angle against the pulling cable's take-up, and the
     pulling cable's motor/anchor tension ratio against the capstan bounds
     ``exp(+-mu sum eta)`` (sliding: on the bound; after the reversal: inside)."""
-    from sccm_jax import friction
     from sccm_jax.planning import Waypoint, plan_trajectory
+
+    from sccm_jax.model import friction
     from sccm_jax.studies.hysteresis import leading_segments, loop_area
 
     arm = leading_segments(sj.load_arm("configs/paper.toml"), 1)

@@ -1,4 +1,4 @@
-"""Generalized-alpha (sccm_jax.integrators): coefficients, order, energy, dissipation, failure
+"""Generalized-alpha (sccm_jax.sim.integrators): coefficients, order, energy, dissipation, failure
 reporting, gradients through a friction rollout, holding with sticking friction."""
 
 import jax
@@ -8,11 +8,11 @@ import pytest
 from conftest import small_dict
 
 import sccm_jax as sj
-from sccm_jax import cables, chain
-from sccm_jax import dynamics as dy
-from sccm_jax import integrators as ig
-from sccm_jax.planning import Waypoint, motor_at, plan_trajectory
-from sccm_jax.statics import equilibrium
+from sccm_jax.model import cables, chain
+from sccm_jax.model.statics import equilibrium
+from sccm_jax.sim import integrators as ig
+from sccm_jax.sim import rollout as dy
+from sccm_jax.sim.planning import Waypoint, motor_at, plan_trajectory
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,4 @@
-"""Sticking capstan friction (Eq. 30, sccm_jax.stick_slip): bounds, sticking, sliding, tangent."""
+"""Sticking capstan friction (Eq. 30, model.stick_slip): bounds, sticking, sliding, tangent."""
 
 import jax
 import jax.numpy as jnp
@@ -7,8 +7,8 @@ import pytest
 from conftest import small_dict
 
 import sccm_jax as sj
-from sccm_jax import friction
-from sccm_jax import stick_slip as ss
+from sccm_jax.model import friction
+from sccm_jax.model import stick_slip as ss
 
 forces = jax.jit(ss.stick_slip_forces)
 update = jax.jit(ss.update)

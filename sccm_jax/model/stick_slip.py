@@ -46,16 +46,16 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sccm_jax.arm import Arm, driving_cable_stiffness
-from sccm_jax.cables import (
+from sccm_jax.model.arm import Arm, driving_cable_stiffness
+from sccm_jax.model.cables import (
     CableState,
     cable_forces,
     cable_state,
     driving_elongation,
     smooth_tension,
 )
-from sccm_jax.friction import _inbound_pieces, hole_mask, hole_shortening, hole_wrap_angles
-from sccm_jax.kinematics import crossing_lengths
+from sccm_jax.model.friction import _inbound_pieces, hole_mask, hole_shortening, hole_wrap_angles
+from sccm_jax.model.kinematics import crossing_lengths
 
 
 class Pieces(NamedTuple):

@@ -40,8 +40,9 @@ import jax
 import jax.numpy as jnp
 import jax.scipy.linalg as jsl
 
-from sccm_jax.arm import Arm
-from sccm_jax.chain import bias_forces, mass_matrix
+from sccm_jax.model.arm import Arm
+from sccm_jax.model.chain import bias_forces, mass_matrix
+from sccm_jax.sim.planning import motor_at
 
 _HALVINGS = 6  # backtracking halvings of one Newton correction
 
@@ -67,9 +68,8 @@ def cable_force_model(arm: Arm, plan_time, motor, law: str, presliding=1.0) -> F
     the friction law: "stick_slip" (`stick_slip.stick_slip_forces`, slip state starting from
     the frictionless tension distribution) or "regularized" (`cables.cable_forces`,
     kappa = tanh(v / v_s), no state)."""
-    from sccm_jax.cables import cable_forces
-    from sccm_jax.planning import motor_at
-    from sccm_jax.stick_slip import relaxed_state, stick_slip_forces
+    from sccm_jax.model.cables import cable_forces
+    from sccm_jax.model.stick_slip import relaxed_state, stick_slip_forces
 
     if law == "regularized":
         return stateless(lambda th, td, t: cable_forces(arm, th, td, motor_at(plan_time, motor, t)))
@@ -137,7 +137,7 @@ def _kinematics(carry: AlphaCarry, qdd_new, h, coef):
 def iteration_matrix(arm, model: ForceModel, carry: AlphaCarry, t, settings, qdd=None):
     """LU of ``M + gamma' h D + beta' h^2 K`` at the step's end for the end acceleration `qdd`
     (default: the predictor q_dd' = q_dd)."""
-    from sccm_jax.dynamics import force_jacobians  # noqa: PLC0415 (dynamics imports us)
+    from sccm_jax.sim.rollout import force_jacobians  # rollout imports this module
 
     h = settings.time_step
     coef = coefficients(settings.rho_inf)
