@@ -99,13 +99,13 @@ def test_energy_is_conserved_through_slack_linkage_cables(arm2, rng):
 
 
 def test_numerical_dissipation_grows_as_rho_inf_falls(arm2, rng):
-    """Same release, 1 s at 2 ms: energy lost to the integrator increases from rho_inf = 1 to
-    0.5 and 0 (the high-frequency content is damped)."""
+    """Same taut release, 1 s at 2 ms: the energy lost to the integrator increases from
+    rho_inf = 1 (none, to 0.05 %) to 0.5 and 0 (the high-frequency content is damped)."""
     losses = []
     for rho in (1.0, 0.5, 0.0):
-        _, final, _ = energy_drift(arm2, np.random.default_rng(1), 1.0, 2e-3, rho)
+        _, final, _ = energy_drift(arm2, np.random.default_rng(1), 1.0, 2e-3, rho, kick_deg=0.3)
         losses.append(-final)
-    assert abs(losses[0]) < 5e-3
+    assert abs(losses[0]) < 5e-4
     assert losses[0] < losses[1] < losses[2]
 
 

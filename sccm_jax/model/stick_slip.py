@@ -35,7 +35,7 @@ result depends on the time step only through the states it is evaluated at.
 Approximation: each hole takes its slide with its own two pieces (neighbouring holes are not
 solved together, and ``w`` is the frictionless motion of the material); the presliding range
 is ~1e-7 m against cable motions of mm, which makes the law effectively rigid-plastic
-(docs/dynamics.md measures the sensitivity to lambda).
+(its sensitivity to lambda is not measured yet, docs/dynamics.md).
 """
 
 from __future__ import annotations

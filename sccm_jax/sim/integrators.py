@@ -15,7 +15,7 @@ with, from the spectral radius at infinite frequency rho_inf in [0, 1],
 ``gamma = 1/2 + alpha_f - alpha_m``, ``beta = (gamma + 1/2)^2 / 4``: second order for every
 rho_inf; rho_inf = 1 is the trapezoidal rule (no numerical dissipation), rho_inf = 0 annihilates
 the highest frequencies in one step. f may carry an internal state s (the slip state of the
-sticking capstan friction, `sccm_jax.stick_slip`): it is updated by the force model from the
+sticking capstan friction, `model.stick_slip`): it is updated by the force model from the
 committed s of the step start at every iterate (a backward-Euler return mapping), and
 committed with the step.
 
@@ -25,7 +25,7 @@ likewise beta'; K = -df/dtheta, D = -df/dtheta_dot by forward-mode autodiff at t
 LU-factored once and reused over the iterations and over `Settings.jacobian_every` steps
 (modified Newton). The iterations stop when the angle correction ``beta' h^2 |A^-1 r|`` is below
 `Settings.newton_tol` [rad]; a step that needs more than `Settings.newton_max_iter` is a failure
-(code 4, "Newton did not converge"), as are the checks of `dynamics.advance` (non-finite
+(code 4, "Newton did not converge"), as are the checks of `rollout.advance` (non-finite
 state, angle limit, kinetic-energy limit). Reverse-mode derivatives: the iterations run on
 stop-gradient values and one last Newton step from the converged point carries the
 derivatives (exact when A is the Jacobian at that point, e.g. ``jacobian_every = 1``).
@@ -96,7 +96,7 @@ def coefficients(rho_inf: float) -> tuple[float, float, float, float]:
 class AlphaCarry(NamedTuple):
     """State between steps. theta, theta_dot (2N,); acceleration: q_dd at the step end;
     auxiliary: a; friction: the force model's state; step, failure, failure_time as
-    `dynamics.Carry`; newton: iterations of the last step; lu: the factored iteration matrix
+    `rollout.Carry`; newton: iterations of the last step; lu: the factored iteration matrix
     (LU, pivots) in use. friction is any pytree (`stick_slip.FrictionState`, or (0,))."""
 
     theta: jax.Array
@@ -232,7 +232,7 @@ def advance(
     `output_every` steps. The iteration matrix is refreshed at the predictor on steps
     ``k % jacobian_every == 0`` (k counted from the start of this call) and wherever Newton
     contracts slowly (`step`).
-    A failed step (module doc, `dynamics.FAILURES`) freezes the state and is recorded."""
+    A failed step (module doc, `rollout.FAILURES`) freezes the state and is recorded."""
     h = settings.time_step
     every, reuse = settings.output_every, settings.jacobian_every
 

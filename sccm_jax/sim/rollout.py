@@ -29,11 +29,11 @@ Integrators (one step of size h from (theta, v) = (theta_n, theta_dot_n); ``g = 
   Jacobians may be reused for `Settings.jacobian_every` steps (a W-method: still consistent
   and stable while K and D change slowly; they cost most of a step).
 
-* ``"generalized_alpha"`` (`sccm_jax.integrators`): Chung-Hulbert generalized-alpha, second
+* ``"generalized_alpha"`` (`sim.integrators`): Chung-Hulbert generalized-alpha, second
   order, numerical dissipation set by `Settings.rho_inf`, Newton iterations to
   `Settings.newton_tol` with one LU of ``M + gamma' h D + beta' h^2 K`` reused over them (and
   over `jacobian_every` steps); the only integrator of the sticking friction law
-  (`Settings.friction_law = "stick_slip"`, `sccm_jax.stick_slip`), whose slip state it carries.
+  (`Settings.friction_law = "stick_slip"`, `model.stick_slip`), whose hole state it carries.
 
 Divergence is detected, not hidden: after every step the state must be finite, every joint
 angle within `Settings.angle_limit` and the kinetic energy ``0.5 v'^T M v'`` within
@@ -64,10 +64,10 @@ INTEGRATORS: dict[str, float | None] = {
     "semi_implicit_euler": None,
     "linear_implicit_euler": 1.0,
     "linear_implicit_midpoint": 0.5,
-    "generalized_alpha": None,  # sccm_jax.integrators (dispatched before gamma is used)
+    "generalized_alpha": None,  # sim.integrators (dispatched before gamma is used)
 }
 DEFAULT_INTEGRATOR = "linear_implicit_euler"  # measured choice, docs/dynamics.md
-FRICTION_LAWS = ("stick_slip", "regularized")  # sccm_jax.stick_slip / cables.cable_forces
+FRICTION_LAWS = ("stick_slip", "regularized")  # model.stick_slip / cables.cable_forces
 DEFAULT_FRICTION_LAW = "stick_slip"  # the law of generalized_alpha (docs/dynamics.md)
 
 # failure codes of `Carry.failure`
