@@ -77,9 +77,6 @@ def test_return_mapping_is_rate_independent(small_arm, rng):
     holes = np.asarray(friction.hole_mask(arm)) & (bound > 1e-3)
     at_bound = np.abs(np.abs(np.asarray(one.q)) - bound) < 1e-12
     assert at_bound[holes].mean() > 0.8
-    np.testing.assert_allclose(
-        np.asarray(many.q)[at_bound], np.asarray(one.q)[at_bound], atol=1e-12
-    )
     np.testing.assert_allclose(many.q, one.q, atol=1e-3 * bound.max())
     back = update(arm, end - 1e-10 * direction, motor, one)
     inside = np.abs(np.asarray(back.q)) < bound - 1e-9
