@@ -40,6 +40,8 @@ _SCENARIO_KEYS = {
         "angle_limit_rad",
         "energy_limit_j",
         "chunks",
+        "friction_law",
+        "rho_inf",
     },
 }
 # Settings keyword -> scenario key (for an InputError raised by Settings.__post_init__)
@@ -51,6 +53,8 @@ _SETTINGS_KEYS = {
     "backend": "chain_backend",
     "angle_limit": "angle_limit_rad",
     "energy_limit": "energy_limit_j",
+    "friction_law": "friction_law",
+    "rho_inf": "rho_inf",
 }
 _SETTINGS = Settings()
 _SCENARIO = Scenario(name="", waypoints=())
@@ -93,6 +97,8 @@ def _settings(sim: Fields) -> Settings:
             backend=sim.string("chain_backend", _SETTINGS.backend, BACKENDS),
             angle_limit=sim.number("angle_limit_rad", _SETTINGS.angle_limit),
             energy_limit=sim.number("energy_limit_j", _SETTINGS.energy_limit),
+            friction_law=sim.data.get("friction_law"),
+            rho_inf=sim.number("rho_inf", _SETTINGS.rho_inf),
         )
     except InputError as e:
         raise sim.error(_SETTINGS_KEYS.get(e.name, e.name), e.reason) from None

@@ -30,7 +30,9 @@ from sccm_jax.model.statics import equilibrium, static_residual
 from sccm_jax.sim.compensation import CompensationOptions
 from sccm_jax.sim.planning import Waypoint, motor_at, plan_trajectory
 from sccm_jax.sim.rollout import (
+    DEFAULT_INTEGRATOR,
     FAILURES,
+    FRICTION_LAWS,
     INTEGRATORS,
     Settings,
     motor_rollout,
@@ -104,7 +106,16 @@ def scenario_from_dict(data: dict, source: str = "<dict>", quick: bool = False) 
         required=True,
     )
     sim = top.table(
-        "simulation", {"integrator", "time_step_s", "output_every", "jacobian_every", "tool"}
+        "simulation",
+        {
+            "integrator",
+            "time_step_s",
+            "output_every",
+            "jacobian_every",
+            "tool",
+            "friction_law",
+            "rho_inf",
+        },
     )
     fast = top.table("quick", _SCENARIO_TIMES | _COMPENSATION_STEPS)
     over = fast.data if quick else {}
@@ -130,7 +141,11 @@ def scenario_from_dict(data: dict, source: str = "<dict>", quick: bool = False) 
         direction = tuple(d / np.linalg.norm(d))
     try:
         settings = Settings(
-            integrator=sim.string("integrator", "linear_implicit_euler", tuple(INTEGRATORS)),
+            integrator=sim.string("integrator", DEFAULT_INTEGRATOR, tuple(INTEGRATORS)),
+            friction_law=sim.string("friction_law", None, FRICTION_LAWS)
+            if sim.has("friction_law")
+            else None,
+            rho_inf=sim.number("rho_inf", Settings.rho_inf, lo=0.0),
             time_step=timed(sim, "time_step_s", default=Settings.time_step, above=0.0),
             output_every=timed(sim, "output_every", default=10, lo=1, integer=True),
             jacobian_every=timed(sim, "jacobian_every", default=1, lo=1, integer=True),
