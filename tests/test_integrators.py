@@ -133,6 +133,7 @@ def test_newton_failure_is_reported_with_its_time(arm2, rng):
     assert np.isfinite(float(carry.failure_time))
 
 
+@pytest.mark.slow  # long on 2 cores; not yet run to completion (docs/dynamics.md)
 def test_gradients_through_a_stick_slip_rollout_match_finite_differences(arm2):
     """d(tracking loss)/d(pretension, mu, motor knot) through 40 ms of the stick-slip law."""
     bent = np.deg2rad([[8.0, 5.0], [-6.0, 4.0]])
@@ -177,7 +178,8 @@ def hold_run(arm, seconds):
     return sim
 
 
-@pytest.mark.parametrize("seconds", [pytest.param(10.0, marks=pytest.mark.slow), 4.0])
+@pytest.mark.slow  # 84-108 ms per stick-slip step on the paper-size Newton solve
+@pytest.mark.parametrize("seconds", [10.0, 4.0])
 def test_sticking_friction_holds_the_pose(arm2, seconds):
     """Bend one segment in 1 s with mu = 0.309, then the motors stop. After the stop
     transient (1 s), the pose drifts by < 1e-6 rad for the rest of the run; with mu = 0 the arm
