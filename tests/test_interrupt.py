@@ -28,7 +28,7 @@ def _start(args: list[str]) -> subprocess.Popen:
         cwd=ROOT,
         env=env,
         stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
+        stderr=subprocess.STDOUT,  # progress lines go to stderr: one stream to wait on
         text=True,
     )
 
@@ -36,7 +36,7 @@ def _start(args: list[str]) -> subprocess.Popen:
 def _signal_and_check(proc: subprocess.Popen, sig: int) -> str:
     proc.send_signal(sig)
     try:
-        out, err = proc.communicate(timeout=EXIT_WITHIN_S)
+        err, _ = proc.communicate(timeout=EXIT_WITHIN_S)  # stdout and stderr together
     except subprocess.TimeoutExpired:
         proc.kill()
         proc.communicate()
