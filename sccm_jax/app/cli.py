@@ -780,9 +780,14 @@ def main(argv: list[str] | None = None) -> int:
     ours = interrupt.install(f"sccm {args.command}")
     try:
         check_common_options(args)
-        from sccm_jax.app import io
+        import contextlib
 
-        with io.run_folder(out_dir(args), args.command):
+        from sccm_jax.app import distributed, io
+
+        # one folder per run, owned by process 0 (the others write nothing)
+        writer = distributed.writes_output(args)
+        folder = io.run_folder(out_dir(args), args.command) if writer else contextlib.nullcontext()
+        with folder:
             return handler(args)
     except (SccmError, OSError) as e:
         if args.debug:

@@ -93,5 +93,18 @@ def initialize(
 
 
 def initialize_from_args(args: argparse.Namespace) -> bool:
-    """`initialize` from the options of `add_arguments`."""
-    return initialize(args.coordinator, args.num_processes, args.process_id, args.distributed)
+    """`initialize` from the options of `add_arguments` (once: a second call returns the first
+    call's answer)."""
+    if not hasattr(args, "_distributed"):
+        args._distributed = initialize(
+            args.coordinator, args.num_processes, args.process_id, args.distributed
+        )
+    return args._distributed
+
+
+def writes_output(args: argparse.Namespace) -> bool:
+    """Whether this process owns the output folder: process 0, or the only process. Connects
+    the processes first (`initialize_from_args`) when the command takes the options."""
+    if not hasattr(args, "coordinator") or not initialize_from_args(args):
+        return True
+    return jax.process_index() == 0
