@@ -50,7 +50,7 @@ def test_quick_report_on_a_reduced_arm(tmp_path):
         assert study["rows"], f"{name} has no rows"
         for row in study["rows"]:
             q = str(row["quantity"])
-            assert q.replace("|", "\\|") in md and html.escape(q) in page, q
+            assert report._md_cell(q) in md and html.escape(q) in page, q
 
 
 def _fake_study(arm, out_dir, quick):
@@ -97,8 +97,8 @@ def test_failed_study_is_reported_and_others_run(tmp_path, monkeypatch, capsys):
     ]
     md = (tmp_path / "report.md").read_text()
     assert f"quick mode (expected: {report._expected(True)})" in md
-    assert "| segments x joints per segment | 5 x [6, 6, 6, 6, 6] |" in md  # the arm
-    assert "| discs.disc_offset_m = 0.006 | assumed: disc-to-joint-centre" in md
+    assert "| segments x joints per segment | 5 x \\[6, 6, 6, 6, 6\\] |" in md  # the arm
+    assert "| discs.disc\\_offset\\_m = 0.006 | assumed: disc-to-joint-centre" in md
     assert "boom at step 3" in md and "Traceback" in md
     assert "slit tolerance \\| width" in md  # a '|' in a cell does not break the table
     assert "oscillation amplitude 3.8 mm" in md.split("## Paper numbers without a model row")[1]

@@ -41,7 +41,10 @@ def read_toml(path: str | Path) -> tuple[dict, str]:
     file, not UTF-8 text, nested too deep or malformed."""
     p, src = resolve_path(path), str(path)
     if not p.exists():
-        raise ConfigError(src, "<file>", "file not found")
+        from sccm_jax.config.resources import packaged_configs
+
+        names = ", ".join(n.removesuffix(".toml") for n in packaged_configs())
+        raise ConfigError(src, "<file>", f"file not found (nor a packaged config: {names})")
     if not p.is_file():
         raise ConfigError(src, "<file>", "is not a file (a directory?)")
     try:

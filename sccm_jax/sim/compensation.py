@@ -47,6 +47,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from sccm_jax.errors import InputError, PhysicalFailure
+from sccm_jax.model import linalg
 from sccm_jax.model.arm import Arm
 from sccm_jax.model.cables import cable_state
 from sccm_jax.model.chain import bias_forces, mass_matrix
@@ -143,7 +144,7 @@ def _correct_sample(arm, theta_plan, kappa, load, motor, common, iterations, eq_
         # theta*(motor) to first order about the converged theta_eq (implicit function theorem)
         th0 = jax.lax.stop_gradient(theta_eq)
         r = lambda th: static_residual(arm, th, motor, sliding=kappa, joint_load=load)  # noqa: E731
-        theta = th0 - jnp.linalg.solve(jax.jacfwd(r)(th0), r(th0))
+        theta = th0 - linalg.solve(jax.jacfwd(r)(th0), r(th0))
         tension = cable_state(arm, theta, None, motor, sliding=kappa).motor_tension
         return jnp.concatenate([tool_pose(arm, theta) - target, means @ tension - common])
 
@@ -151,7 +152,7 @@ def _correct_sample(arm, theta_plan, kappa, load, motor, common, iterations, eq_
         motor, _ = carry
         eq = solve(motor, theta_plan)
         jac = jax.jacfwd(residual)(motor, eq.theta)
-        step = -jnp.linalg.pinv(jac) @ residual(motor, eq.theta)
+        step = -linalg.pinv(jac) @ residual(motor, eq.theta)
         # the last pass only solves (one traced equilibrium: a smaller compiled program)
         return (motor + jnp.where(i < iterations, step, 0.0), eq), None
 

@@ -38,8 +38,8 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-import jax.scipy.linalg as jsl
 
+from sccm_jax.model import linalg
 from sccm_jax.model.arm import Arm
 from sccm_jax.model.chain import bias_forces, mass_matrix
 from sccm_jax.sim.planning import motor_at
@@ -118,7 +118,7 @@ def initial_carry(arm: Arm, model: ForceModel, theta0, theta_dot0, settings, t0=
     chain = dict(tool=settings.tool, backend=settings.backend)
     force, state = model.force(theta0, v0, jnp.asarray(t0), model.initial(theta0, t0))
     mass = mass_matrix(arm, theta0, **chain)
-    qdd = jnp.linalg.solve(mass, force - bias_forces(arm, theta0, v0, **chain))
+    qdd = linalg.solve(mass, force - bias_forces(arm, theta0, v0, **chain))
     zero = jnp.asarray(0)
     carry = AlphaCarry(theta0, v0, zero, zero, jnp.asarray(jnp.inf), qdd, qdd, state, zero, None)
     return carry._replace(lu=iteration_matrix(arm, model, carry, jnp.asarray(t0), settings))
@@ -153,7 +153,7 @@ def iteration_matrix(arm, model: ForceModel, carry: AlphaCarry, t, settings, qdd
     ratio = (1 - alpha_f) / (1 - alpha_m)
     mass = mass_matrix(arm, theta, tool=settings.tool, backend=settings.backend)
     lhs = mass + ratio * gamma * h * damping + ratio * beta * h * h * stiffness
-    return jax.tree.map(jax.lax.stop_gradient, jsl.lu_factor(lhs))
+    return jax.lax.stop_gradient(lhs)  # factored per solve by model.linalg (deadlock-free on CPU)
 
 
 def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refresh):
@@ -191,7 +191,7 @@ def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refres
         qdd, dq, change, lu_k, halvings, evals = c
         trial = qdd - 0.5**halvings * dq
         r, _ = residual(frozen, trial)
-        dq_t = jsl.lu_solve(lu_k, r)
+        dq_t = linalg.solve(lu_k, r)
         change_t = angle_scale * jnp.max(jnp.abs(dq_t))
         accept = (change_t < change) | (halvings >= _HALVINGS)
         stale = (change_t > 0.25 * change) | (refresh & (evals == 0))
@@ -199,7 +199,7 @@ def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refres
 
         def refactor():
             lu_new = iteration_matrix(arm, model, frozen, t, settings, trial)
-            dq_new = jsl.lu_solve(lu_new, r)
+            dq_new = linalg.solve(lu_new, r)
             return lu_new, dq_new, angle_scale * jnp.max(jnp.abs(dq_new))
 
         lu_k, dq_t, change_t = jax.lax.cond(renew, refactor, lambda: (lu_k, dq_t, change_t))
@@ -218,7 +218,7 @@ def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refres
     converged = change <= settings.newton_tol
     # one differentiable Newton step from the converged point (implicit-function derivative)
     r, _ = residual(carry, sg(qdd))
-    qdd = sg(qdd) - jsl.lu_solve(lu, r)
+    qdd = sg(qdd) - linalg.solve(lu, r)
     _, (theta, v, state, mass) = residual(carry, qdd)
     _, _, a_new = _kinematics(carry, qdd, h, coef)
     energy = 0.5 * v @ mass @ v
