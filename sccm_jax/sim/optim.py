@@ -11,7 +11,7 @@ iteration either way). Everything runs in one `lax.scan`: `adam` is jit-compatib
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -121,6 +121,7 @@ class SearchResult(NamedTuple):
     value: jax.Array  # ()
     points: jax.Array  # (evaluations, n)
     values: jax.Array  # (evaluations,)
+    aux: Any = None  # `fun`'s auxiliary output at every point (``has_aux``), stacked
 
 
 def random_search(
@@ -130,11 +131,14 @@ def random_search(
     evaluations: int,
     key: jax.Array,
     batch_size: int | None = None,
+    has_aux: bool = False,
 ) -> SearchResult:
     """Evaluate `fun` at `evaluations` points uniform in the box, batched with `vmap`.
 
-    `batch_size` bounds memory: points are evaluated `batch_size` at a time (`lax.map`).
-    Non-finite values count as infeasible.
+    `batch_size` bounds memory: points are evaluated `batch_size` at a time (`lax.map`); without
+    it they are evaluated one after another by one compiled call. Non-finite values count as
+    infeasible. With `has_aux`, `fun` returns ``(value, aux)`` and `SearchResult.aux` holds the
+    aux pytree of every point (leading axis: the points).
     """
     try:  # checked when the bounds are concrete (they usually are)
         finite = bool(np.all(np.isfinite(np.asarray(upper) - np.asarray(lower))))
@@ -144,7 +148,8 @@ def random_search(
         raise InputError("bounds", "random search needs finite lower and upper bounds")
     lo, hi = jnp.asarray(lower, jnp.float64), jnp.asarray(upper, jnp.float64)
     points = lo + (hi - lo) * jax.random.uniform(key, (evaluations, lo.size), jnp.float64)
-    values = jax.lax.map(fun, points, batch_size=batch_size)
+    out = jax.lax.map(fun, points, batch_size=batch_size)
+    values, aux = out if has_aux else (out, None)
     values = jnp.where(jnp.isfinite(values), values, jnp.inf)
     best = jnp.argmin(values)
-    return SearchResult(points[best], values[best], points, values)
+    return SearchResult(points[best], values[best], points, values, aux)

@@ -50,7 +50,7 @@ from sccm_jax.model.chain import mass_matrix
 from sccm_jax.model.kinematics import end_jacobian, joint_angles
 from sccm_jax.model.modal import generalized_eigh
 from sccm_jax.model.stiffness import end_stiffness_matrix, joint_stiffness_parts
-from sccm_jax.sim.optim import adam
+from sccm_jax.sim.optim import adam, random_search
 from sccm_jax.studies import paper
 from sccm_jax.studies.identify_problem import (
     PAPER_TARGETS,
@@ -204,17 +204,24 @@ def identify(arm: Arm, problem: Problem) -> dict:
         e = jax.tree.map(np.asarray, evaluate_jit(x))
         return e | {"objective": float(objective_of(e, 1.0, no_growth))}
 
+    def sample(x):  # objective (the search's value) and the trend growths (its aux)
+        e = evaluate(arm, problem, x)
+        return objective_of(e, 1.0, no_growth), e["growth"]
+
     # random search of the log box for the start (sequential: one compiled evaluation)
-    u = jax.random.uniform(jax.random.PRNGKey(problem.seed), (problem.random_samples, lo.size))
-    samples = np.asarray(lo + (hi - lo) * u)
-    sampled = [at(x) for x in samples]
-    values = np.asarray([e["objective"] for e in sampled])
+    key = jax.random.PRNGKey(problem.seed)
+    search = random_search(sample, lo, hi, problem.random_samples, key, has_aux=True)
+    samples, values = np.asarray(search.points), np.asarray(search.values)
+    sample_growth = np.asarray(search.aux)
     initial = at(x_init)
     best = int(np.argmin(values))
+    # the best sample's objective by the evaluation of the start and the fit (`at`): the scan
+    # of the search compiles it differently (same value to ~1e-13)
+    best_value = at(samples[best])["objective"] if np.isfinite(values[best]) else np.inf
     start, start_from = x_init, "initial values"
-    if values[best] < initial["objective"]:
+    if best_value < initial["objective"]:
         start, start_from = jnp.asarray(samples[best]), "best random-search sample"
-    if not np.isfinite(min(initial["objective"], values[best])):
+    if not np.isfinite(min(initial["objective"], best_value)):
         raise ConfigError(
             problem.source,
             "parameters",
@@ -235,7 +242,7 @@ def identify(arm: Arm, problem: Problem) -> dict:
         extreme = run(jnp.asarray(x_fit), 0.0, jnp.zeros(n_trend).at[k].set(sign))
         # the furthest the target's way among Adam's result and the admissible samples
         ok = np.isfinite(values)
-        pushed = [-float(extreme.value)] + [sign * e["growth"][k] for e in sampled]
+        pushed = [-float(extreme.value)] + list(sign * sample_growth[:, k])
         points = [np.asarray(extreme.x)] + list(samples)
         pushed = np.where(np.append(True, ok), pushed, -np.inf)
         i = int(np.argmax(pushed))
@@ -255,7 +262,7 @@ def identify(arm: Arm, problem: Problem) -> dict:
         "random_search": {
             "samples": problem.random_samples,
             "admissible": int(np.sum(np.isfinite(values))),
-            "best_objective": float(values[best]),
+            "best_objective": float(best_value),
         },
         "trends": trends,
         "jacobian": jac,
