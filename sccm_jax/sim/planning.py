@@ -82,20 +82,60 @@ def segment_map(arm: Arm) -> jax.Array:
     return jax.jacfwd(lambda q: joint_angles(arm, q.reshape(-1, 2)))(q0)
 
 
-def _ik_sample(arm: Arm, seg_map, q, target, q_ref, damping, iterations):
-    """Damped least-squares iterations (module docstring) from q (2S,) towards `target` (3,)."""
+def _ik_sample(arm: Arm, seg_map, q, target, q_ref, damping, iterations, axis=None):
+    """Damped least-squares iterations (module docstring) from q (2S,) towards `target` (3,).
+
+    With `axis` (3,) the end axis z_N is driven to it as well: rows ``(axis - z_N) * 1 m`` (the
+    axis error weighs like a position error) with ``dz_N/dtheta_i = a_i x z_N`` (a_i: joint
+    axis, world; Eq. 10's angular rows). With ``q_ref=None`` the step has no pull towards a
+    reference (Levenberg-Marquardt: the damping keeps it near the current q). Returns q and
+    the residual norm [m].
+    """
     lam2 = damping**2
     eye = jnp.eye(q.shape[0], dtype=q.dtype)
 
-    def iterate(_, q):
+    def error_and_jacobian(q):
         theta = seg_map @ q
-        err = target - end_pose(arm, theta)[0]
-        jac = end_jacobian(arm, theta)[:3] @ seg_map
-        rhs = jac.T @ err + lam2 * (q_ref - q)
+        p_end, rot = end_pose(arm, theta)
+        jac = end_jacobian(arm, theta)
+        if axis is None:
+            return target - p_end, jac[:3] @ seg_map
+        z = rot[:, 2]
+        err = jnp.concatenate([target - p_end, axis - z])
+        return err, jnp.concatenate([jac[:3], jnp.cross(jac[3:].T, z).T]) @ seg_map
+
+    def iterate(_, q):
+        err, jac = error_and_jacobian(q)
+        rhs = jac.T @ err
+        if q_ref is not None:
+            rhs = rhs + lam2 * (q_ref - q)
         return q + jnp.linalg.solve(jac.T @ jac + lam2 * eye, rhs)
 
     q = jax.lax.fori_loop(0, iterations, iterate, q)
-    return q, jnp.linalg.norm(target - end_pose(arm, seg_map @ q)[0])
+    return q, jnp.linalg.norm(error_and_jacobian(q)[0])
+
+
+def aligned_posture(
+    arm: Arm, seg_start, target, direction, damping: float = 1e-2, iterations: int = 30
+) -> tuple[np.ndarray, float]:
+    """Segment angles (S, 2) [rad] with P_N at `target` and the end axis z_N along `direction`.
+
+    Levenberg-Marquardt iterations over the 2S segment angles q from `seg_start` on the
+    residual ``r = [P_N(q) - target; (z_N(q) - direction) * 1 m]`` (the axis error weighs like a
+    position error): ``(J^T J + lambda^2 I) dq = -J^T r`` (`_ik_sample` with an axis and no
+    reference). With more angles than constraints the damped steps stay near the start
+    posture. Returns q and the residual norm [m] (the caller checks it).
+    """
+    q0 = jnp.asarray(seg_start, dtype=jnp.float64).reshape(-1)
+    q, miss = _aligned_jit(
+        arm, q0, jnp.asarray(target), jnp.asarray(direction), damping, iterations
+    )
+    return np.asarray(q).reshape(-1, 2), float(miss)
+
+
+@jax.jit(static_argnames="iterations")
+def _aligned_jit(arm: Arm, q0, target, direction, damping, iterations: int):
+    return _ik_sample(arm, segment_map(arm), q0, target, None, damping, iterations, direction)
 
 
 def solve_ik(

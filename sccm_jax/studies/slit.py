@@ -26,7 +26,7 @@ from sccm_jax.model.clearance import (
 )
 from sccm_jax.model.kinematics import end_pose, joint_angles
 from sccm_jax.model.statics import equilibrium, static_residual
-from sccm_jax.sim.planning import Waypoint, motor_at, plan_trajectory
+from sccm_jax.sim.planning import Waypoint, aligned_posture, motor_at, plan_trajectory
 from sccm_jax.sim.rollout import (
     FAILURES,
     INTEGRATORS,
@@ -177,43 +177,6 @@ def _check_output_grid(scenario: SlitScenario) -> int:
                 f"{t} s is not a multiple of the output step {dt} s (time_step_s * output_every)",
             )
     return int(round(scenario.horizon / dt)) + 1
-
-
-def aligned_posture(
-    arm: Arm, seg_start, target, direction, damping: float = 1e-2, iterations: int = 30
-) -> tuple[np.ndarray, float]:
-    """Segment angles (S, 2) [rad] with P_N at `target` and the end axis z_N along `direction`.
-
-    Levenberg-Marquardt iterations over the 2S segment angles q from `seg_start` on the
-    residual ``r = [P_N(q) - target; (z_N(q) - direction) * 1 m]`` (the axis error weighs like a
-    position error): ``(J^T J + lambda^2 I) dq = -J^T r``. With more angles than constraints the
-    damped steps stay near the start posture. Returns q and the residual norm [m] (the caller
-    checks it).
-    """
-    q0 = jnp.asarray(seg_start, dtype=jnp.float64).reshape(-1)
-    q, miss = _aligned_jit(
-        arm, q0, jnp.asarray(target), jnp.asarray(direction), damping, iterations
-    )
-    return np.asarray(q).reshape(-1, 2), float(miss)
-
-
-def _aligned(arm: Arm, q0, target, direction, damping, iterations: int):
-    lam2 = damping**2
-
-    def residual(q):
-        p, r = end_pose(arm, joint_angles(arm, q.reshape(-1, 2)))
-        return jnp.concatenate([p - target, r[:, 2] - direction])
-
-    def iterate(_, q):
-        jac = jax.jacfwd(residual)(q)
-        lhs = jac.T @ jac + lam2 * jnp.eye(q.shape[0])
-        return q - jnp.linalg.solve(lhs, jac.T @ residual(q))
-
-    q = jax.lax.fori_loop(0, iterations, iterate, q0)
-    return q, jnp.linalg.norm(residual(q))
-
-
-_aligned_jit = jax.jit(_aligned, static_argnames="iterations")
 
 
 @jax.jit
