@@ -15,7 +15,6 @@ tension in all W driving cables.
 from __future__ import annotations
 
 import dataclasses
-import functools
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +22,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from sccm_jax.batch import map_samples
 from sccm_jax.config.fields import number, read_toml
 from sccm_jax.errors import ConfigError
 from sccm_jax.model.arm import Arm
@@ -38,35 +38,28 @@ TENSION_ASSUMPTION = "the same tension in all driving cables (assumed reading of
 # ------------------------------------------------------------------------------------------
 
 
-@functools.lru_cache(maxsize=32)
-def _batched(fn, n_args: int):
-    return jax.jit(jax.vmap(fn, in_axes=(None,) + (0,) * n_args))
+def _row_sample(fn, data, i):
+    """``fn(arm, *rows i)`` of ``data = (arm, batched)``: one sample for `batch.map_samples`."""
+    arm, batched = data
+    return fn(arm, *(b[i] for b in batched))
 
 
 def chunked_map(fn, arm: Arm, *batched, chunk_size: int = 1024) -> Any:
     """Apply ``fn(arm, *sample)`` to every row of the `batched` arrays (leading axis B).
 
-    One `jit(vmap(fn))` compilation; chunks of `chunk_size` samples (the last one padded with
-    copies of the first sample) bound the memory; results come back as NumPy arrays with
-    leading axis B. `fn` should be a module-level function (the compiled form is cached on it).
+    `batch.map_samples` with a vmap as wide as the chunk: one compilation; chunks of
+    `chunk_size` samples (the last one padded) bound the memory, split over the devices;
+    results come back as NumPy arrays with leading axis B. `fn` should be a module-level
+    function (the compiled form is cached on it).
     """
     if chunk_size < 1:
         raise ValueError(f"chunk_size must be positive, got {chunk_size}")
-    batched = [jnp.asarray(b) for b in batched]
+    batched = tuple(jnp.asarray(b) for b in batched)
     n = batched[0].shape[0]
     if any(b.shape[0] != n for b in batched):
         raise ValueError(f"batched inputs differ in length: {[b.shape[0] for b in batched]}")
     size = min(chunk_size, n)
-    f = _batched(fn, len(batched))
-    parts = []
-    for start in range(0, n, size):
-        chunk = [b[start : start + size] for b in batched]
-        short = size - chunk[0].shape[0]
-        if short:
-            chunk = [jnp.concatenate([c, jnp.repeat(c[:1], short, axis=0)]) for c in chunk]
-        out = jax.device_get(f(arm, *chunk))
-        parts.append(jax.tree.map(lambda x, k=size - short: np.asarray(x)[:k], out))
-    return jax.tree.map(lambda *xs: np.concatenate(xs, axis=0), *parts)
+    return map_samples(_row_sample, n, size, data=(arm, batched), static=fn, batch=size)
 
 
 # ------------------------------------------------------------------------------------------
