@@ -68,31 +68,19 @@ def _kinematics_args(p: argparse.ArgumentParser) -> None:
 @command("kinematics", "cable lengths and end pose of one configuration (Sec. 2)", _kinematics_args)
 def cmd_kinematics(args: argparse.Namespace) -> int:
     import sccm_jax as sj
-    from sccm_jax.studies.kinematics import configuration_report
+    from sccm_jax.app.runner import run_command
+    from sccm_jax.studies.kinematics import KinematicsStudy
 
     arm = sj.load_arm(args.config)
     seg = parse_floats(args.segment_angles_deg, "--segment-angles-deg", 2 * arm.n_segments)
-    result = configuration_report(arm, np.deg2rad(seg.reshape(-1, 2)))
-    inputs = {"config": args.config, "segment_angles_deg": seg.reshape(-1, 2)}
-    from sccm_jax.app.io import write_summary
-
-    write_summary(out_dir(args), "kinematics", inputs, result)
+    res = run_command(KinematicsStudy(arm, seg.reshape(-1, 2), args.config), out_dir(args))
     if args.json:
         from sccm_jax.app.io import to_jsonable
 
-        print(json.dumps(to_jsonable({"inputs": inputs, **result}), indent=2))
+        inputs = {"config": args.config, "segment_angles_deg": seg.reshape(-1, 2)}
+        print(json.dumps(to_jsonable({"inputs": inputs, **res.raw}), indent=2))
     else:
-        print(f"arm {arm.name}: {arm.n_segments} segments, {arm.n_joints} joints, ", end="")
-        print(f"{arm.n_cables} cables")
-        print("cable length changes from theta = 0 [mm]:")
-        for y, dl in enumerate(result["cable_length_change_m"]):
-            print(f"  cable {y:2d} (segment {arm.cable_segment[y]}): {1e3 * dl:+9.4f}")
-        p = 1e3 * np.asarray(result["end_position_m"])
-        print(f"end position [mm]: x={p[0]:.3f} y={p[1]:.3f} z={p[2]:.3f}")
-        print("end orientation R (columns: end-frame axes in world):")
-        for row in result["end_rotation"]:
-            print("  " + " ".join(f"{v:+.6f}" for v in row))
-        print(f"end z axis tilt from base z [deg]: {result['end_tilt_deg']:.4f}")
+        print("\n".join(res.lines))
         print(f"summary: {out_dir(args) / 'summary.json'}")
     return 0
 
@@ -162,21 +150,13 @@ def _sweep_args(p: argparse.ArgumentParser) -> None:
 )
 def cmd_sweep(args: argparse.Namespace) -> int:
     import sccm_jax as sj
-    from sccm_jax.studies.sweep import load_study, run_study
+    from sccm_jax.app.runner import print_result, run_command
+    from sccm_jax.studies.sweep import SweepRun, load_study
 
     study = load_study(args.study)
     arm = sj.load_arm(args.config)
     out = out_dir(args)
-    res = run_study(arm, study, out, config=args.config)
-    print(
-        f"study {study.name}: {res['samples']} samples ({res['configurations']} configurations) "
-        f"in {res['seconds_including_compilation']:.1f} s (compilation included)"
-    )
-    print(
-        f"buckled samples (K_theta not positive definite): {res['buckled_samples']}; "
-        f"critical uniform tension min {res['critical_tension_n']['min']:.1f} N"
-    )
-    print(f"wrote {', '.join(res['files'])} and summary.json to {out}")
+    print_result(run_command(SweepRun(arm, study, args.config), out), out)
     return 0
 
 
@@ -197,34 +177,17 @@ def _simulate_args(p: argparse.ArgumentParser) -> None:
 @command("simulate", "plan and simulate a task trajectory (Sec. 5.4, Fig. 10-21)", _simulate_args)
 def cmd_simulate(args: argparse.Namespace) -> int:
     import sccm_jax as sj
-    from sccm_jax.app.io import print_progress, write_summary
-    from sccm_jax.studies import trajectory
+    from sccm_jax.app.io import print_progress
+    from sccm_jax.app.runner import print_result, run_command
+    from sccm_jax.studies.trajectory import SimulateStudy
 
     arm = sj.load_arm(args.config)
     scenario = sj.load_scenario(args.scenario)
     out = out_dir(args)
-    res = trajectory.run(
-        arm, scenario, out, progress=print_progress, figures_on=not args.no_figures
+    study = SimulateStudy(
+        arm, scenario, args.config, args.scenario, print_progress, not args.no_figures
     )
-    n = res["numbers"]
-    inputs = {"config": args.config, "scenario": args.scenario}
-    write_summary(out, "simulate", inputs, n | {"files": res["files"] + res["figures"]})
-    s = scenario.settings
-    print(
-        f"scenario {scenario.name}: {n['simulated_s']:.2f} s simulated in {n['wall_s']:.1f} s "
-        f"wall ({s.integrator}, h = {1e3 * s.time_step:g} ms), {n['failure']} failure"
-    )
-    print(
-        f"cable length change max {n['cable_length_change_max_mm']:.1f} mm; driving tension "
-        f"{n['driving_tension_min_n']:.1f}..{n['driving_tension_max_n']:.1f} N (peak at "
-        f"{n['driving_tension_max_time_s']:.1f} s); linkage tension max "
-        f"{n['linkage_tension_max_n']:.1f} N"
-    )
-    print(
-        f"joint deviation from the plan max {n['joint_deviation_max_deg']:.3f} deg; end point "
-        f"deviation max {n['end_deviation_max_mm']:.2f} mm"
-    )
-    print(f"wrote {', '.join(str(f) for f in res['files'])} and summary.json to {out}")
+    print_result(run_command(study, out), out)
     return 0
 
 
@@ -247,31 +210,13 @@ def _slit_args(p: argparse.ArgumentParser) -> None:
 )
 def cmd_slit(args: argparse.Namespace) -> int:
     import sccm_jax as sj
-    from sccm_jax.studies.slit import load_scenario, run_scenario
+    from sccm_jax.app.runner import print_result, run_command
+    from sccm_jax.studies.slit import SlitRun, load_scenario
 
     scenario = load_scenario(args.scenario, quick=args.quick)
     arm = sj.load_arm(args.config)
     out = out_dir(args)
-    res = run_scenario(arm, scenario, out, config=args.config)
-    c = res["contact"]
-    print(
-        f"scenario {scenario.name}: {res['steps']} steps in {res['wall_seconds']:.1f} s, "
-        f"simulation {res['failure']}"
-    )
-    print(
-        f"oscillation amplitude after entry {1e3 * res['amplitude_m']:.2f} mm, largest deviation "
-        f"{1e3 * res['max_deviation_m']:.2f} mm, smallest clearance "
-        f"{1e3 * c['smallest_clearance_m']:.2f} mm ({c['smallest_clearance_body']}, "
-        f"{c['smallest_clearance_surface']} surface, t = {c['smallest_clearance_time_s']:.2f} s)"
-    )
-    first = c["first_contact"]
-    print(
-        "no contact"
-        if first is None
-        else f"CONTACT: {first['body']} touches the {first['surface']} surface at "
-        f"t = {first['time_s']:.2f} s"
-    )
-    print(f"wrote {', '.join(res['files'])} and summary.json to {out}")
+    print_result(run_command(SlitRun(arm, scenario, args.config), out), out)
     return 0
 
 
@@ -305,7 +250,8 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     import dataclasses
 
     import sccm_jax as sj
-    from sccm_jax.studies.montecarlo import load_study, run_study
+    from sccm_jax.app.runner import print_result, run_command
+    from sccm_jax.studies.montecarlo import MonteCarloRun, load_study
 
     if args.distributed:
         import jax
@@ -337,23 +283,8 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     def progress(done: int, n: int) -> None:
         print(f"  {done}/{n} samples", file=sys.stderr, flush=True)
 
-    res = run_study(study, arm, out, config=args.config, progress=progress)
-    lo, hi = res["p_contact_wilson95"]
-    p = res["p_contact"]
-    print(
-        f"study {study.name}: {res['samples']} samples, seed {study.seed}, "
-        f"{res['samples_per_second']:.2f} samples/s"
-    )
-    print(
-        f"P(contact) = {'n/a' if p is None else f'{p:.4f}'} (95 % Wilson [{lo:.4f}, {hi:.4f}]) "
-        f"over {res['simulated']} simulated samples; {res['diverged']} diverged"
-    )
-    a = res["amplitude_m"]
-    if a is not None:
-        print(
-            f"amplitude after entry: median {1e3 * a['median']:.2f} mm, q95 {1e3 * a['q95']:.2f} mm"
-        )
-    print(f"wrote {', '.join(res['files'])} and summary.json to {out}")
+    res = run_command(MonteCarloRun(study, arm, args.config, progress=progress), out)
+    print_result(res, out)
     return 0
 
 
@@ -367,19 +298,13 @@ def _tune_args(p: argparse.ArgumentParser) -> None:
 @command("tune", "gradient-based tension tuning against a random search", _tune_args)
 def cmd_tune(args: argparse.Namespace) -> int:
     import sccm_jax as sj
-    from sccm_jax.studies.tune import load_study, run_study
+    from sccm_jax.app.runner import print_result, run_command
+    from sccm_jax.studies.tune import TuneRun, load_study
 
     arm = sj.load_arm(args.config)
     study = load_study(args.study, arm, steps=args.steps, seed=args.seed, quick=args.quick)
     out = out_dir(args)
-    res = run_study(study, arm, out, config=args.config)
-    a, r = res["adam"], res["random_search"]
-    print(f"study {study.name} ({study.objective}): {res['evaluations']} model evaluations each")
-    print(f"  adam:          objective {a['objective']:.6g} in {a['seconds']:.1f} s")
-    print(f"  random search: objective {r['objective']:.6g} in {r['seconds']:.1f} s")
-    for name, c in res["constraints"].items():
-        print(f"  constraint {name}: {c}")
-    print(f"wrote {', '.join(res['files'])} and summary.json to {out}")
+    print_result(run_command(TuneRun(study, arm, config=args.config), out), out)
     return 0
 
 
@@ -406,27 +331,16 @@ def _identify_args(p: argparse.ArgumentParser) -> None:
 )
 def cmd_identify(args: argparse.Namespace) -> int:
     import sccm_jax as sj
-    from sccm_jax.studies.identify import run_identification
+    from sccm_jax.app.runner import print_result, run_command
+    from sccm_jax.studies.identify import IdentifyStudy
     from sccm_jax.studies.identify_problem import load_problem
 
     if args.steps is not None and args.steps < 1:
         raise InputError("--steps", f"must be at least 1, got {args.steps}")
     arm = sj.load_arm(args.config)
     problem = load_problem(args.targets, arm, quick=args.quick, steps=args.steps)
-    res = run_identification(arm, problem, out_dir(args), config=args.config)
-    print(
-        f"{problem.name}: objective {res['objective_initial']:.4g} -> "
-        f"{res['objective_fitted']:.4g} in {res['seconds']:.1f} s ({res['start_from']})"
-    )
-    for name, p in res["parameters"].items():
-        value = "no effect on the targets" if p["fitted"] is None else f"{p['fitted']:.4g}"
-        bound = f" (at the {p['at_bound']} bound)" if p["at_bound"] else ""
-        print(f"  {name} [{p['unit']}]: {value}{bound}, bounds [{p['lower']:g}, {p['upper']:g}]")
-    for name, t in res["targets"].items():
-        print(f"  target {name}: rms residual {t['fitted_rms_residual']:.3g}")
-    for line in res["conclusions"]:
-        print(f"  {line}")
-    print(f"wrote {', '.join(res['files'])} and summary.json to {out_dir(args)}")
+    out = out_dir(args)
+    print_result(run_command(IdentifyStudy(arm, problem, args.config), out), out)
     return 0
 
 

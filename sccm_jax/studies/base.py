@@ -74,3 +74,37 @@ class PaperStudy(NamedTuple):
 
     def reproduce(self, arm: Arm, out_dir: Path, quick: bool) -> StudyResult:
         return self.run(arm, out_dir, quick)
+
+
+@runtime_checkable
+class CommandStudy(Protocol):
+    """A study run by a command (`sccm identify`, `sccm tune`, ...): its inputs, its computation
+    and what is kept of it. The runner (`app.runner.run_command`) times `run`, calls `figures`
+    (the study's figures and data files in `out_dir`), writes ``<out>/summary.json`` from
+    `inputs` and `summarize` (given the raw result and the wall time of `run` [s]) and returns
+    a `CommandResult`; a study never writes summary.json.
+    """
+
+    command: str
+
+    def inputs(self) -> dict: ...
+
+    def run(self) -> Any: ...
+
+    def summarize(self, raw: Any, seconds: float) -> dict: ...
+
+    def figures(self, raw: Any, out_dir: Path) -> list[str]: ...
+
+    def lines(self, numbers: dict) -> list[str]: ...
+
+
+class CommandResult(NamedTuple):
+    """What the runner hands back: the summary's numbers (``files`` included), the files the
+    study wrote, the lines the command prints, the wall time of `run` [s] and the raw result."""
+
+    command: str
+    numbers: dict
+    files: list[str]
+    lines: list[str]
+    seconds: float
+    raw: Any = None

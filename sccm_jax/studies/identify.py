@@ -177,7 +177,7 @@ def objective_of(evaluated: dict, misfit_weight, growth_weights) -> jax.Array:
 
 
 def identify(arm: Arm, problem: Problem) -> dict:
-    """Fit the problem's parameters; return the numbers (see `run_identification` for files).
+    """Fit the problem's parameters; return the raw numbers (`IdentifyStudy` keeps and draws them).
 
     Raises ConfigError if neither the start nor any random sample is admissible.
     """
@@ -477,31 +477,55 @@ def problem_inputs(problem: Problem) -> dict:
     }
 
 
-def run_identification(arm: Arm, problem: Problem, out_dir, config: str = "") -> dict:
-    """Identify and write summary.json (inputs, results, versions), history.csv and figures."""
-    out_dir = Path(out_dir)
-    out = identify(arm, problem)
-    results = summarize(problem, out)
-    hist = out["history"]
-    io.write_csv(
-        out_dir / "history.csv",
-        ["evaluation", "objective", "accepted"] + [p.name for p in problem.parameters],
-        np.column_stack(
-            [
-                np.arange(hist.history_value.shape[0]),
-                np.asarray(hist.history_value),
-                np.asarray(hist.history_accepted),
-                np.exp(np.asarray(hist.history_x)),
-            ]
-        ),
-    )
-    results["files"] = [str(p) for p in figures(problem, out, out_dir)] + [
-        str(out_dir / "history.csv")
-    ]
-    io.write_summary(
-        out_dir, "identify", {"config": config, "arm": arm.name, **problem_inputs(problem)}, results
-    )
-    return results
+class IdentifyStudy(NamedTuple):
+    """`sccm identify` as a `studies.base.CommandStudy` (run by `app.runner.run_command`)."""
+
+    arm: Arm
+    problem: Problem
+    config: str = ""
+    command: str = "identify"
+
+    def inputs(self) -> dict:
+        return {"config": self.config, "arm": self.arm.name, **problem_inputs(self.problem)}
+
+    def run(self) -> dict:
+        return identify(self.arm, self.problem)
+
+    def summarize(self, out: dict, seconds: float) -> dict:
+        return summarize(self.problem, out)
+
+    def figures(self, out: dict, out_dir: Path) -> list[str]:
+        """fit_objective.png, residuals.png, ... and history.csv (one row per evaluation)."""
+        out_dir, problem, hist = Path(out_dir), self.problem, out["history"]
+        io.write_csv(
+            out_dir / "history.csv",
+            ["evaluation", "objective", "accepted"] + [p.name for p in problem.parameters],
+            np.column_stack(
+                [
+                    np.arange(hist.history_value.shape[0]),
+                    np.asarray(hist.history_value),
+                    np.asarray(hist.history_accepted),
+                    np.exp(np.asarray(hist.history_x)),
+                ]
+            ),
+        )
+        return [str(p) for p in figures(problem, out, out_dir)] + [str(out_dir / "history.csv")]
+
+    def lines(self, res: dict) -> list[str]:
+        """What `sccm identify` prints."""
+        out = [
+            f"{self.problem.name}: objective {res['objective_initial']:.4g} -> "
+            f"{res['objective_fitted']:.4g} in {res['seconds']:.1f} s ({res['start_from']})"
+        ]
+        for name, p in res["parameters"].items():
+            value = "no effect on the targets" if p["fitted"] is None else f"{p['fitted']:.4g}"
+            bound = f" (at the {p['at_bound']} bound)" if p["at_bound"] else ""
+            out.append(
+                f"  {name} [{p['unit']}]: {value}{bound}, bounds [{p['lower']:g}, {p['upper']:g}]"
+            )
+        for name, t in res["targets"].items():
+            out.append(f"  target {name}: rms residual {t['fitted_rms_residual']:.3g}")
+        return out + [f"  {line}" for line in res["conclusions"]]
 
 
 # ------------------------------------------------------------------------------------------
@@ -585,7 +609,9 @@ def reproduce(arm: Arm, out_dir, quick: bool) -> dict:
     out_dir = Path(out_dir)
     reduced = arm.n_segments != paper.CONFIGURATION_EQ33_DEG.shape[0]
     problem = load_problem(PAPER_TARGETS, arm, quick=quick, reduced_eq33=reduced)
-    res = run_identification(arm, problem, out_dir, config="")
+    from sccm_jax.app.runner import run_command
+
+    res = run_command(IdentifyStudy(arm, problem), out_dir).numbers
     notes = [
         f"{PAPER_TARGETS} ({'quick' if quick else 'full'}: {problem.steps} Adam steps, "
         f"{problem.random_samples} random samples; {res['seconds']:.0f} s). Objective J = 1/2 "

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import jax.numpy as jnp
 import numpy as np
 
@@ -24,6 +26,44 @@ def configuration_report(arm: Arm, seg_angles: np.ndarray) -> dict:
         "end_rotation": np.asarray(rot),
         "end_tilt_deg": float(tilt),
     }
+
+
+class KinematicsStudy(NamedTuple):
+    """`sccm kinematics` as a `studies.base.CommandStudy` (run by `app.runner.run_command`):
+    one configuration, segment angles (S, 2) [deg]; no files besides the summary."""
+
+    arm: Arm
+    segment_angles_deg: np.ndarray
+    config: str = ""
+    command: str = "kinematics"
+
+    def inputs(self) -> dict:
+        return {"config": self.config, "segment_angles_deg": self.segment_angles_deg}
+
+    def run(self) -> dict:
+        return configuration_report(self.arm, np.deg2rad(self.segment_angles_deg))
+
+    def summarize(self, result: dict, seconds: float) -> dict:
+        return dict(result)
+
+    def figures(self, result: dict, out_dir) -> list:
+        return []
+
+    def lines(self, result: dict) -> list[str]:
+        """What `sccm kinematics` prints."""
+        arm = self.arm
+        out = [f"arm {arm.name}: {arm.n_segments} segments, {arm.n_joints} joints, "]
+        out[0] += f"{arm.n_cables} cables"
+        out.append("cable length changes from theta = 0 [mm]:")
+        for y, dl in enumerate(result["cable_length_change_m"]):
+            out.append(f"  cable {y:2d} (segment {arm.cable_segment[y]}): {1e3 * dl:+9.4f}")
+        p = 1e3 * np.asarray(result["end_position_m"])
+        out.append(f"end position [mm]: x={p[0]:.3f} y={p[1]:.3f} z={p[2]:.3f}")
+        out.append("end orientation R (columns: end-frame axes in world):")
+        for row in result["end_rotation"]:
+            out.append("  " + " ".join(f"{v:+.6f}" for v in row))
+        out.append(f"end z axis tilt from base z [deg]: {result['end_tilt_deg']:.4f}")
+        return out
 
 
 def reproduce(arm: Arm, out_dir, quick: bool) -> dict:

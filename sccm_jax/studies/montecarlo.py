@@ -37,6 +37,7 @@ import dataclasses
 import math
 import time
 from pathlib import Path
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -544,67 +545,105 @@ def sensitivity_figure(summary: dict, out_dir: Path) -> list[Path]:
     return [save_figure(fig, Path(out_dir) / "sensitivities.png")]
 
 
-def run_study(
-    study: MonteCarloStudy,
-    arm: Arm,
-    out_dir: Path,
-    config: str = "",
-    mesh=None,
-    progress=None,
-    setup: Setup | None = None,
-) -> dict:
-    """Run the study, write samples.npz, figures and summary.json to `out_dir`; return the
-    summary's results."""
-    from sccm_jax.app import io
+class MonteCarloRun(NamedTuple):
+    """`sccm montecarlo` as a `studies.base.CommandStudy` (run by `app.runner.run_command`):
+    the samples (and sensitivities), samples.npz and the figures. mesh: default every device;
+    progress(done, n) after each chunk; setup: a prepared `Setup` (default: `prepare`)."""
 
-    mesh = sample_mesh() if mesh is None else mesh
-    t0 = time.perf_counter()
-    setup = prepare(study, arm) if setup is None else setup
-    t_plan = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    stamps = []
+    study: MonteCarloStudy
+    arm: Arm
+    config: str = ""
+    mesh: object = None
+    progress: object = None
+    setup: Setup | None = None
+    command: str = "montecarlo"
 
-    def tick(done: int, n: int) -> None:
-        stamps.append((done, time.perf_counter() - t0))
-        if progress is not None:
-            progress(done, n)
+    def _mesh(self):
+        return sample_mesh() if self.mesh is None else self.mesh
 
-    res = run_samples(study, setup, study.samples, study.chunk, mesh, tick)
-    t_samples = time.perf_counter() - t0
-    grads = None
-    t0 = time.perf_counter()
-    n_sens = min(study.sensitivity_samples, study.samples)
-    if n_sens:
-        small = dataclasses.replace(study, batch=min(study.batch, n_sens))
-        grads = run_sensitivities(small, setup, n_sens, min(study.chunk, n_sens), mesh)
-    t_sens = time.perf_counter() - t0
-    summary = summarize(study, arm, res, grads)
-    summary["seconds"] = {"plan": t_plan, "samples": t_samples, "sensitivities": t_sens}
-    summary["samples_per_second"] = study.samples / t_samples  # compilation included
-    if len(stamps) > 1:  # the chunks after the first (compiled) one
-        (n1, t1), (n2, t2) = stamps[0], stamps[-1]
-        summary["samples_per_second_after_first_chunk"] = (n2 - n1) / (t2 - t1)
-    if jax.process_index() != 0:  # multi-host: every process holds the results, one writes
+    def inputs(self) -> dict:
+        from sccm_jax.app import io
+
+        study, arm = self.study, self.arm
+        return io.study_inputs(
+            study,
+            self.config,
+            arm,
+            samples=study.samples,
+            chunk=study.chunk,
+            batch=study.batch,
+            devices=device_summary(self._mesh()),
+            nominal_values=dict(
+                zip(SCALARS, np.asarray(nominal_values(arm)).tolist(), strict=True)
+            ),
+        )
+
+    def run(self) -> dict:
+        study, arm, mesh = self.study, self.arm, self._mesh()
+        t0 = time.perf_counter()
+        setup = prepare(study, arm) if self.setup is None else self.setup
+        t_plan = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        stamps = []
+
+        def tick(done: int, n: int) -> None:
+            stamps.append((done, time.perf_counter() - t0))
+            if self.progress is not None:
+                self.progress(done, n)
+
+        res = run_samples(study, setup, study.samples, study.chunk, mesh, tick)
+        t_samples = time.perf_counter() - t0
+        grads = None
+        t0 = time.perf_counter()
+        n_sens = min(study.sensitivity_samples, study.samples)
+        if n_sens:
+            small = dataclasses.replace(study, batch=min(study.batch, n_sens))
+            grads = run_sensitivities(small, setup, n_sens, min(study.chunk, n_sens), mesh)
+        t_sens = time.perf_counter() - t0
+        seconds = {"plan": t_plan, "samples": t_samples, "sensitivities": t_sens}
+        return {"samples": res, "gradients": grads, "seconds": seconds, "stamps": stamps}
+
+    def summarize(self, raw: dict, seconds: float) -> dict:
+        study, stamps, t = self.study, raw["stamps"], raw["seconds"]
+        summary = summarize(study, self.arm, raw["samples"], raw["gradients"])
+        summary["seconds"] = t
+        summary["samples_per_second"] = study.samples / t["samples"]  # compilation included
+        if len(stamps) > 1:  # the chunks after the first (compiled) one
+            (n1, t1), (n2, t2) = stamps[0], stamps[-1]
+            summary["samples_per_second_after_first_chunk"] = (n2 - n1) / (t2 - t1)
+        raw["summary"] = summary  # the sensitivity figure draws from it
         return summary
-    out_dir = Path(out_dir)
-    io.write_npz(
-        out_dir / "samples.npz",
-        parameter_names=np.asarray(PARAMETERS),
-        **res,
-        **({"clearance_gradients": grads} if grads is not None else {}),
-    )
-    figs = histograms(res, out_dir, f"{study.name}: {study.samples} samples, seed {study.seed}")
-    figs += sensitivity_figure(summary, out_dir)
-    summary["files"] = ["samples.npz", *[Path(f).name for f in figs]]
-    inputs = io.study_inputs(
-        study,
-        config,
-        arm,
-        samples=study.samples,
-        chunk=study.chunk,
-        batch=study.batch,
-        devices=device_summary(mesh),
-        nominal_values=dict(zip(SCALARS, np.asarray(nominal_values(arm)).tolist(), strict=True)),
-    )
-    io.write_summary(out_dir, "montecarlo", inputs, summary)
-    return summary
+
+    def figures(self, raw: dict, out_dir: Path) -> list[str]:
+        from sccm_jax.app import io
+
+        study, res, grads = self.study, raw["samples"], raw["gradients"]
+        out_dir = Path(out_dir)
+        io.write_npz(
+            out_dir / "samples.npz",
+            parameter_names=np.asarray(PARAMETERS),
+            **res,
+            **({"clearance_gradients": grads} if grads is not None else {}),
+        )
+        figs = histograms(res, out_dir, f"{study.name}: {study.samples} samples, seed {study.seed}")
+        figs += sensitivity_figure(raw["summary"], out_dir)
+        return ["samples.npz", *[Path(f).name for f in figs]]
+
+    def lines(self, res: dict) -> list[str]:
+        """What `sccm montecarlo` prints."""
+        study = self.study
+        lo, hi = res["p_contact_wilson95"]
+        p = res["p_contact"]
+        out = [
+            f"study {study.name}: {res['samples']} samples, seed {study.seed}, "
+            f"{res['samples_per_second']:.2f} samples/s",
+            f"P(contact) = {'n/a' if p is None else f'{p:.4f}'} (95 % Wilson [{lo:.4f}, "
+            f"{hi:.4f}]) over {res['simulated']} simulated samples; {res['diverged']} diverged",
+        ]
+        a = res["amplitude_m"]
+        if a is not None:
+            out.append(
+                f"amplitude after entry: median {1e3 * a['median']:.2f} mm, q95 "
+                f"{1e3 * a['q95']:.2f} mm"
+            )
+        return out

@@ -493,31 +493,62 @@ def crossing_figure(sims: dict[str, dict], scenario: SlitScenario, tool_height: 
     return save_figure(fig, path)
 
 
-def run_scenario(arm: Arm, scenario: SlitScenario, out_dir, config: str = "") -> dict:
-    """Simulate the crossing, write series.npz, crossing.png and summary.json; return numbers."""
-    from pathlib import Path
+class SlitRun(NamedTuple):
+    """`sccm slit` as a `studies.base.CommandStudy` (run by `app.runner.run_command`): the
+    crossing, series.npz and crossing.png."""
 
-    from sccm_jax.app import io
+    arm: Arm
+    scenario: SlitScenario
+    config: str = ""
+    command: str = "slit"
 
-    out_dir = Path(out_dir)
-    sim = simulate_crossing(arm, scenario)
-    io.write_npz(
-        out_dir / "series.npz",
-        **{k: sim[k] for k in ("time", "theta", "tool", "tool_plan", "clearances")},
-        body_names=np.asarray(body_names(arm)),
-    )
-    fig = crossing_figure(
-        {"model": sim}, scenario, float(arm.tool_height), out_dir / "crossing.png"
-    )
-    results = crossing_numbers(sim) | {"files": ["series.npz", Path(fig).name]}
-    inputs = {
-        "scenario_file": scenario.source,
-        "scenario": dataclasses.asdict(scenario),
-        "config": config,
-        "arm": arm.name,
-    }
-    io.write_summary(out_dir, "slit", inputs, results)
-    return results
+    def inputs(self) -> dict:
+        return {
+            "scenario_file": self.scenario.source,
+            "scenario": dataclasses.asdict(self.scenario),
+            "config": self.config,
+            "arm": self.arm.name,
+        }
+
+    def run(self) -> dict:
+        return simulate_crossing(self.arm, self.scenario)
+
+    def summarize(self, sim: dict, seconds: float) -> dict:
+        return crossing_numbers(sim)
+
+    def figures(self, sim: dict, out_dir) -> list[str]:
+        from pathlib import Path
+
+        from sccm_jax.app import io
+
+        arm, out_dir = self.arm, Path(out_dir)
+        io.write_npz(
+            out_dir / "series.npz",
+            **{k: sim[k] for k in ("time", "theta", "tool", "tool_plan", "clearances")},
+            body_names=np.asarray(body_names(arm)),
+        )
+        fig = crossing_figure(
+            {"model": sim}, self.scenario, float(arm.tool_height), out_dir / "crossing.png"
+        )
+        return ["series.npz", Path(fig).name]
+
+    def lines(self, res: dict) -> list[str]:
+        """What `sccm slit` prints."""
+        c = res["contact"]
+        first = c["first_contact"]
+        return [
+            f"scenario {self.scenario.name}: {res['steps']} steps in "
+            f"{res['wall_seconds']:.1f} s, simulation {res['failure']}",
+            f"oscillation amplitude after entry {1e3 * res['amplitude_m']:.2f} mm, largest "
+            f"deviation {1e3 * res['max_deviation_m']:.2f} mm, smallest clearance "
+            f"{1e3 * c['smallest_clearance_m']:.2f} mm ({c['smallest_clearance_body']}, "
+            f"{c['smallest_clearance_surface']} surface, t = "
+            f"{c['smallest_clearance_time_s']:.2f} s)",
+            "no contact"
+            if first is None
+            else f"CONTACT: {first['body']} touches the {first['surface']} surface at "
+            f"t = {first['time_s']:.2f} s",
+        ]
 
 
 def _scaled_to(arm: Arm, scenario: SlitScenario, reference: Arm) -> SlitScenario:

@@ -4,9 +4,10 @@ The paper evaluates its stiffness model point by point; here every (configuratio
 sample of a sweep goes through one `jit(vmap(...))` function, in chunks of fixed size so that the
 memory held at once is bounded (the last chunk is padded, so one compilation serves all chunks).
 
-A study is a TOML file (see configs/studies/*.toml and `load_study`); `run_study` writes to its
-output folder: ``results.npz`` (arrays indexed [configuration, tension]), ``results.csv`` (one
-row per sample), figures, and ``summary.json`` (inputs, seed, versions, key numbers).
+A study is a TOML file (see configs/studies/*.toml and `load_study`); `SweepRun` (run by
+`app.runner.run_command`, which writes ``summary.json``: inputs, seed, versions, key numbers)
+writes to its output folder ``results.npz`` (arrays indexed [configuration, tension]),
+``results.csv`` (one row per sample) and the figures.
 
 Assumption (the paper does not say otherwise): "the driving cable tension" of a sweep is the same
 tension in all W driving cables.
@@ -16,7 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -319,33 +320,60 @@ def _csv_rows(res: dict) -> tuple[list[str], np.ndarray]:
     return list(cols), np.stack(list(cols.values()), axis=1)
 
 
-def run_study(arm: Arm, study: Study, out_dir: Path, config: str = "") -> dict:
-    """Evaluate `study` on `arm` and write results.npz, results.csv, figures and summary.json."""
-    import time
+class SweepRun(NamedTuple):
+    """`sccm sweep` as a `studies.base.CommandStudy` (run by `app.runner.run_command`):
+    results.npz, results.csv and the figures."""
 
-    from sccm_jax.app import io, plots
+    arm: Arm
+    study: Study
+    config: str = ""
+    command: str = "sweep"
 
-    out_dir = Path(out_dir)
-    seg, labels = study.configurations(arm)
-    t0 = time.perf_counter()
-    res = evaluate(arm, seg, study.tensions_n, study.n_modes, study.tool, study.chunk_size)
-    seconds = time.perf_counter() - t0
-    io.write_npz(out_dir / "results.npz", **res, labels=np.asarray(labels))
-    header, rows = _csv_rows(res)
-    io.write_csv(out_dir / "results.csv", header, rows)
-    figures = plots.sweep_figures(res, labels, out_dir, f"{study.name}: {TENSION_ASSUMPTION}")
-    n_samples = seg.shape[0] * study.tensions_n.shape[0]
-    results = {
-        "samples": n_samples,
-        "configurations": seg.shape[0],
-        "seconds_including_compilation": seconds,
-        "buckled_samples": int(np.sum(~res["positive_definite"])),
-        "critical_tension_n": {
-            "min": float(np.min(res["critical_tension_n"])),
-            "median": float(np.median(res["critical_tension_n"])),
-        },
-        "files": ["results.npz", "results.csv", *[Path(f).name for f in figures]],
-    }
-    inputs = io.study_inputs(study, config, arm, tension_pattern=TENSION_ASSUMPTION)
-    io.write_summary(out_dir, "sweep", inputs, results)
-    return results
+    def inputs(self) -> dict:
+        from sccm_jax.app import io
+
+        return io.study_inputs(
+            self.study, self.config, self.arm, tension_pattern=TENSION_ASSUMPTION
+        )
+
+    def run(self) -> tuple[np.ndarray, list, dict]:
+        study, arm = self.study, self.arm
+        seg, labels = study.configurations(arm)
+        res = evaluate(arm, seg, study.tensions_n, study.n_modes, study.tool, study.chunk_size)
+        return seg, labels, res
+
+    def summarize(self, raw, seconds: float) -> dict:
+        seg, _, res = raw
+        n_samples = seg.shape[0] * self.study.tensions_n.shape[0]
+        return {
+            "samples": n_samples,
+            "configurations": seg.shape[0],
+            "seconds_including_compilation": seconds,
+            "buckled_samples": int(np.sum(~res["positive_definite"])),
+            "critical_tension_n": {
+                "min": float(np.min(res["critical_tension_n"])),
+                "median": float(np.median(res["critical_tension_n"])),
+            },
+        }
+
+    def figures(self, raw, out_dir: Path) -> list[str]:
+        from sccm_jax.app import io, plots
+
+        _, labels, res = raw
+        out_dir = Path(out_dir)
+        io.write_npz(out_dir / "results.npz", **res, labels=np.asarray(labels))
+        header, rows = _csv_rows(res)
+        io.write_csv(out_dir / "results.csv", header, rows)
+        title = f"{self.study.name}: {TENSION_ASSUMPTION}"
+        figures = plots.sweep_figures(res, labels, out_dir, title)
+        return ["results.npz", "results.csv", *[Path(f).name for f in figures]]
+
+    def lines(self, res: dict) -> list[str]:
+        """What `sccm sweep` prints."""
+        return [
+            f"study {self.study.name}: {res['samples']} samples ({res['configurations']} "
+            f"configurations) in {res['seconds_including_compilation']:.1f} s (compilation "
+            "included)",
+            f"buckled samples (K_theta not positive definite): {res['buckled_samples']}; "
+            f"critical uniform tension min {res['critical_tension_n']['min']:.1f} N",
+        ]

@@ -9,7 +9,9 @@ trajectory is not printed: configs/scenarios/paper_trajectory.toml is an assumed
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -201,6 +203,51 @@ def run(
     npz = save_npz(out_dir / "trajectory.npz", scenario.arm_for(arm), scenario, plan, sim)
     figs = figures(arm, plan, sim, out_dir) if figures_on else []
     return {"numbers": summary_numbers(arm, plan, sim), "files": [npz], "figures": figs}
+
+
+class SimulateStudy(NamedTuple):
+    """`sccm simulate` as a `studies.base.CommandStudy` (run by `app.runner.run_command`):
+    plan + simulate `scenario`; ``trajectory.npz`` and (figures_on) the figures."""
+
+    arm: Arm
+    scenario: dy.Scenario
+    config: str = ""
+    scenario_file: str = ""
+    progress: Callable[[str], None] | None = None
+    figures_on: bool = True
+    command: str = "simulate"
+
+    def inputs(self) -> dict:
+        return {"config": self.config, "scenario": self.scenario_file}
+
+    def run(self):
+        return dy.simulate(self.arm, self.scenario, progress=self.progress)
+
+    def summarize(self, raw, seconds: float) -> dict:
+        return summary_numbers(self.arm, *raw)
+
+    def figures(self, raw, out_dir: Path) -> list[Path]:
+        plan, sim = raw
+        out_dir = Path(out_dir)
+        npz = save_npz(
+            out_dir / "trajectory.npz", self.scenario.arm_for(self.arm), self.scenario, plan, sim
+        )
+        return [npz] + (figures(self.arm, plan, sim, out_dir) if self.figures_on else [])
+
+    def lines(self, n: dict) -> list[str]:
+        """What `sccm simulate` prints."""
+        s = self.scenario.settings
+        return [
+            f"scenario {self.scenario.name}: {n['simulated_s']:.2f} s simulated in "
+            f"{n['wall_s']:.1f} s wall ({s.integrator}, h = {1e3 * s.time_step:g} ms), "
+            f"{n['failure']} failure",
+            f"cable length change max {n['cable_length_change_max_mm']:.1f} mm; driving tension "
+            f"{n['driving_tension_min_n']:.1f}..{n['driving_tension_max_n']:.1f} N (peak at "
+            f"{n['driving_tension_max_time_s']:.1f} s); linkage tension max "
+            f"{n['linkage_tension_max_n']:.1f} N",
+            f"joint deviation from the plan max {n['joint_deviation_max_deg']:.3f} deg; end point "
+            f"deviation max {n['end_deviation_max_mm']:.2f} mm",
+        ]
 
 
 def comparison_rows(numbers: dict) -> list[dict]:

@@ -27,6 +27,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from pathlib import Path
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -460,75 +461,106 @@ def history_figure(study: TuneStudy, res: dict, out_dir: Path) -> Path:
     return save_figure(fig, Path(out_dir) / "history.png")
 
 
-def run_study(study: TuneStudy, arm: Arm, out_dir: Path, config: str = "") -> dict:
-    """Run the study; write history.npz, history.png and summary.json; return the results."""
-    from sccm_jax.app import io
-    from sccm_jax.errors import InputError
+class TuneRun(NamedTuple):
+    """`sccm tune` as a `studies.base.CommandStudy` (run by `app.runner.run_command`)."""
 
-    out_dir = Path(out_dir)
-    if study.objective == "slit":
-        problem = slit_problem(study, arm)
+    study: TuneStudy
+    arm: Arm
+    config: str = ""
+    command: str = "tune"
 
-        def objective(x):
-            return slit_objective(problem, arm, x)
-    else:
-        problem = None
+    def inputs(self) -> dict:
+        from sccm_jax.app import io
 
-        def objective(x):
-            return static_objective(study, arm, x)
+        return io.study_inputs(self.study, self.config, self.arm)
 
-    f0 = float(jax.jit(objective)(jnp.asarray(study.initial)))
-    if not np.isfinite(f0):
-        raise InputError(
-            "initial",
-            f"the objective is not finite at the initial point {study.initial} "
-            "(buckled or diverged): start from a feasible point",
+    def run(self) -> dict:
+        """Adam and the random search on the study's objective, and their constraints."""
+        from sccm_jax.errors import InputError
+
+        study, arm = self.study, self.arm
+        if study.objective == "slit":
+            problem = slit_problem(study, arm)
+
+            def objective(x):
+                return slit_objective(problem, arm, x)
+        else:
+            problem = None
+
+            def objective(x):
+                return static_objective(study, arm, x)
+
+        f0 = float(jax.jit(objective)(jnp.asarray(study.initial)))
+        if not np.isfinite(f0):
+            raise InputError(
+                "initial",
+                f"the objective is not finite at the initial point {study.initial} "
+                "(buckled or diverged): start from a feasible point",
+            )
+        res = optimize(study, arm, objective)
+        x_a, x_s = np.asarray(res["adam"].x), np.asarray(res["search"].x)
+        if problem is None:
+            cons = {
+                "adam": _static_constraints(study, arm, x_a),
+                "random_search": _static_constraints(study, arm, x_s),
+            }
+        else:
+            cons = {
+                "adam": _slit_constraints(problem, arm, study, x_a),
+                "random_search": _slit_constraints(problem, arm, study, x_s),
+            }
+        return res | {"initial_objective": f0, "constraints": cons}
+
+    def summarize(self, res: dict, seconds: float) -> dict:
+        study = self.study
+        x_a, x_s = np.asarray(res["adam"].x), np.asarray(res["search"].x)
+        warm = res.get("seconds_warm", (None, None))
+        return {
+            "objective_name": study.objective,
+            "evaluations": res["evaluations"],
+            "initial_objective": res["initial_objective"],
+            "adam": {
+                "x": dict(zip(study.variable_names, x_a.tolist(), strict=True)),
+                "objective": float(res["adam"].value),
+                "seconds": res["seconds"][0],
+                "seconds_warm": warm[0],
+                "rejected_steps": int(np.sum(~np.asarray(res["adam"].history_accepted))),
+            },
+            "random_search": {
+                "x": dict(zip(study.variable_names, x_s.tolist(), strict=True)),
+                "objective": float(res["search"].value),
+                "seconds": res["seconds"][1],
+                "seconds_warm": warm[1],
+                "infeasible_points": int(np.sum(~np.isfinite(np.asarray(res["search"].values)))),
+            },
+            "constraints": res["constraints"],
+        }
+
+    def figures(self, res: dict, out_dir: Path) -> list[str]:
+        """history.npz (every evaluated point of both optimizers) and history.png."""
+        from sccm_jax.app import io
+
+        out_dir = Path(out_dir)
+        io.write_npz(
+            out_dir / "history.npz",
+            variable_names=np.asarray(self.study.variable_names),
+            adam_x=res["adam"].history_x,
+            adam_value=res["adam"].history_value,
+            adam_accepted=res["adam"].history_accepted,
+            adam_grad_norm=res["adam"].history_grad_norm,
+            search_x=res["search"].points,
+            search_value=res["search"].values,
         )
-    res = optimize(study, arm, objective)
-    x_a, x_s = np.asarray(res["adam"].x), np.asarray(res["search"].x)
-    if problem is None:
-        cons = {
-            "adam": _static_constraints(study, arm, x_a),
-            "random_search": _static_constraints(study, arm, x_s),
-        }
-    else:
-        cons = {
-            "adam": _slit_constraints(problem, arm, study, x_a),
-            "random_search": _slit_constraints(problem, arm, study, x_s),
-        }
-    io.write_npz(
-        out_dir / "history.npz",
-        variable_names=np.asarray(study.variable_names),
-        adam_x=res["adam"].history_x,
-        adam_value=res["adam"].history_value,
-        adam_accepted=res["adam"].history_accepted,
-        adam_grad_norm=res["adam"].history_grad_norm,
-        search_x=res["search"].points,
-        search_value=res["search"].values,
-    )
-    fig = history_figure(study, res, out_dir)
-    warm = res.get("seconds_warm", (None, None))
-    results = {
-        "objective_name": study.objective,
-        "evaluations": res["evaluations"],
-        "initial_objective": f0,
-        "adam": {
-            "x": dict(zip(study.variable_names, x_a.tolist(), strict=True)),
-            "objective": float(res["adam"].value),
-            "seconds": res["seconds"][0],
-            "seconds_warm": warm[0],
-            "rejected_steps": int(np.sum(~np.asarray(res["adam"].history_accepted))),
-        },
-        "random_search": {
-            "x": dict(zip(study.variable_names, x_s.tolist(), strict=True)),
-            "objective": float(res["search"].value),
-            "seconds": res["seconds"][1],
-            "seconds_warm": warm[1],
-            "infeasible_points": int(np.sum(~np.isfinite(np.asarray(res["search"].values)))),
-        },
-        "constraints": cons,
-        "files": ["history.npz", Path(fig).name],
-    }
-    inputs = io.study_inputs(study, config, arm)
-    io.write_summary(out_dir, "tune", inputs, results)
-    return results
+        fig = history_figure(self.study, res, out_dir)
+        return ["history.npz", Path(fig).name]
+
+    def lines(self, res: dict) -> list[str]:
+        """What `sccm tune` prints."""
+        a, r = res["adam"], res["random_search"]
+        study = self.study
+        out = [
+            f"study {study.name} ({study.objective}): {res['evaluations']} model evaluations each"
+        ]
+        out.append(f"  adam:          objective {a['objective']:.6g} in {a['seconds']:.1f} s")
+        out.append(f"  random search: objective {r['objective']:.6g} in {r['seconds']:.1f} s")
+        return out + [f"  constraint {name}: {c}" for name, c in res["constraints"].items()]
