@@ -23,6 +23,7 @@ from test_slit import _scenario_dict
 
 import sccm_jax as sj
 from sccm_jax.app.cli import main
+from sccm_jax.config.fields import read_toml
 from sccm_jax.errors import ConfigError
 from sccm_jax.studies import montecarlo as MC
 from sccm_jax.studies import slit as S
@@ -38,7 +39,7 @@ def _arm_dict():
 
 
 def _study_dict(**changes):
-    data, _ = S.read_toml("configs/studies/slit_mc.toml")
+    data, _ = read_toml("configs/studies/slit_mc.toml")
     data |= {"samples": N_SAMPLES, "chunk": 2, "batch": 2, "sensitivity_samples": 2}
     data |= changes
     return data
