@@ -10,11 +10,12 @@ goes through a vmap of the same width whatever the chunk size and the device cou
 agree to round-off (XLA promises no bit-identity between differently shaped programs; a vmap of
 another width rounds differently, and stiff friction dynamics can amplify a last-bit difference).
 
-Multi-host: start every process with ``jax.distributed.initialize()`` (coordinator address,
-process count and id from the arguments or the cluster's environment) before anything else;
-``jax.devices()`` then lists every device of every host, each process builds the global index
-array for its own shards (`jax.make_array_from_callback`) and the results are gathered to every
-process (`multihost_utils.process_allgather`). See docs/studies.md for the command lines.
+Several processes (hosts): every process calls ``jax.distributed.initialize`` before anything
+else (`app.distributed`); ``jax.devices()`` then lists every device of every process, each
+process builds the global index array for its own shards only (`jax.make_array_from_callback`:
+it draws and runs only those samples) and the results are gathered to every process
+(`multihost_utils.process_allgather`); the sweep goes through the same mapper
+(`sweep.chunked_map`). Only `is_writer` writes files. Command lines: docs/user-guide.md.
 """
 
 from __future__ import annotations
@@ -125,3 +126,13 @@ def device_summary(mesh: Mesh) -> dict:
         "devices": [str(d) for d in devs],
         "process_count": jax.process_count(),
     }
+
+
+# ------------------------------------------------------------------------------------------
+# Several processes (jax.distributed; connected by app/distributed.py)
+# ------------------------------------------------------------------------------------------
+
+
+def is_writer() -> bool:
+    """True on the process that writes the output (process 0; the only one when alone)."""
+    return jax.process_index() == 0

@@ -337,9 +337,10 @@ def test_gradients_match_finite_differences(arm2):
 )
 def test_scenario_errors_name_the_key(change, key):
     import tomllib
-    from pathlib import Path
 
-    data = tomllib.loads(Path(SMALL_SCENARIO).read_text())
+    from sccm_jax.config.fields import resolve_path
+
+    data = tomllib.loads(resolve_path(SMALL_SCENARIO).read_text())
     for table, values in change.items():
         data[table].update(values)
     with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
@@ -383,5 +384,10 @@ def test_sccm_simulate_writes_series_summary_and_figures(arm2, tmp_path, capsys)
         "fig19_21_linkage_tension",
     ):
         assert (out / f"{name}.png").stat().st_size > 1000
+    from PIL import Image
+
+    with Image.open(out / "animation.gif") as gif:  # the rollout, 0.6 s
+        assert gif.n_frames >= 5 and gif.size == (400, 300)
+    assert any(str(f).endswith("animation.gif") for f in summary["results"]["files"])
     bad = ["simulate", "--config", str(config), "--scenario", str(tmp_path / "none.toml")]
     assert main(bad) == 2 and "file not found" in capsys.readouterr().err

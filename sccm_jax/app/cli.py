@@ -46,6 +46,39 @@ def parse_floats(text: str, name: str, count: int | None = None) -> np.ndarray:
     return vals
 
 
+def write_animation(args: argparse.Namespace, arm, rollout: Path, out: Path) -> Path | None:
+    """`render.animate_file` of a saved rollout into `out` (unless --no-animation); one line."""
+    if getattr(args, "no_animation", False):
+        return None
+    import time
+
+    from sccm_jax.app import render
+
+    start = time.perf_counter()
+    res = render.animate_file(arm, rollout, out)
+    how = res["backend"] + (" (no OpenGL: matplotlib fallback)" if res["fallback_reason"] else "")
+    print(
+        f"animation {res['path']}: {res['frames']} frames, {how}, "
+        f"{time.perf_counter() - start:.1f} s"
+    )
+    return res["path"]
+
+
+def _animation_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--no-animation", action="store_true", help="skip the GIF of the rollout (animation.gif)"
+    )
+
+
+def _phase(args: argparse.Namespace, label: str, *inputs):
+    """A progress phase of this command: heartbeat lines, ETA from its last run with the same
+    config, inputs and --quick (app.progress)."""
+    from sccm_jax.app.progress import phase
+
+    quick = "quick" if getattr(args, "quick", False) else "full"
+    return phase(label, key=":".join([args.command, str(args.config), *map(str, inputs), quick]))
+
+
 def out_dir(args: argparse.Namespace) -> Path:
     return Path(args.out) if args.out else Path("out") / args.command
 
@@ -91,7 +124,6 @@ def cmd_kinematics(args: argparse.Namespace) -> int:
 
 
 def _export_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("-o", "--output", default="arm.xml", help="MJCF file to write (default arm.xml)")
     p.add_argument("--no-tool", action="store_true", help="leave out the end tool body")
     p.add_argument(
         "--springs",
@@ -102,7 +134,9 @@ def _export_args(p: argparse.ArgumentParser) -> None:
 
 
 @command(
-    "export-mjcf", "write a MuJoCo MJCF model (opens in python -m mujoco.viewer)", _export_args
+    "export-mjcf",
+    "write the arm as MuJoCo MJCF, <out>/arm.xml (python -m mujoco.viewer --mjcf FILE)",
+    _export_args,
 )
 def cmd_export_mjcf(args: argparse.Namespace) -> int:
     import mujoco
@@ -112,20 +146,26 @@ def cmd_export_mjcf(args: argparse.Namespace) -> int:
     from sccm_jax.model import mjcf
 
     arm = sj.load_arm(args.config)
-    rest = None
-    if args.springs:
-        rest = mjcf.pretensioned_rest_lengths(arm)
-    xml = mjcf.export_mjcf(arm, tool=not args.no_tool, springs=args.springs, tendon_rest=rest)
+    xml = mjcf.export_mjcf(arm, tool=not args.no_tool, springs=args.springs)
     model = mujoco.MjModel.from_xml_string(xml)  # compile before writing: never a broken file
-    io.write_text(Path(args.output), xml)
+    path = out_dir(args) / "arm.xml"
+    io.write_text(path, xml)
     io.write_summary(
         out_dir(args),
         "export-mjcf",
         {"config": args.config, "tool": not args.no_tool, "springs": args.springs},
-        {"file": args.output, "nq": model.nq, "nbody": model.nbody, "ntendon": model.ntendon},
+        {
+            "file": str(path),
+            "nq": model.nq,
+            "nbody": model.nbody,
+            "ntendon": model.ntendon,
+            "nu": model.nu,
+            "timestep_s": model.opt.timestep,
+        },
     )
     print(
-        f"wrote {args.output}: {model.nbody - 1} bodies, {model.nq} hinges, {model.ntendon} tendons"
+        f"wrote {path}: {model.nbody - 1} bodies, {model.nq} hinges, {model.ntendon} "
+        f"tendons, {model.nu} motors, step {1e3 * model.opt.timestep:g} ms"
     )
     return 0
 
@@ -136,11 +176,14 @@ def cmd_export_mjcf(args: argparse.Namespace) -> int:
 
 
 def _sweep_args(p: argparse.ArgumentParser) -> None:
+    from sccm_jax.app import distributed
+
     p.add_argument(
         "--study",
         required=True,
         help="study TOML, e.g. configs/studies/tension_sweep.toml (output: out/sweep)",
     )
+    distributed.add_arguments(p)
 
 
 @command(
@@ -150,13 +193,17 @@ def _sweep_args(p: argparse.ArgumentParser) -> None:
 )
 def cmd_sweep(args: argparse.Namespace) -> int:
     import sccm_jax as sj
+    from sccm_jax.app import distributed
     from sccm_jax.app.runner import print_result, run_command
     from sccm_jax.studies.sweep import SweepRun, load_study
 
+    distributed.initialize_from_args(args)
     study = load_study(args.study)
     arm = sj.load_arm(args.config)
     out = out_dir(args)
-    print_result(run_command(SweepRun(arm, study, args.config), out), out)
+    with _phase(args, f"sweep {study.name}", args.study):
+        res = run_command(SweepRun(arm, study, args.config), out)
+    print_result(res, out)
     return 0
 
 
@@ -172,6 +219,7 @@ def _simulate_args(p: argparse.ArgumentParser) -> None:
         help="trajectory scenario TOML (waypoints, integrator, step; output: out/simulate)",
     )
     p.add_argument("--no-figures", action="store_true", help="skip the Fig. 12-21 figures")
+    _animation_arg(p)
 
 
 @command("simulate", "plan and simulate a task trajectory (Sec. 5.4, Fig. 10-21)", _simulate_args)
@@ -187,7 +235,16 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     study = SimulateStudy(
         arm, scenario, args.config, args.scenario, print_progress, not args.no_figures
     )
-    print_result(run_command(study, out), out)
+
+    def animation(out: Path) -> list:
+        path = write_animation(
+            args, scenario.arm_for(arm), out / "trajectory.npz", out / "animation.gif"
+        )
+        return [path] if path else []
+
+    with _phase(args, f"simulate {scenario.name} (compilation included)", args.scenario):
+        res = run_command(study, out, extras=animation)
+    print_result(res, out)
     return 0
 
 
@@ -203,6 +260,7 @@ def _slit_args(p: argparse.ArgumentParser) -> None:
         help="slit-crossing scenario TOML (output: out/slit)",
     )
     p.add_argument("--quick", action="store_true", help="the scenario's [quick] horizon and step")
+    _animation_arg(p)
 
 
 @command(
@@ -216,7 +274,10 @@ def cmd_slit(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario, quick=args.quick)
     arm = sj.load_arm(args.config)
     out = out_dir(args)
-    print_result(run_command(SlitRun(arm, scenario, args.config), out), out)
+    with _phase(args, f"slit crossing {scenario.name} (compilation included)", args.scenario):
+        res = run_command(SlitRun(arm, scenario, args.config), out)
+    write_animation(args, arm, out / "series.npz", out / "animation.gif")
+    print_result(res, out)
     return 0
 
 
@@ -231,14 +292,15 @@ def _montecarlo_args(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--quick", action="store_true", help="use the scenario's [quick] settings")
     p.add_argument(
-        "--distributed",
-        action="store_true",
-        help="multi-host: call jax.distributed.initialize() first (cluster auto-detection, or "
-        "--coordinator/--num-processes/--process-id); results are gathered, process 0 writes",
+        "--animate-sample",
+        default=None,
+        metavar="I",
+        help="also simulate sample I again and write sample_I.npz and sample_I.gif "
+        "('worst': the sample with the smallest clearance)",
     )
-    p.add_argument("--coordinator", default=None, help="host:port of process 0 (--distributed)")
-    p.add_argument("--num-processes", type=int, default=None, help="processes (--distributed)")
-    p.add_argument("--process-id", type=int, default=None, help="this process (--distributed)")
+    from sccm_jax.app import distributed
+
+    distributed.add_arguments(p)
 
 
 @command(
@@ -250,17 +312,12 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     import dataclasses
 
     import sccm_jax as sj
+    from sccm_jax.app import distributed
     from sccm_jax.app.runner import print_result, run_command
-    from sccm_jax.studies.montecarlo import MonteCarloRun, load_study
+    from sccm_jax.batch import is_writer
+    from sccm_jax.studies.montecarlo import MonteCarloRun, load_study, prepare
 
-    if args.distributed:
-        import jax
-
-        jax.distributed.initialize(
-            coordinator_address=args.coordinator,
-            num_processes=args.num_processes,
-            process_id=args.process_id,
-        )
+    distributed.initialize_from_args(args)
     arm = sj.load_arm(args.config)
     study = load_study(args.study, arm)
     changes = {
@@ -280,12 +337,55 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     study = dataclasses.replace(study, quick=study.quick or args.quick, **changes)
     out = out_dir(args)
 
-    def progress(done: int, n: int) -> None:
-        print(f"  {done}/{n} samples", file=sys.stderr, flush=True)
+    from sccm_jax.app.progress import Progress
 
-    res = run_command(MonteCarloRun(study, arm, args.config, progress=progress), out)
-    print_result(res, out)
+    bar = Progress("samples (the first chunk includes compilation)", study.samples)
+
+    def progress(done: int, n: int) -> None:
+        bar.update(done, n)
+
+    n_sens = min(study.sensitivity_samples, study.samples)
+    sens_bar = Progress("sensitivities (reverse mode, first chunk compiles)", max(n_sens, 1))
+    setup = prepare(study, arm)
+    writer = is_writer()
+    study_run = MonteCarloRun(
+        study,
+        arm,
+        args.config,
+        progress=progress if writer else None,
+        setup=setup,
+        sensitivity_progress=(lambda done, n: sens_bar.update(done, n)) if writer else None,
+    )
+    print_result(run_command(study_run, out), out)
+    if writer and args.animate_sample is not None:
+        _animate_sample(args, study, setup, out)
     return 0
+
+
+def _animate_sample(args, study, setup, out: Path) -> None:
+    """Simulate one Monte-Carlo sample again (its series are not kept) and animate it."""
+    from sccm_jax.app import io
+    from sccm_jax.app.progress import phase
+    from sccm_jax.studies.montecarlo import sample_rollout
+    from sccm_jax.studies.slit import SLIT_FIELDS
+
+    if args.animate_sample == "worst":
+        with np.load(out / "samples.npz") as z:
+            clearance = np.where(z["failure"] == 0, z["min_clearance"], np.inf)
+        index = int(np.argmin(clearance))
+    else:
+        try:
+            index = int(args.animate_sample)
+        except ValueError:
+            raise InputError("--animate-sample", "a sample index or 'worst'") from None
+    if not 0 <= index < study.samples:
+        raise InputError("--animate-sample", f"sample {index} is not in 0..{study.samples - 1}")
+    with phase(f"sample {index}: simulating it again (compilation included)"):
+        r = sample_rollout(study, setup, index)
+    path = out / f"sample_{index}.npz"
+    slit = {f"slit_{f}": np.asarray(getattr(r["slit"], f)) for f in SLIT_FIELDS}
+    io.write_npz(path, time=r["time"], theta=r["theta"], **slit)
+    write_animation(args, r["arm"], path, out / f"sample_{index}.gif")
 
 
 def _tune_args(p: argparse.ArgumentParser) -> None:
@@ -304,7 +404,9 @@ def cmd_tune(args: argparse.Namespace) -> int:
     arm = sj.load_arm(args.config)
     study = load_study(args.study, arm, steps=args.steps, seed=args.seed, quick=args.quick)
     out = out_dir(args)
-    print_result(run_command(TuneRun(study, arm, config=args.config), out), out)
+    with _phase(args, f"tune {study.name}: Adam and the random search", args.study):
+        res = run_command(TuneRun(study, arm, config=args.config), out)
+    print_result(res, out)
     return 0
 
 
@@ -340,7 +442,9 @@ def cmd_identify(args: argparse.Namespace) -> int:
     arm = sj.load_arm(args.config)
     problem = load_problem(args.targets, arm, quick=args.quick, steps=args.steps)
     out = out_dir(args)
-    print_result(run_command(IdentifyStudy(arm, problem, args.config), out), out)
+    with _phase(args, f"identify {problem.name}", args.targets):
+        res = run_command(IdentifyStudy(arm, problem, args.config), out)
+    print_result(res, out)
     return 0
 
 
@@ -364,12 +468,98 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 # ------------------------------------------------------------------------------------------
+# sccm configs, sccm replay
+# ------------------------------------------------------------------------------------------
+
+
+def _configs_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("name", nargs="?", help="a packaged config to print or copy, e.g. paper")
+    p.add_argument("--copy", metavar="DEST", help="copy NAME to DEST (a file or a folder) to edit")
+    p.add_argument("--force", action="store_true", help="overwrite DEST if it exists")
+
+
+@command("configs", "list the packaged config files; print or copy one out to edit", _configs_args)
+def cmd_configs(args: argparse.Namespace) -> int:
+    from sccm_jax.app import io
+    from sccm_jax.config import resources
+
+    if args.name is None:
+        if args.copy:
+            raise InputError("--copy", "name the config to copy: sccm configs NAME --copy DEST")
+        print(f"packaged configs (in {resources.packaged_root()}):")
+        for name in resources.packaged_configs():
+            print(f"  {name.removesuffix('.toml'):32s} {resources.description(name)}")
+        print(
+            "pass a name or a path to --config (arms), --scenario or --study; "
+            "copy one out to edit: sccm configs NAME --copy DEST"
+        )
+        return 0
+    src = resources.packaged_path(args.name)
+    if src is None:
+        raise InputError("name", f"no packaged config {args.name!r} (sccm configs lists them)")
+    if not args.copy:
+        sys.stdout.write(src.read_text())
+        return 0
+    dest = Path(args.copy)
+    if dest.is_dir():
+        dest = dest / src.name
+    if dest.exists() and not args.force:
+        raise InputError("--copy", f"{dest} exists (--force overwrites it)")
+    io.write_text(dest, src.read_text())
+    print(
+        f"copied {args.name} to {dest}: edit it, then pass --config {dest} (or --study/--scenario)"
+    )
+    return 0
+
+
+def _replay_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("file", help="a saved rollout: trajectory.npz (simulate) or series.npz (slit)")
+    p.add_argument("--speed", type=float, default=1.0, help="playback speed (x real time)")
+    p.add_argument("--loop", action="store_true", help="play again until the window is closed")
+    p.add_argument(
+        "--animation", metavar="FILE", help="write a .gif or .mp4 instead of opening the viewer"
+    )
+
+
+@command(
+    "replay", "replay a saved rollout in the MuJoCo viewer (or write an animation)", _replay_args
+)
+def cmd_replay(args: argparse.Namespace) -> int:
+    import sccm_jax as sj
+    from sccm_jax.app import render
+
+    arm = sj.load_arm(args.config)
+    if args.speed <= 0:
+        raise InputError("--speed", f"must be positive, got {args.speed}")
+    if args.animation:
+        rollout = render.load_rollout(args.file)
+        res = render.render_rollout(
+            arm,
+            rollout["time"],
+            rollout["theta"],
+            args.animation,
+            slit=rollout["slit"],
+            speed=args.speed,
+        )
+        print(
+            f"wrote {res['path']}: {res['frames']} frames, {res['width']} x {res['height']} "
+            f"({res['backend']} renderer)"
+        )
+        return 0
+    render.replay(args.file, arm, speed=args.speed, loop=args.loop)
+    return 0
+
+
+# ------------------------------------------------------------------------------------------
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from sccm_jax import __version__
+
     parser = argparse.ArgumentParser(
         prog="sccm", description="Differentiable simulator of cable-driven continuous manipulators"
     )
+    parser.add_argument("--version", action="version", version=f"sccm_jax {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name, (add_args, _, help_text) in _COMMANDS.items():
         p = sub.add_parser(name, help=help_text, description=help_text)
@@ -378,6 +568,15 @@ def build_parser() -> argparse.ArgumentParser:
         )
         p.add_argument("--out", default=None, help=f"output folder (default out/{name})")
         p.add_argument("--debug", action="store_true", help="show full tracebacks on errors")
+        p.add_argument(
+            "--no-cache",
+            action="store_true",
+            help="no persistent compilation cache (default: on, in $XDG_CACHE_HOME/sccm_jax/jax "
+            "or ~/.cache/sccm_jax/jax; SCCM_NO_CACHE=1 also turns it off)",
+        )
+        p.add_argument(
+            "--quiet", action="store_true", help="no progress lines (results and errors only)"
+        )
         add_args(p)
     return parser
 
@@ -397,6 +596,10 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     args = build_parser().parse_args(_join_negative_values(argv))
     _, handler, _ = _COMMANDS[args.command]
+    from sccm_jax.app import compile_cache, progress
+
+    compile_cache.setup(no_cache=args.no_cache)
+    progress.set_quiet(args.quiet)
     try:
         return handler(args)
     except (SccmError, OSError) as e:

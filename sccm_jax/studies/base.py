@@ -108,3 +108,35 @@ class CommandResult(NamedTuple):
     lines: list[str]
     seconds: float
     raw: Any = None
+
+
+# Text of a command's printed lines (`CommandStudy.lines`)
+
+
+def failure_text(failure: str) -> str:
+    """'no failure' or 'FAILED: <reason>' (a rollout's failure field is "none" or the reason)."""
+    return "no failure" if failure in ("none", "", None) else f"FAILED: {failure}"
+
+
+def number_text(v) -> str:
+    return f"{v:.4g}" if isinstance(v, float) else str(v)
+
+
+def describe(values: dict) -> str:
+    """One line of `key value` pairs for people: underscores to spaces, lists joined, yes/no."""
+    parts = []
+    for key, v in values.items():
+        if isinstance(v, bool):
+            text = "yes" if v else "no"
+        elif isinstance(v, dict):
+            text = ", ".join(f"{k} {_describe_value(x)}" for k, x in v.items())
+        else:
+            text = _describe_value(v)
+        parts.append(f"{key.replace('_', ' ')}: {text}")
+    return "; ".join(parts)
+
+
+def _describe_value(v) -> str:
+    if isinstance(v, list | tuple):
+        return "none" if not v else "[" + ", ".join(number_text(x) for x in v) + "]"
+    return number_text(v)

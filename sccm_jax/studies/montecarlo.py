@@ -22,7 +22,7 @@ Parameters (each optional; absent = nominal):
 Sample i draws from ``fold_in(fold_in(PRNGKey(seed), i), parameter index)``: its parameters
 depend on (seed, i) only, not on the chunk size, the device count or the number of samples (the
 first 100 samples of a 1000-sample run are those of the 100-sample run); results agree to
-round-off across chunkings and devices (`sharding.map_samples`).
+round-off across chunkings, devices and processes (`batch.map_samples`).
 
 Sensitivities: ``d min_clearance / d p`` by reverse-mode autodiff through the whole rollout
 for the first `sensitivity_samples` samples, per parameter p of the scalar vector below (for
@@ -43,7 +43,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sccm_jax.batch import device_summary, map_samples, sample_mesh
+from sccm_jax.batch import chunk_size, device_summary, map_samples, sample_mesh
 from sccm_jax.config.fields import Fields, read_toml
 from sccm_jax.model.arm import Arm
 from sccm_jax.model.clearance import body_names
@@ -360,7 +360,7 @@ class Setup:
 
 
 def _sample(settings: Settings, data, index):
-    """Per-sample model for `sharding.map_samples`: (Draw.values, CrossingMetrics) of sample i."""
+    """Per-sample model for `batch.map_samples`: (Draw.values, CrossingMetrics) of sample i."""
     dist, arm, crossing = data
     d = draw(dist, arm, index)
     return d.values, crossing_sample(perturbed_arm(arm, d.values, d), crossing, settings)
@@ -394,12 +394,29 @@ def run_samples(
     return {"values": values, **metrics._asdict()}
 
 
+def sample_rollout(study: MonteCarloStudy, setup: Setup, index: int) -> dict:
+    """The rollout of sample `index` (the same draw as in `run_samples`): time (K,) [s], theta
+    (K, 2N) [rad], the slit and the sample's arm; for its animation."""
+    from sccm_jax.studies.slit import _rollout_jit
+
+    d = draw(distributions(study), setup.arm, jnp.asarray(index, dtype=jnp.int32))
+    arm = perturbed_arm(setup.arm, d.values, d)
+    theta, _, _ = _rollout_jit(arm, setup.crossing, setup.settings)
+    return {
+        "time": np.asarray(setup.crossing.time),
+        "theta": np.asarray(theta),
+        "slit": setup.crossing.slit,
+        "arm": arm,
+    }
+
+
 def run_sensitivities(
-    study: MonteCarloStudy, setup: Setup, n: int, chunk: int, mesh=None
+    study: MonteCarloStudy, setup: Setup, n: int, chunk: int, mesh=None, progress=None
 ) -> np.ndarray:
-    """(n, 8) gradients of the smallest clearance for samples 0 .. n - 1."""
+    """(n, 8) gradients of the smallest clearance for samples 0 .. n - 1; progress(done, n)
+    after each chunk."""
     data = (distributions(study), setup.arm, setup.crossing)
-    return map_samples(_sensitivity, n, chunk, data, setup.settings, mesh, None, study.batch)
+    return map_samples(_sensitivity, n, chunk, data, setup.settings, mesh, progress, study.batch)
 
 
 def summarize(study: MonteCarloStudy, arm: Arm, res: dict, grads: np.ndarray | None) -> dict:
@@ -512,8 +529,12 @@ def histograms(res: dict, out_dir: Path, title: str) -> list[Path]:
             [(SLIT_TOLERANCE_MM, "tolerance 6 mm", "r")],
         ),
     ]
+    from matplotlib.ticker import MaxNLocator
+
+    bins = int(np.clip(2 * np.sqrt(max(int(np.sum(ok)), 1)), 5, 30))
     for ax, (key, label, marks) in zip(axes, panels, strict=True):
-        ax.hist(1e3 * np.asarray(res[key])[ok], bins=30, color="tab:blue", alpha=0.8)
+        ax.hist(1e3 * np.asarray(res[key])[ok], bins=bins, color="tab:blue", alpha=0.8)
+        ax.yaxis.set_major_locator(MaxNLocator(integer=True))  # counts: whole samples
         for x, text, color in marks:
             ax.axvline(x, color=color, ls="--", label=text)
         ax.set_xlabel(label)
@@ -545,10 +566,27 @@ def sensitivity_figure(summary: dict, out_dir: Path) -> list[Path]:
     return [save_figure(fig, Path(out_dir) / "sensitivities.png")]
 
 
+def sample_sizes(samples: int, chunk: int, batch: int, devices: int) -> dict:
+    """What `run_study` computes for `samples`: N samples cost N, so a batch wider than one
+    device's share of the samples is narrowed to that share (results agree with the wider batch
+    to round-off, sharding.py); the last chunk's padding (``samples_computed - samples``) is
+    computed and dropped."""
+    used = min(batch, -(-samples // devices))
+    size = chunk_size(min(chunk, samples), used, devices)
+    return {
+        "samples": samples,
+        "samples_computed": -(-samples // size) * size,
+        "batch_requested": batch,
+        "batch_used": used,
+    }
+
+
 class MonteCarloRun(NamedTuple):
     """`sccm montecarlo` as a `studies.base.CommandStudy` (run by `app.runner.run_command`):
     the samples (and sensitivities), samples.npz and the figures. mesh: default every device;
-    progress(done, n) after each chunk; setup: a prepared `Setup` (default: `prepare`)."""
+    progress(done, n) after each chunk (sensitivity_progress: of the sensitivities); setup: a
+    prepared `Setup` (default: `prepare`). A batch wider than one device's share of the
+    samples is narrowed to it (`sample_sizes`)."""
 
     study: MonteCarloStudy
     arm: Arm
@@ -556,15 +594,24 @@ class MonteCarloRun(NamedTuple):
     mesh: object = None
     progress: object = None
     setup: Setup | None = None
+    sensitivity_progress: object = None
     command: str = "montecarlo"
 
     def _mesh(self):
         return sample_mesh() if self.mesh is None else self.mesh
 
+    def _sizes(self) -> dict:
+        s = self.study
+        return sample_sizes(s.samples, s.chunk, s.batch, self._mesh().devices.size)
+
+    def _sized(self) -> MonteCarloStudy:
+        """The study with the batch it runs with (`sample_sizes`)."""
+        return dataclasses.replace(self.study, batch=self._sizes()["batch_used"])
+
     def inputs(self) -> dict:
         from sccm_jax.app import io
 
-        study, arm = self.study, self.arm
+        study, arm = self._sized(), self.arm
         return io.study_inputs(
             study,
             self.config,
@@ -579,7 +626,7 @@ class MonteCarloRun(NamedTuple):
         )
 
     def run(self) -> dict:
-        study, arm, mesh = self.study, self.arm, self._mesh()
+        study, arm, mesh = self._sized(), self.arm, self._mesh()
         t0 = time.perf_counter()
         setup = prepare(study, arm) if self.setup is None else self.setup
         t_plan = time.perf_counter() - t0
@@ -598,16 +645,20 @@ class MonteCarloRun(NamedTuple):
         n_sens = min(study.sensitivity_samples, study.samples)
         if n_sens:
             small = dataclasses.replace(study, batch=min(study.batch, n_sens))
-            grads = run_sensitivities(small, setup, n_sens, min(study.chunk, n_sens), mesh)
+            grads = run_sensitivities(
+                small, setup, n_sens, min(study.chunk, n_sens), mesh, self.sensitivity_progress
+            )
         t_sens = time.perf_counter() - t0
         seconds = {"plan": t_plan, "samples": t_samples, "sensitivities": t_sens}
         return {"samples": res, "gradients": grads, "seconds": seconds, "stamps": stamps}
 
     def summarize(self, raw: dict, seconds: float) -> dict:
-        study, stamps, t = self.study, raw["stamps"], raw["seconds"]
+        study, stamps, t = self._sized(), raw["stamps"], raw["seconds"]
         summary = summarize(study, self.arm, raw["samples"], raw["gradients"])
         summary["seconds"] = t
         summary["samples_per_second"] = study.samples / t["samples"]  # compilation included
+        n_sens = min(study.sensitivity_samples, study.samples)
+        summary["sizes"] = self._sizes() | {"sensitivity_samples": n_sens}
         if len(stamps) > 1:  # the chunks after the first (compiled) one
             (n1, t1), (n2, t2) = stamps[0], stamps[-1]
             summary["samples_per_second_after_first_chunk"] = (n2 - n1) / (t2 - t1)
@@ -634,12 +685,27 @@ class MonteCarloRun(NamedTuple):
         study = self.study
         lo, hi = res["p_contact_wilson95"]
         p = res["p_contact"]
+        sizes, sec = res["sizes"], res["seconds"]
+        padded = sizes["samples_computed"] - sizes["samples"]
         out = [
             f"study {study.name}: {res['samples']} samples, seed {study.seed}, "
-            f"{res['samples_per_second']:.2f} samples/s",
-            f"P(contact) = {'n/a' if p is None else f'{p:.4f}'} (95 % Wilson [{lo:.4f}, "
-            f"{hi:.4f}]) over {res['simulated']} simulated samples; {res['diverged']} diverged",
+            f"{res['samples_per_second']:.2f} samples/s ({sec['samples']:.1f} s, compilation "
+            "included)"
         ]
+        if sizes["batch_used"] != sizes["batch_requested"] or padded:
+            out.append(
+                f"  batch {sizes['batch_used']} per device (study: {sizes['batch_requested']}); "
+                f"{sizes['samples_computed']} computed, {padded} padding samples dropped"
+            )
+        if sizes["sensitivity_samples"]:
+            out.append(
+                f"  sensitivities (reverse mode) of the first {sizes['sensitivity_samples']} "
+                f"samples: {sec['sensitivities']:.1f} s"
+            )
+        out.append(
+            f"P(contact) = {'n/a' if p is None else f'{p:.4f}'} (95 % Wilson [{lo:.4f}, "
+            f"{hi:.4f}]) over {res['simulated']} simulated samples; {res['diverged']} diverged"
+        )
         a = res["amplitude_m"]
         if a is not None:
             out.append(

@@ -29,6 +29,7 @@ from sccm_jax.sim.crossing import (
 )
 from sccm_jax.sim.planning import aligned_posture
 from sccm_jax.sim.rollout import FAILURES
+from sccm_jax.studies.base import failure_text
 
 __all__ = [  # re-exported: the scenario (config.slit) and the crossing model (sim.crossing)
     "Crossing",
@@ -45,6 +46,8 @@ __all__ = [  # re-exported: the scenario (config.slit) and the crossing model (s
     "start_equilibrium",
     "tool_track",
 ]
+
+SLIT_FIELDS = ("origin", "axis", "normal", "gap", "depth", "thickness")  # of `clearance.Slit`
 
 # ------------------------------------------------------------------------------------------
 # One crossing: series, report, figure (Fig. 23)
@@ -79,6 +82,7 @@ def simulate_crossing(arm: Arm, scenario: SlitScenario, crossing: Crossing | Non
         "tool": np.asarray(_track_jit(arm, cr.slit, theta)),
         "tool_plan": np.asarray(cr.tool_plan),
         "clearances": clear,
+        "slit": cr.slit,
         "metrics": metrics,
         "contact": contact_report(time, clear, body_names(arm)),
         "planned_contact": contact_report(time, plan_clear, body_names(arm)),
@@ -135,7 +139,8 @@ def crossing_figure(sims: dict[str, dict], scenario: SlitScenario, tool_height: 
     ax.set_xlabel("X: along the slit from the mouth [mm]")
     ax.set_ylabel("Y: height above the lower surface [mm]")
     ax.set_title(f"slit crossing ({scenario.name}): {gap:.0f} mm gap, safety lines in red")
-    ax.legend(fontsize=8, loc="best")
+    # legends beside the panels: inside, "best" still covered the curves
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     for (label, sim), color in zip(sims.items(), ("tab:blue", "tab:green"), strict=False):
         dev = 1e3 * (sim["tool"][:, 1] - sim["tool_plan"][:, 1])
         axes[1].plot(sim["time"], dev, color=color, label=label)
@@ -154,8 +159,21 @@ def crossing_figure(sims: dict[str, dict], scenario: SlitScenario, tool_height: 
     axes[2].set_xlabel("time [s]")
     for a in axes[1:]:
         a.grid(alpha=0.3)
-        a.legend(fontsize=8)
+        a.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     return save_figure(fig, path)
+
+
+def write_series(path, arm: Arm, sim: dict):
+    """series.npz of a `simulate_crossing` result, with the slit's plates (for `sccm replay`
+    and the animation)."""
+    from sccm_jax.app import io
+
+    return io.write_npz(
+        path,
+        **{k: sim[k] for k in ("time", "theta", "tool", "tool_plan", "clearances")},
+        body_names=np.asarray(body_names(arm)),
+        **{f"slit_{f}": np.asarray(getattr(sim["slit"], f)) for f in SLIT_FIELDS},
+    )
 
 
 class SlitRun(NamedTuple):
@@ -184,14 +202,8 @@ class SlitRun(NamedTuple):
     def figures(self, sim: dict, out_dir) -> list[str]:
         from pathlib import Path
 
-        from sccm_jax.app import io
-
         arm, out_dir = self.arm, Path(out_dir)
-        io.write_npz(
-            out_dir / "series.npz",
-            **{k: sim[k] for k in ("time", "theta", "tool", "tool_plan", "clearances")},
-            body_names=np.asarray(body_names(arm)),
-        )
+        write_series(out_dir / "series.npz", arm, sim)
         fig = crossing_figure(
             {"model": sim}, self.scenario, float(arm.tool_height), out_dir / "crossing.png"
         )
@@ -203,7 +215,7 @@ class SlitRun(NamedTuple):
         first = c["first_contact"]
         return [
             f"scenario {self.scenario.name}: {res['steps']} steps in "
-            f"{res['wall_seconds']:.1f} s, simulation {res['failure']}",
+            f"{res['wall_seconds']:.1f} s, {failure_text(res['failure'])}",
             f"oscillation amplitude after entry {1e3 * res['amplitude_m']:.2f} mm, largest "
             f"deviation {1e3 * res['max_deviation_m']:.2f} mm, smallest clearance "
             f"{1e3 * c['smallest_clearance_m']:.2f} mm ({c['smallest_clearance_body']}, "
@@ -255,6 +267,7 @@ def reproduce(arm: Arm, out_dir, quick: bool, reference: Arm | None = None) -> d
         "mu = 0": simulate_crossing(arm.replace(hole_mu=jnp.zeros(())), scenario, crossing),
     }
     fig = crossing_figure(sims, scenario, float(arm.tool_height), out_dir / "crossing.png")
+    write_series(out_dir / "series.npz", arm, next(iter(sims.values())))  # with friction
     numbers = {k: crossing_numbers(s) for k, s in sims.items()}
     io.write_json(
         out_dir / "slit_crossing.json",

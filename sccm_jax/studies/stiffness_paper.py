@@ -37,13 +37,20 @@ from sccm_jax.model.stiffness import (
     joint_stiffness_parts,
     plane_ellipses,
     principal_stiffness,
+    slack_limit,
 )
 from sccm_jax.studies import paper
 from sccm_jax.studies.base import paper_row as _row
 
 EXACT = "exact model"
 FLIPPED = "sign-flipped active term (not physical: what stiffening would require)"
-WRENCH_TWIST = ["v_x", "v_y", "v_z", "w_x", "w_y", "w_z"]
+WRENCH_TWIST = ["v_x", "v_y", "v_z", "w_x", "w_y", "w_z"]  # columns of K_e (twist)
+WRENCH = ["f_x", "f_y", "f_z", "m_x", "m_y", "m_z"]  # rows of K_e (wrench)
+SLACK_NOTE = (
+    "the stiffness model is bilateral (k_y counted for every driving cable at any tension); "
+    "it holds only while every cable stays taut: K_e at tension F is valid for end forces below "
+    "this limit (linear estimate, any direction), and at 0 N for none"
+)
 
 
 def entry_units() -> np.ndarray:
@@ -88,9 +95,12 @@ def fig7(arm: Arm, out_dir, quick: bool = False) -> dict:
     paper_eigs = np.linalg.eigvalsh(k_paper)
     units = entry_units()
 
+    closeness = float(
+        np.max(np.abs(np.asarray(ell_model.values) / np.asarray(ell_passive.values) - 1.0))
+    )
     sets = {
-        f"model, {tension[0]:.0f} N per cable": ell_model,
         "model, 0 N (passive)": ell_passive,
+        f"model, {tension[0]:.0f} N per cable (semi-axes within {closeness:.1%} of 0 N)": ell_model,
         "paper Eq. 35 (same procedure)": ell_paper,
     }
     figures = [
@@ -108,6 +118,7 @@ def fig7(arm: Arm, out_dir, quick: bool = False) -> dict:
             out_dir / "end_stiffness_matrices.png",
             "K_e: rows f_x f_y f_z m_x m_y m_z, columns v_x v_y v_z w_x w_y w_z",
             labels=WRENCH_TWIST,
+            row_labels=WRENCH,
         ),
     ]
     rel_fro = float(np.linalg.norm(k_model - k_paper) / np.linalg.norm(k_paper))
@@ -135,6 +146,11 @@ def fig7(arm: Arm, out_dir, quick: bool = False) -> dict:
                 for label, v in sets.items()
             },
             "critical_uniform_tension_n": crit,
+            "slack_force_n": es.slack.force,
+            "slack_force_direction": es.slack.force_direction,
+            "slack_moment_nm": es.slack.moment,
+            "slack_cable": es.slack.force_cable,
+            "slack_note": SLACK_NOTE,
             "relative_frobenius_difference": rel_fro,
         },
     )
@@ -176,6 +192,13 @@ def fig7(arm: Arm, out_dir, quick: bool = False) -> dict:
             " ".join(f"{v:.3g}" for v in np.asarray(principal.values)),
             "",
             "eigenvalues of a mixed-unit matrix (the paper's sigma definition)",
+        ),
+        _row(
+            f"validity: smallest end force that slackens a driving cable at {tension[0]:.0f} N [N]",
+            "not discussed",
+            _g(float(es.slack.force), 3),
+            f"moment {_g(float(es.slack.moment), 3)} N m, cable {int(es.slack.force_cable)}",
+            SLACK_NOTE,
         ),
         _row(
             "critical uniform driving tension at Eq. 33 [N] (K_theta loses PD)",
@@ -232,6 +255,12 @@ def _log_sigma_scaled(arm, theta, tension, active_scale):
     return end_stiffness_matrix(end_jacobian(arm, theta), k)[1]
 
 
+def _slack_curve(arm: Arm, theta, tensions):
+    """`SlackLimit` (exact model) at uniform tensions (T,); NaN where buckled."""
+    fn = jax.jit(jax.vmap(lambda f: slack_limit(arm, theta, f)))
+    return jax.tree.map(np.asarray, fn(jnp.asarray(tensions)))
+
+
 def fig8_table3(arm: Arm, out_dir, quick: bool = False) -> dict:
     """sigma(F) / sigma(0) over 0-1000 N at Eq. 33 (Fig. 8) and the Table 3 ratios."""
     out_dir = Path(out_dir)
@@ -243,6 +272,7 @@ def fig8_table3(arm: Arm, out_dir, quick: bool = False) -> dict:
     exact = _log_sigma_curves(arm, theta, grid, 1.0)
     flipped = _log_sigma_curves(arm, theta, grid, -1.0)
     crit = float(jax.jit(critical_tension)(arm, theta, 1.0))
+    slack = _slack_curve(arm, theta, grid)
     at = {float(t): i for i, t in enumerate(grid)}
     ratio = {lab: np.exp(c - c[at[0.0]]) for lab, c in ((EXACT, exact), (FLIPPED, flipped))}
     # diagnostic: how large a (sign-flipped) active term reproduces the paper's 1000 N ratio
@@ -290,6 +320,11 @@ def fig8_table3(arm: Arm, out_dir, quick: bool = False) -> dict:
             "ratio_exact": ratio[EXACT],
             "ratio_sign_flipped": ratio[FLIPPED],
             "critical_uniform_tension_n": crit,
+            "slack_force_n": slack.force,
+            "slack_moment_nm": slack.moment,
+            "slack_force_direction": slack.force_direction,
+            "slack_cable": slack.force_cable,
+            "slack_note": SLACK_NOTE,
             "paper_table3": table,
             "diagnostic_flipped_active_scale_for_paper_1000n": scale,
             "diagnostic_scaled_ratios": scaled,
@@ -318,6 +353,20 @@ def fig8_table3(arm: Arm, out_dir, quick: bool = False) -> dict:
                 "right direction, but |sum F H| (~F d/2 per cable and joint) is small against "
                 "the passive G^T k G + K_c",
                 key=paper.KEY_TABLE3_RATIO.format(tension=float(t)),
+            )
+        )
+    for t in (0.0, *points):
+        f_s = float(slack.force[at[float(t)]])
+        rows.append(
+            _row(
+                f"validity: smallest end force that slackens a driving cable at {t:.0f} N [N]",
+                "not discussed",
+                _g(f_s, 3) if np.isfinite(f_s) else f"buckled (F > {crit:.0f} N)",
+                ""
+                if not np.isfinite(f_s) or t == 0
+                else f"moment {_g(float(slack.moment[at[float(t)]]), 3)} N m, "
+                f"cable {int(slack.force_cable[at[float(t)]])}",
+                SLACK_NOTE if t == 0 else "as above",
             )
         )
     rows.append(

@@ -333,7 +333,11 @@ class SweepRun(NamedTuple):
         from sccm_jax.app import io
 
         return io.study_inputs(
-            self.study, self.config, self.arm, tension_pattern=TENSION_ASSUMPTION
+            self.study,
+            self.config,
+            self.arm,
+            tension_pattern=TENSION_ASSUMPTION,
+            processes=jax.process_count(),
         )
 
     def run(self) -> tuple[np.ndarray, list, dict]:

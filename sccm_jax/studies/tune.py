@@ -39,6 +39,7 @@ from sccm_jax.model.kinematics import joint_angles
 from sccm_jax.model.modal import natural_frequencies
 from sccm_jax.model.stiffness import critical_tension, directional_stiffness, end_stiffness
 from sccm_jax.sim.optim import adam, log_barrier, random_search
+from sccm_jax.studies.base import describe, number_text
 from sccm_jax.studies.slit import (
     Crossing,
     crossing_sample,
@@ -563,4 +564,8 @@ class TuneRun(NamedTuple):
         ]
         out.append(f"  adam:          objective {a['objective']:.6g} in {a['seconds']:.1f} s")
         out.append(f"  random search: objective {r['objective']:.6g} in {r['seconds']:.1f} s")
-        return out + [f"  constraint {name}: {c}" for name, c in res["constraints"].items()]
+        for name, label in (("adam", "adam"), ("random_search", "random search")):
+            x = ", ".join(f"{k} = {number_text(v)}" for k, v in res[name]["x"].items())
+            out.append(f"  {label} result: {x}")
+            out.append(f"    {describe(res['constraints'][name])}")
+        return out
