@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sccm_jax.app import interrupt
 from sccm_jax.config.arm import DEFAULT_CONFIG
 from sccm_jax.errors import InputError, SccmError
 
@@ -260,6 +261,13 @@ def _slit_args(p: argparse.ArgumentParser) -> None:
         help="slit-crossing scenario TOML (output: out/slit)",
     )
     p.add_argument("--quick", action="store_true", help="the scenario's [quick] horizon and step")
+    p.add_argument(
+        "--plan",
+        choices=("open_loop", "compensated"),
+        default="open_loop",
+        help="compensated: also the friction-aware plan (feedforward + refinement, the "
+        "scenario's [compensation] table), in results['compensated']",
+    )
     _animation_arg(p)
 
 
@@ -275,7 +283,7 @@ def cmd_slit(args: argparse.Namespace) -> int:
     arm = sj.load_arm(args.config)
     out = out_dir(args)
     with _phase(args, f"slit crossing {scenario.name} (compilation included)", args.scenario):
-        res = run_command(SlitRun(arm, scenario, args.config), out)
+        res = run_command(SlitRun(arm, scenario, args.config, plan=args.plan), out)
     write_animation(args, arm, out / "series.npz", out / "animation.gif")
     print_result(res, out)
     return 0
@@ -297,6 +305,12 @@ def _montecarlo_args(p: argparse.ArgumentParser) -> None:
         metavar="I",
         help="also simulate sample I again and write sample_I.npz and sample_I.gif "
         "('worst': the sample with the smallest clearance)",
+    )
+    p.add_argument(
+        "--plan",
+        choices=("open_loop", "compensated"),
+        default=None,
+        help="override the study's plan (compensated: friction-aware plan of the nominal arm)",
     )
     from sccm_jax.app import distributed
 
@@ -335,6 +349,8 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
         if v < (0 if k in ("seed", "sensitivity_samples") else 1):
             raise InputError(f"--{k.replace('_', '-')}", f"must not be {v}")
     study = dataclasses.replace(study, quick=study.quick or args.quick, **changes)
+    if args.plan is not None:
+        study = dataclasses.replace(study, plan=args.plan)
     out = out_dir(args)
 
     from sccm_jax.app.progress import Progress
@@ -592,7 +608,29 @@ def _join_negative_values(argv: list[str]) -> list[str]:
     return out
 
 
+def check_common_options(args: argparse.Namespace) -> None:
+    """Options shared by several commands, checked before anything is loaded or computed:
+    ``--out`` (not empty, not an existing file), ``--seed`` (0 .. 2**32 - 1, as in a study
+    file), ``--samples`` (1 .. config.fields.SAMPLES_MAX)."""
+    from sccm_jax.config.fields import SAMPLES_MAX, SEED_MAX
+
+    out = getattr(args, "out", None)
+    if out is not None:
+        if not out.strip():
+            raise InputError("--out", "must not be empty (leave it out for the default)")
+        if Path(out).exists() and not Path(out).is_dir():
+            raise InputError("--out", f"{out} exists and is not a folder")
+    seed = getattr(args, "seed", None)
+    if seed is not None and not 0 <= seed <= SEED_MAX:
+        raise InputError("--seed", f"must be an integer in [0, 2**32 - 1], got {seed}")
+    samples = getattr(args, "samples", None)
+    if samples is not None and not 1 <= samples <= SAMPLES_MAX:
+        raise InputError("--samples", f"must be in [1, {SAMPLES_MAX:g}], got {samples}")
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run one command; exit status 0 on success, 2 on bad input, 130 / 143 when interrupted
+    by SIGINT / SIGTERM (sccm_jax/app/interrupt.py: immediate, complete files only)."""
     argv = sys.argv[1:] if argv is None else argv
     args = build_parser().parse_args(_join_negative_values(argv))
     _, handler, _ = _COMMANDS[args.command]
@@ -600,16 +638,21 @@ def main(argv: list[str] | None = None) -> int:
 
     compile_cache.setup(no_cache=args.no_cache)
     progress.set_quiet(args.quiet)
+    ours = interrupt.install(f"sccm {args.command}")
     try:
-        return handler(args)
+        check_common_options(args)
+        from sccm_jax.app import io
+
+        with io.run_folder(out_dir(args), args.command):
+            return handler(args)
     except (SccmError, OSError) as e:
         if args.debug:
             raise
         print(f"sccm {args.command}: error: {e}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print(f"sccm {args.command}: interrupted", file=sys.stderr)
-        return 130
+    finally:
+        if ours:  # called in-process (tests): give the caller its handlers back
+            interrupt.uninstall()
 
 
 if __name__ == "__main__":

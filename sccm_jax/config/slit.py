@@ -9,7 +9,8 @@ import numpy as np
 
 from sccm_jax.config.fields import Fields, read_toml
 from sccm_jax.errors import ConfigError, InputError
-from sccm_jax.sim.rollout import INTEGRATORS, Settings
+from sccm_jax.sim.compensation import CompensationOptions
+from sccm_jax.sim.rollout import DEFAULT_INTEGRATOR, FRICTION_LAWS, INTEGRATORS, Settings
 
 # ------------------------------------------------------------------------------------------
 # The scenario: slit placement and approach path
@@ -41,6 +42,7 @@ class SlitScenario:
     settle_time: float
     settings: Settings
     source: str
+    compensation: CompensationOptions = CompensationOptions()
 
     @property
     def horizon(self) -> float:
@@ -53,7 +55,10 @@ _SCENARIO_TIMES = {"duration_s", "settle_s", "time_step_s", "output_every", "jac
 def scenario_from_dict(data: dict, source: str = "<dict>", quick: bool = False) -> SlitScenario:
     """Validate a parsed scenario mapping; `quick` applies its ``[quick]`` overrides."""
     top = Fields(
-        data, source, "", {"name", "description", "slit", "approach", "simulation", "quick"}
+        data,
+        source,
+        "",
+        {"name", "description", "slit", "approach", "simulation", "quick", "compensation"},
     )
     name = top.string("name")
     sl = top.table(
@@ -67,10 +72,21 @@ def scenario_from_dict(data: dict, source: str = "<dict>", quick: bool = False) 
         required=True,
     )
     sim = top.table(
-        "simulation", {"integrator", "time_step_s", "output_every", "jacobian_every", "tool"}
+        "simulation",
+        {
+            "integrator",
+            "time_step_s",
+            "output_every",
+            "jacobian_every",
+            "tool",
+            "friction_law",
+            "rho_inf",
+        },
     )
-    fast = top.table("quick", _SCENARIO_TIMES)
+    fast = top.table("quick", _SCENARIO_TIMES | _COMPENSATION_STEPS)
     over = fast.data if quick else {}
+    if fast.data and not quick:  # the [quick] variant is validated the same way, in every mode
+        scenario_from_dict(data, source, quick=True)
 
     def timed(table: Fields, key: str, **kw):
         return (
@@ -91,7 +107,11 @@ def scenario_from_dict(data: dict, source: str = "<dict>", quick: bool = False) 
         direction = tuple(d / np.linalg.norm(d))
     try:
         settings = Settings(
-            integrator=sim.string("integrator", "linear_implicit_euler", tuple(INTEGRATORS)),
+            integrator=sim.string("integrator", DEFAULT_INTEGRATOR, tuple(INTEGRATORS)),
+            friction_law=sim.string("friction_law", None, FRICTION_LAWS)
+            if sim.has("friction_law")
+            else None,
+            rho_inf=sim.number("rho_inf", Settings.rho_inf, lo=0.0),
             time_step=timed(sim, "time_step_s", default=Settings.time_step, above=0.0),
             output_every=timed(sim, "output_every", default=10, lo=1, integer=True),
             jacobian_every=timed(sim, "jacobian_every", default=1, lo=1, integer=True),
@@ -115,6 +135,47 @@ def scenario_from_dict(data: dict, source: str = "<dict>", quick: bool = False) 
         settle_time=timed(ap, "settle_s", lo=0.0),
         settings=settings,
         source=source,
+        compensation=_compensation_options(top, Fields(over, source, "quick")),
+    )
+
+
+_COMPENSATION_STEPS = {"refine_steps", "recovery_steps"}
+
+
+def _compensation_options(top: Fields, quick: Fields) -> CompensationOptions:
+    """The ``[compensation]`` table (`compensation.CompensationOptions`; defaults where absent),
+    with the ``[quick]`` overrides of its step counts."""
+    t = top.table(
+        "compensation",
+        {
+            "common_tension_n",
+            "inertia",
+            "gauss_newton_iterations",
+            "n_knots",
+            "learning_rate",
+            "bound_m",
+            "barrier_weight",
+        }
+        | _COMPENSATION_STEPS,
+    )
+    d = CompensationOptions()
+    steps = {
+        k: (quick if quick.has(k) else t).number(k, getattr(d, k), lo=0, integer=True)
+        for k in sorted(_COMPENSATION_STEPS)
+    }
+    return CompensationOptions(
+        common_tension=t.number("common_tension_n", above=0.0)
+        if t.has("common_tension_n")
+        else None,
+        inertia=t.boolean("inertia", d.inertia),
+        gauss_newton_iterations=t.number(
+            "gauss_newton_iterations", d.gauss_newton_iterations, lo=0, integer=True
+        ),
+        n_knots=t.number("n_knots", d.n_knots, lo=4, integer=True),
+        learning_rate=t.number("learning_rate", d.learning_rate, above=0.0),
+        bound=t.number("bound_m", d.bound, above=0.0),
+        barrier_weight=t.number("barrier_weight", d.barrier_weight, above=0.0),
+        **steps,
     )
 
 

@@ -24,8 +24,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from sccm_jax.errors import InputError, PhysicalFailure
+from sccm_jax.model import linalg
 from sccm_jax.model.arm import Arm, driving_cable_stiffness
 from sccm_jax.model.cables import cable_forces, rest_lengths, sliding_array
+from sccm_jax.model.checks import vector
 from sccm_jax.model.friction import capstan_factors, hole_shortening, hole_wrap_angles
 from sccm_jax.model.kinematics import (
     cable_lengths,
@@ -62,12 +64,7 @@ class Equilibrium(NamedTuple):
 
 
 def _vector(x, shape, name):
-    x = jnp.asarray(x, dtype=jnp.float64)
-    if x.shape != shape:
-        raise InputError(name, f"must have shape {shape}, got {x.shape}")
-    if not isinstance(x, jax.core.Tracer) and not np.all(np.isfinite(np.asarray(x))):
-        raise InputError(name, "must be finite (got NaN or inf)")
-    return x
+    return vector(x, shape, name)
 
 
 def sliding_since(arm: Arm, theta, previous, slide_length) -> jax.Array:
@@ -77,9 +74,15 @@ def sliding_since(arm: Arm, theta, previous, slide_length) -> jax.Array:
     return jnp.tanh(hole_shortening(arm, change) / slide_length)
 
 
-def static_residual(arm: Arm, theta, motor, external_wrench=None, sliding=None) -> jax.Array:
-    """(2N,) force imbalance ``tau_cable + J^T w`` at rest [N m] (zero at an equilibrium)."""
+def static_residual(
+    arm: Arm, theta, motor, external_wrench=None, sliding=None, joint_load=None
+) -> jax.Array:
+    """(2N,) force imbalance ``tau_cable + J^T w + tau_load`` at rest [N m] (zero at an
+    equilibrium); joint_load: an optional generalized force tau_load (2N,) [N m], e.g. the
+    d'Alembert force ``-(M theta_dd + bias)`` of a planned motion."""
     tau = cable_forces(arm, theta, None, motor, sliding=sliding)
+    if joint_load is not None:
+        tau = tau + joint_load
     if external_wrench is None:
         return tau
     return tau + end_jacobian(arm, theta).T @ external_wrench
@@ -106,6 +109,7 @@ def equilibrium(
     tol: float = 1e-9,
     max_iter: int = 60,
     max_step: float = 0.05,
+    joint_load=None,
 ) -> Equilibrium:
     """Static equilibrium of the arm under motor take-up `motor` (W,) [m] and an end wrench.
 
@@ -113,8 +117,10 @@ def equilibrium(
     start (default: straight). sliding: imposed kappa (scalar, (W,), (W, N, 2)); previous:
     configuration (2N,) of the preceding quasi-static step, kappa from the motion since then
     (module doc); at most one of the two; neither: frictionless. tol: on max |residual| [N m].
-    max_step: cap on max |Newton step| [rad]. Pure and jit/vmap compatible (a `lax.while_loop`;
-    not reverse-differentiable); check ``converged`` or call ``.raise_if_failed()``.
+    max_step: cap on max |Newton step| [rad]. joint_load: constant generalized force (2N,)
+    [N m] added to the balance (`static_residual`). Pure and jit/vmap compatible (a
+    `lax.while_loop`; not reverse-differentiable); check ``converged`` or call
+    ``.raise_if_failed()``.
     """
     n2 = 2 * arm.n_joints
     motor = _vector(motor, (arm.n_cables,), "motor")
@@ -135,7 +141,7 @@ def equilibrium(
         return sliding_array(arm, 0.0)
 
     def residual(theta):
-        return static_residual(arm, theta, motor, wrench, kappa(theta))
+        return static_residual(arm, theta, motor, wrench, kappa(theta), joint_load)
 
     def merit(r):
         return jnp.max(jnp.abs(r))
@@ -145,7 +151,7 @@ def equilibrium(
     def body(carry):
         theta, r, it, _ = carry
         jac = jax.jacfwd(residual)(theta)
-        step = jnp.linalg.solve(jac, -r)
+        step = linalg.solve(jac, -r)
         step = step * jnp.minimum(1.0, max_step / jnp.max(jnp.abs(step)))
         trials = theta + alphas[:, None] * step
         r_trials = jax.vmap(residual)(trials)
@@ -263,7 +269,7 @@ def holding_tensions(
         # balance: -(unit_s @ F) + load_s = 0  (tau = -sum F g); other cables already set
         rhs = load[s] - unit[s] @ tension
         system = jnp.concatenate([unit[s][:, own], jnp.full((1, own.size), 1.0 / own.size)])
-        pinv = jnp.linalg.pinv(system)
+        pinv = linalg.pinv(system)
         p = pinv @ jnp.concatenate([rhs, jnp.zeros(1)])
         q = pinv @ jnp.array([0.0, 0.0, 1.0])
         low = jnp.where(q > 0, (lo[own] - p) / q, jnp.where(q < 0, (hi[own] - p) / q, -jnp.inf))

@@ -13,6 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from sccm_jax.errors import ConfigError, InputError, PhysicalFailure
+from sccm_jax.model import linalg
 from sccm_jax.model.arm import Arm
 from sccm_jax.model.clearance import (
     Slit,
@@ -149,7 +150,7 @@ def start_equilibrium(arm: Arm, theta: jax.Array, motor: jax.Array):
     def residual(th):
         return static_residual(arm, th, motor)
 
-    theta = theta0 - jnp.linalg.solve(jax.jacfwd(residual)(theta0), residual(theta0))
+    theta = theta0 - linalg.solve(jax.jacfwd(residual)(theta0), residual(theta0))
     return theta, eq.residual_norm
 
 

@@ -44,7 +44,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from sccm_jax.batch import chunk_size, device_summary, map_samples, sample_mesh
-from sccm_jax.config.fields import Fields, read_toml
+from sccm_jax.config.fields import SAMPLES_MAX, Fields, read_toml
+from sccm_jax.config.fields import seed as config_seed
 from sccm_jax.model.arm import Arm
 from sccm_jax.model.clearance import body_names
 from sccm_jax.sim.rollout import FAILURES, Settings
@@ -133,6 +134,7 @@ class MonteCarloStudy:
     quick: bool
     parameters: tuple[tuple[str, Distribution], ...]
     source: str
+    plan: str = "open_loop"  # or "compensated": the friction-aware plan of the nominal arm
 
     def distribution(self, name: str) -> Distribution | None:
         return dict(self.parameters).get(name)
@@ -149,7 +151,9 @@ _STUDY_KEYS = {
     "sensitivity_samples",
     "quick",
     "parameters",
+    "plan",
 }
+PLANS = ("open_loop", "compensated")
 _SCALAR_KEYS = {
     "distribution",
     "mean",
@@ -160,6 +164,19 @@ _SCALAR_KEYS = {
     "relative_low",
     "relative_high",
 }
+
+
+# Largest factor on a nominal value a distribution may reach (uniform high, normal mean + 4 std):
+# a robustness study perturbs an arm, it does not replace it (mu = 1e29 is a typo, and gives
+# "P(contact) = 0" of an arm that cannot move).
+MAX_FACTOR = 10.0
+# Largest spread of the field errors: 10 mm of hole position, 0.5 rad of disc clocking.
+_FIELD_MAX = {"std_m": 1e-2, "std_rad": 0.5}
+
+
+def _reach_checked(t: Fields, key: str, reach: float) -> None:
+    if reach > MAX_FACTOR:
+        raise t.error(key, f"reaches {reach:.3g} x the nominal value (at most {MAX_FACTOR:g} x)")
 
 
 def _scalar_distribution(t: Fields, nominal: float | None) -> Distribution:
@@ -180,6 +197,7 @@ def _scalar_distribution(t: Fields, nominal: float | None) -> Distribution:
             raise t.error("std", "must be >= 0")
         if mean - 4 * std <= 0:
             raise t.error("std", "mean - 4 std must stay positive (a physical quantity)")
+        _reach_checked(t, "mean" if t.has("mean") else "std", mean + 4 * std)
         return Distribution("normal", mean=mean, std=std)
     if t.has("low") or t.has("high"):
         low, high = absolute("low"), absolute("high")
@@ -187,12 +205,13 @@ def _scalar_distribution(t: Fields, nominal: float | None) -> Distribution:
         low, high = t.number("relative_low", above=0.0), t.number("relative_high", above=0.0)
     if not 0 < low <= high:
         raise t.error("low", f"need 0 < low <= high, got factors {low}, {high}")
+    _reach_checked(t, "high" if t.has("high") else "relative_high", high)
     return Distribution("uniform", low=low, high=high)
 
 
 def _field_distribution(t: Fields, unit_key: str) -> Distribution:
     t.string("distribution", choices=("normal",))
-    return Distribution("normal", mean=0.0, std=t.number(unit_key, lo=0.0))
+    return Distribution("normal", mean=0.0, std=t.number(unit_key, lo=0.0, hi=_FIELD_MAX[unit_key]))
 
 
 def study_from_dict(data: dict, arm: Arm, source: str = "<dict>") -> MonteCarloStudy:
@@ -220,14 +239,15 @@ def study_from_dict(data: dict, arm: Arm, source: str = "<dict>") -> MonteCarloS
         name=name,
         description=top.string("description", ""),
         scenario=top.string("scenario"),
-        samples=top.number("samples", lo=1, integer=True),
-        seed=top.number("seed", 0, lo=0, integer=True),
+        samples=top.number("samples", lo=1, integer=True, hi=SAMPLES_MAX),
+        seed=config_seed(top.get("seed", 0), top.source, top.key("seed")),
         chunk=top.number("chunk", 256, lo=1, integer=True),
         batch=top.number("batch", 16, lo=1, integer=True),
         sensitivity_samples=top.number("sensitivity_samples", 0, lo=0, integer=True),
         quick=top.boolean("quick", False),
         parameters=tuple(dists),
         source=source,
+        plan=top.string("plan", "open_loop", PLANS),
     )
 
 
@@ -378,9 +398,20 @@ def _sensitivity(settings: Settings, data, index):
 
 
 def prepare(study: MonteCarloStudy, arm: Arm, scenario=None) -> Setup:
-    """Load the study's scenario (or take `scenario`) and plan the crossing on the nominal arm."""
+    """Load the study's scenario (or take `scenario`) and plan the crossing on the nominal arm.
+
+    ``study.plan == "compensated"``: the motors follow the friction-aware plan
+    (`refinement.compensate_crossing` with the scenario's ``[compensation]`` options), made
+    once for the nominal arm; every sample replays it.
+    """
     sc = load_scenario(study.scenario, quick=study.quick) if scenario is None else scenario
-    return Setup(arm, prepare_crossing(arm, sc), sc.settings)
+    crossing = prepare_crossing(arm, sc)
+    if study.plan == "compensated":
+        from sccm_jax.studies.refinement import compensate_crossing
+
+        comp = compensate_crossing(arm, crossing, sc.settings, sc.compensation)
+        crossing = crossing._replace(motor=jnp.asarray(comp["compensated"]))
+    return Setup(arm, crossing, sc.settings)
 
 
 def run_samples(
@@ -655,6 +686,7 @@ class MonteCarloRun(NamedTuple):
     def summarize(self, raw: dict, seconds: float) -> dict:
         study, stamps, t = self._sized(), raw["stamps"], raw["seconds"]
         summary = summarize(study, self.arm, raw["samples"], raw["gradients"])
+        summary["plan"] = study.plan
         summary["seconds"] = t
         summary["samples_per_second"] = study.samples / t["samples"]  # compilation included
         n_sens = min(study.sensitivity_samples, study.samples)
@@ -688,9 +720,9 @@ class MonteCarloRun(NamedTuple):
         sizes, sec = res["sizes"], res["seconds"]
         padded = sizes["samples_computed"] - sizes["samples"]
         out = [
-            f"study {study.name}: {res['samples']} samples, seed {study.seed}, "
-            f"{res['samples_per_second']:.2f} samples/s ({sec['samples']:.1f} s, compilation "
-            "included)"
+            f"study {study.name} ({study.plan} plan): {res['samples']} samples, seed "
+            f"{study.seed}, {res['samples_per_second']:.2f} samples/s ({sec['samples']:.1f} s, "
+            "compilation included)"
         ]
         if sizes["batch_used"] != sizes["batch_requested"] or padded:
             out.append(

@@ -14,6 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from sccm_jax.config.slit import SlitScenario, load_scenario, scenario_from_dict
+from sccm_jax.errors import InputError
 from sccm_jax.model.arm import Arm
 from sccm_jax.model.clearance import body_names, contact_report, trajectory_clearances
 from sccm_jax.sim.crossing import (
@@ -127,7 +128,8 @@ def crossing_figure(sims: dict[str, dict], scenario: SlitScenario, tool_height: 
     gap = 1e3 * scenario.gap
     first = next(iter(sims.values()))
     ax.plot(1e3 * first["tool_plan"][:, 0], 1e3 * first["tool_plan"][:, 1], "k:", label="plan")
-    for (label, sim), color in zip(sims.items(), ("tab:blue", "tab:green"), strict=False):
+    colors = ("tab:blue", "tab:green", "tab:orange")
+    for (label, sim), color in zip(sims.items(), colors, strict=False):
         x, y = 1e3 * sim["tool"][:, 0], 1e3 * sim["tool"][:, 1]
         ax.plot(x, y, color=color, label=f"tool centre ({label})")
         ax.plot(x, y + half, "--", color=color, lw=0.8)
@@ -141,7 +143,7 @@ def crossing_figure(sims: dict[str, dict], scenario: SlitScenario, tool_height: 
     ax.set_title(f"slit crossing ({scenario.name}): {gap:.0f} mm gap, safety lines in red")
     # legends beside the panels: inside, "best" still covered the curves
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
-    for (label, sim), color in zip(sims.items(), ("tab:blue", "tab:green"), strict=False):
+    for (label, sim), color in zip(sims.items(), colors, strict=False):
         dev = 1e3 * (sim["tool"][:, 1] - sim["tool_plan"][:, 1])
         axes[1].plot(sim["time"], dev, color=color, label=label)
         clear = 1e3 * sim["clearances"].min(axis=2)
@@ -163,26 +165,50 @@ def crossing_figure(sims: dict[str, dict], scenario: SlitScenario, tool_height: 
     return save_figure(fig, path)
 
 
-def write_series(path, arm: Arm, sim: dict):
+def write_series(path, arm: Arm, sim: dict, **extra):
     """series.npz of a `simulate_crossing` result, with the slit's plates (for `sccm replay`
-    and the animation)."""
+    and the animation) and the `extra` arrays."""
     from sccm_jax.app import io
 
     return io.write_npz(
         path,
         **{k: sim[k] for k in ("time", "theta", "tool", "tool_plan", "clearances")},
+        **extra,
         body_names=np.asarray(body_names(arm)),
         **{f"slit_{f}": np.asarray(getattr(sim["slit"], f)) for f in SLIT_FIELDS},
     )
 
 
+def compensated_simulations(arm: Arm, scenario: SlitScenario, crossing: Crossing) -> dict:
+    """The compensated plan of the crossing (`refinement.compensate_crossing`, the scenario's
+    ``[compensation]`` options) and its simulations: ``{"feedforward": sim, "compensated": sim,
+    "method": numbers}`` (``compensated`` is the feedforward when no refinement ran)."""
+    from sccm_jax.studies.refinement import compensate_crossing, compensation_numbers
+
+    comp = compensate_crossing(arm, crossing, scenario.settings, scenario.compensation)
+    out = {"method": compensation_numbers(comp)}
+    for key in ("feedforward", "compensated"):
+        motor = jnp.asarray(comp[key])
+        out[key] = simulate_crossing(arm, scenario, crossing._replace(motor=motor))
+    return out
+
+
+PLANS = ("open_loop", "compensated")
+
+
 class SlitRun(NamedTuple):
     """`sccm slit` as a `studies.base.CommandStudy` (run by `app.runner.run_command`): the
-    crossing, series.npz and crossing.png."""
+    crossing, series.npz and crossing.png.
+
+    plan "compensated": also the friction-aware plan (`compensated_simulations`); its numbers go
+    to ``results["compensated"]`` (with ``feedforward_only`` and ``method``), the figure shows
+    open loop against compensated, series.npz gets ``tool_compensated``.
+    """
 
     arm: Arm
     scenario: SlitScenario
     config: str = ""
+    plan: str = "open_loop"
     command: str = "slit"
 
     def inputs(self) -> dict:
@@ -191,29 +217,47 @@ class SlitRun(NamedTuple):
             "scenario": dataclasses.asdict(self.scenario),
             "config": self.config,
             "arm": self.arm.name,
+            "plan": self.plan,
         }
 
     def run(self) -> dict:
-        return simulate_crossing(self.arm, self.scenario)
+        if self.plan not in PLANS:
+            raise InputError("plan", f"must be 'open_loop' or 'compensated', got {self.plan!r}")
+        crossing = prepare_crossing(self.arm, self.scenario)
+        sim = simulate_crossing(self.arm, self.scenario, crossing)
+        comp = None
+        if self.plan == "compensated":
+            comp = compensated_simulations(self.arm, self.scenario, crossing)
+        return {"sim": sim, "compensated": comp}
 
-    def summarize(self, sim: dict, seconds: float) -> dict:
-        return crossing_numbers(sim)
+    def summarize(self, raw: dict, seconds: float) -> dict:
+        results = crossing_numbers(raw["sim"])
+        comp = raw["compensated"]
+        if comp is not None:
+            results["compensated"] = crossing_numbers(comp["compensated"]) | {
+                "feedforward_only": crossing_numbers(comp["feedforward"]),
+                "method": comp["method"],
+            }
+        return results
 
-    def figures(self, sim: dict, out_dir) -> list[str]:
+    def figures(self, raw: dict, out_dir) -> list[str]:
         from pathlib import Path
 
-        arm, out_dir = self.arm, Path(out_dir)
-        write_series(out_dir / "series.npz", arm, sim)
-        fig = crossing_figure(
-            {"model": sim}, self.scenario, float(arm.tool_height), out_dir / "crossing.png"
-        )
+        arm, out_dir, sim, comp = self.arm, Path(out_dir), raw["sim"], raw["compensated"]
+        sims, extra = {"open loop": sim}, {}
+        if comp is not None:
+            sims["compensated"] = comp["compensated"]
+            extra = {"tool_compensated": comp["compensated"]["tool"]}
+        write_series(out_dir / "series.npz", arm, sim, **extra)
+        height = float(arm.tool_height)
+        fig = crossing_figure(sims, self.scenario, height, out_dir / "crossing.png")
         return ["series.npz", Path(fig).name]
 
     def lines(self, res: dict) -> list[str]:
         """What `sccm slit` prints."""
         c = res["contact"]
         first = c["first_contact"]
-        return [
+        out = [
             f"scenario {self.scenario.name}: {res['steps']} steps in "
             f"{res['wall_seconds']:.1f} s, {failure_text(res['failure'])}",
             f"oscillation amplitude after entry {1e3 * res['amplitude_m']:.2f} mm, largest "
@@ -226,6 +270,19 @@ class SlitRun(NamedTuple):
             else f"CONTACT: {first['body']} touches the {first['surface']} surface at "
             f"t = {first['time_s']:.2f} s",
         ]
+        for label, r in (
+            ("feedforward only", res.get("compensated", {}).get("feedforward_only")),
+            ("compensated", res.get("compensated")),
+        ):
+            if r is not None:
+                first = r["contact"]["first_contact"]
+                out.append(
+                    f"{label}: amplitude {1e3 * r['amplitude_m']:.2f} mm, largest deviation "
+                    f"{1e3 * r['max_deviation_m']:.2f} mm, smallest clearance "
+                    f"{1e3 * r['contact']['smallest_clearance_m']:.2f} mm, "
+                    + ("no contact" if first is None else f"CONTACT at t = {first['time_s']:.2f} s")
+                )
+        return out
 
 
 def _scaled_to(arm: Arm, scenario: SlitScenario, reference: Arm) -> SlitScenario:
@@ -248,7 +305,8 @@ def _scaled_to(arm: Arm, scenario: SlitScenario, reference: Arm) -> SlitScenario
 
 
 def reproduce(arm: Arm, out_dir, quick: bool, reference: Arm | None = None) -> dict:
-    """`sccm reproduce` study slit_crossing (Sec. 5.5, Fig. 22-23), with and without friction.
+    """`sccm reproduce` study slit_crossing (Sec. 5.5, Fig. 22-23), with and without friction,
+    and the friction-aware compensated plan (feedforward alone in the quick report).
 
     reference: the arm the scenario file was written for (the paper arm, configs/paper.toml;
     None: `arm` itself); on another arm the scenario is scaled (`_scaled_to`).
@@ -266,6 +324,13 @@ def reproduce(arm: Arm, out_dir, quick: bool, reference: Arm | None = None) -> d
         f"mu = {float(arm.hole_mu):.3f}": simulate_crossing(arm, scenario, crossing),
         "mu = 0": simulate_crossing(arm.replace(hole_mu=jnp.zeros(())), scenario, crossing),
     }
+    # the friction-aware plan (issue 15); the quick report runs its feedforward alone
+    if quick:
+        options = dataclasses.replace(scenario.compensation, refine_steps=0)
+        scenario = dataclasses.replace(scenario, compensation=options)
+    comp = compensated_simulations(arm, scenario, crossing)
+    comp_label = "compensated" + (" (feedforward only)" if quick else "")
+    sims[comp_label] = comp["compensated"]
     fig = crossing_figure(sims, scenario, float(arm.tool_height), out_dir / "crossing.png")
     write_series(out_dir / "series.npz", arm, next(iter(sims.values())))  # with friction
     numbers = {k: crossing_numbers(s) for k, s in sims.items()}
@@ -273,7 +338,7 @@ def reproduce(arm: Arm, out_dir, quick: bool, reference: Arm | None = None) -> d
         out_dir / "slit_crossing.json",
         {"scenario": dataclasses.asdict(scenario), "results": numbers},
     )
-    fric, free = (numbers[k] for k in sims)
+    fric, free, compensated = (numbers[k] for k in sims)
     tol = 0.5 * (scenario.gap - float(arm.tool_height))
     cause_amp = (
         f"with friction (mu = {float(arm.hole_mu):.3f}) the largest deviation from the plan is "
@@ -316,6 +381,29 @@ def reproduce(arm: Arm, out_dir, quick: bool, reference: Arm | None = None) -> d
             "quantity": "smallest clearance [mm] (negative: penetration)",
             "paper": "not reported",
             "model": round(1e3 * fric["contact"]["smallest_clearance_m"], 2),
+            "difference": "",
+            "cause": "",
+        },
+        {
+            "quantity": f"{comp_label} plan: largest oscillation amplitude after entry [mm]",
+            "paper": paper.SLIT_AMPLITUDE_MM,
+            "model": round(1e3 * compensated["amplitude_m"], 2),
+            "difference": round(1e3 * compensated["amplitude_m"] - paper.SLIT_AMPLITUDE_MM, 2),
+            "cause": "friction-aware feedforward (inverse statics along the plan)"
+            + ("" if quick else " + gradient refinement through the rollout")
+            + " (sccm_jax.sim.compensation, sccm_jax.studies.refinement; docs/studies.md)",
+        },
+        {
+            "quantity": f"{comp_label} plan: largest deviation from the plan after entry [mm]",
+            "paper": f"tolerance {paper.SLIT_TOLERANCE_MM:g}",
+            "model": round(1e3 * compensated["max_deviation_m"], 2),
+            "difference": "",
+            "cause": "",
+        },
+        {
+            "quantity": f"{comp_label} plan: smallest clearance [mm] (negative: penetration)",
+            "paper": "not reported",
+            "model": round(1e3 * compensated["contact"]["smallest_clearance_m"], 2),
             "difference": "",
             "cause": "",
         },
