@@ -11,6 +11,8 @@ from conftest import small_dict
 from test_slit import _scenario_dict
 
 import sccm_jax as sj
+from sccm_jax.app.runner import run_command
+from sccm_jax.config.fields import read_toml
 from sccm_jax.errors import ConfigError, InputError
 from sccm_jax.model import statics
 from sccm_jax.model.cables import cable_state
@@ -139,7 +141,7 @@ def test_run_scenario_reports_the_compensated_plan(small_crossing, tmp_path):
     results["compensated"] has the metrics of the open-loop entry, and the figure both runs."""
     arm, sc, _ = small_crossing
     sc = dataclasses.replace(sc, compensation=dataclasses.replace(sc.compensation, refine_steps=0))
-    res = S.run_scenario(arm, sc, tmp_path, plan="compensated")
+    res = run_command(S.SlitRun(arm, sc, plan="compensated"), tmp_path).numbers
     summary = json.loads((tmp_path / "summary.json").read_text())
     comp = summary["results"]["compensated"]
     assert summary["inputs"]["plan"] == "compensated"
@@ -153,14 +155,14 @@ def test_run_scenario_reports_the_compensated_plan(small_crossing, tmp_path):
     with np.load(tmp_path / "series.npz") as series:
         assert series["tool_compensated"].shape == series["tool"].shape
     with pytest.raises(InputError, match="plan"):
-        S.run_scenario(arm, sc, tmp_path, plan="closed_loop")
+        run_command(S.SlitRun(arm, sc, plan="closed_loop"), tmp_path)
 
 
 def test_montecarlo_study_plan_key(small_crossing):
     from sccm_jax.studies import montecarlo as MC
 
     arm = small_crossing[0]
-    data, _ = S.read_toml("configs/studies/slit_mc_compensated.toml")
+    data, _ = read_toml("configs/studies/slit_mc_compensated.toml")
     assert MC.study_from_dict(data, arm).plan == "compensated"
     data.pop("plan")
     assert MC.study_from_dict(data, arm).plan == "open_loop"  # the default

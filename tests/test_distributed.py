@@ -18,7 +18,6 @@ from test_montecarlo import _arm_dict, _study_dict
 from test_slit import _scenario_dict
 
 import sccm_jax as sj
-from sccm_jax import batch
 from sccm_jax.app import distributed
 from sccm_jax.app.cli import main
 from sccm_jax.batch import map_samples
@@ -177,13 +176,6 @@ def test_cli_reports_bad_options_as_one_line(tmp_path, capsys):
     )
     assert run.returncode == 2, run.stderr[-2000:]
     assert run.stderr.strip().splitlines()[-1].startswith("sccm sweep: error: --distributed")
-
-
-def test_one_process_owns_every_chunk_and_gathers_nothing():
-    assert list(batch.own_chunks(5)) == [0, 1, 2, 3, 4]
-    parts = [{"x": np.arange(3) + 3 * k} for k in range(5)]
-    never = lambda: pytest.fail("no template needed with one process")  # noqa: E731
-    assert batch.gather_chunks(parts, 5, never) == parts
 
 
 def draws(static, data, index):

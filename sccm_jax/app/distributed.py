@@ -7,12 +7,10 @@ id; or, with ``auto=True``, what jax detects from the cluster: Slurm, Open MPI, 
 starts the JAX backend (importing `sccm_jax` does not). After it, `jax.devices()` lists every
 device of every process, and:
 
-* `batch.map_samples` (Monte Carlo) builds its one-axis mesh over all of them: each process
-  creates the global sample indices of its own devices' shards only (so it draws and runs only
-  those samples: a contiguous block of every chunk), and every chunk's results are all-gathered
-  (`multihost_utils.process_allgather`);
-* a chunked map over host arrays (the sweep) gives process p the chunks p, p + P, p + 2P, ...
-  (`batch.own_chunks`), run on its own devices, and `batch.gather_chunks` all-gathers them once.
+* `batch.map_samples` (Monte Carlo, and the sweep through `sweep.chunked_map`) builds its
+  one-axis mesh over all of them: each process creates the global sample indices of its own
+  devices' shards only (so it computes only those samples: a contiguous block of every chunk),
+  and every chunk's results are all-gathered (`multihost_utils.process_allgather`).
 
 A sample's inputs depend on (seed, global index) only and every chunk is computed by the same
 program whatever the process count, so the results do not depend on it. Every process ends with

@@ -74,3 +74,69 @@ class PaperStudy(NamedTuple):
 
     def reproduce(self, arm: Arm, out_dir: Path, quick: bool) -> StudyResult:
         return self.run(arm, out_dir, quick)
+
+
+@runtime_checkable
+class CommandStudy(Protocol):
+    """A study run by a command (`sccm identify`, `sccm tune`, ...): its inputs, its computation
+    and what is kept of it. The runner (`app.runner.run_command`) times `run`, calls `figures`
+    (the study's figures and data files in `out_dir`), writes ``<out>/summary.json`` from
+    `inputs` and `summarize` (given the raw result and the wall time of `run` [s]) and returns
+    a `CommandResult`; a study never writes summary.json.
+    """
+
+    command: str
+
+    def inputs(self) -> dict: ...
+
+    def run(self) -> Any: ...
+
+    def summarize(self, raw: Any, seconds: float) -> dict: ...
+
+    def figures(self, raw: Any, out_dir: Path) -> list[str]: ...
+
+    def lines(self, numbers: dict) -> list[str]: ...
+
+
+class CommandResult(NamedTuple):
+    """What the runner hands back: the summary's numbers (``files`` included), the files the
+    study wrote, the lines the command prints, the wall time of `run` [s] and the raw result."""
+
+    command: str
+    numbers: dict
+    files: list[str]
+    lines: list[str]
+    seconds: float
+    raw: Any = None
+
+
+# Text of a command's printed lines (`CommandStudy.lines`)
+
+
+def failure_text(failure: str) -> str:
+    """'no failure' or 'FAILED: <reason>' (a rollout's failure field is "none" or the reason)."""
+    return "no failure" if failure in ("none", "", None) else f"FAILED: {failure}"
+
+
+def number_text(v) -> str:
+    return f"{v:.4g}" if isinstance(v, float) else str(v)
+
+
+def describe(values: dict) -> str:
+    """One line of `key value` pairs for people: underscores to spaces, lists joined, yes/no."""
+    parts = []
+    for key, v in values.items():
+        if isinstance(v, bool):
+            text = "yes" if v else "no"
+        elif isinstance(v, dict):
+            text = ", ".join(f"{k} {_describe_value(x)}" for k, x in v.items())
+        else:
+            text = _describe_value(v)
+        parts.append(f"{key.replace('_', ' ')}: {text}")
+    return "; ".join(parts)
+
+
+def _describe_value(v) -> str:
+    if isinstance(v, list | tuple):
+        return "none" if not v else "[" + ", ".join(number_text(x) for x in v) + "]"
+    return number_text(v)
