@@ -1,7 +1,8 @@
 """Slit crossing (paper Sec. 5.5, Fig. 22-23): one simulated crossing, its NumPy series and
-numbers, the figure, `sccm slit` (`SlitRun`) and the report study. The scenario file is read by
+numbers, `sccm slit` (`SlitRun`) and the report study. The scenario file is read by
 `sccm_jax.config.slit`, the crossing model (plan, rollout, metrics) is `sccm_jax.sim.crossing`,
-geometry and contact `sccm_jax.model.clearance`; their names are re-exported here.
+geometry and contact `sccm_jax.model.clearance`, Fig. 23 and series.npz `studies.slit_figures`;
+their names are re-exported here.
 """
 
 from __future__ import annotations
@@ -31,13 +32,16 @@ from sccm_jax.sim.crossing import (
 from sccm_jax.sim.planning import aligned_posture
 from sccm_jax.sim.rollout import FAILURES
 from sccm_jax.studies.base import failure_text
+from sccm_jax.studies.slit_figures import SLIT_FIELDS, crossing_figure, write_series
 
-__all__ = [  # re-exported: the scenario (config.slit) and the crossing model (sim.crossing)
+__all__ = [  # re-exported: the scenario (config.slit), the crossing model (sim.crossing), files
+    "SLIT_FIELDS",
     "Crossing",
     "CrossingMetrics",
     "SlitScenario",
     "aligned_posture",
     "crossing_metrics",
+    "crossing_figure",
     "crossing_rollout",
     "crossing_sample",
     "load_scenario",
@@ -46,12 +50,12 @@ __all__ = [  # re-exported: the scenario (config.slit) and the crossing model (s
     "shaped_motor",
     "start_equilibrium",
     "tool_track",
+    "write_series",
 ]
 
-SLIT_FIELDS = ("origin", "axis", "normal", "gap", "depth", "thickness")  # of `clearance.Slit`
 
 # ------------------------------------------------------------------------------------------
-# One crossing: series, report, figure (Fig. 23)
+# One crossing: series and report (its figure and files: slit_figures)
 # ------------------------------------------------------------------------------------------
 
 _rollout_jit = jax.jit(crossing_rollout, static_argnames="settings")
@@ -110,73 +114,6 @@ def crossing_numbers(sim: dict) -> dict:
         "steps": sim["steps"],
         "wall_seconds": sim["wall_seconds"],
     }
-
-
-def crossing_figure(sims: dict[str, dict], scenario: SlitScenario, tool_height: float, path):
-    """Fig. 23: tool centre (solid) and its upper/lower surfaces (dashed) in the slit against
-    the safety lines (the plates, red); deviation from the plan; smallest clearance in time."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from sccm_jax.app.io import save_figure
-
-    fig, axes = plt.subplots(3, 1, figsize=(10, 11), constrained_layout=True)
-    ax = axes[0]
-    half = 0.5e3 * tool_height
-    gap = 1e3 * scenario.gap
-    first = next(iter(sims.values()))
-    ax.plot(1e3 * first["tool_plan"][:, 0], 1e3 * first["tool_plan"][:, 1], "k:", label="plan")
-    colors = ("tab:blue", "tab:green", "tab:orange")
-    for (label, sim), color in zip(sims.items(), colors, strict=False):
-        x, y = 1e3 * sim["tool"][:, 0], 1e3 * sim["tool"][:, 1]
-        ax.plot(x, y, color=color, label=f"tool centre ({label})")
-        ax.plot(x, y + half, "--", color=color, lw=0.8)
-        ax.plot(x, y - half, "--", color=color, lw=0.8, label=f"tool surfaces ({label})")
-    x_max = 1e3 * max(float(s["tool"][:, 0].max()) for s in sims.values())
-    for y in (0.0, gap):
-        ax.plot([0.0, max(x_max, 1.0)], [y, y], "r", lw=2)
-    ax.axvline(0.0, color="r", lw=0.5, ls=":")
-    ax.set_xlabel("X: along the slit from the mouth [mm]")
-    ax.set_ylabel("Y: height above the lower surface [mm]")
-    ax.set_title(f"slit crossing ({scenario.name}): {gap:.0f} mm gap, safety lines in red")
-    # legends beside the panels: inside, "best" still covered the curves
-    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
-    for (label, sim), color in zip(sims.items(), colors, strict=False):
-        dev = 1e3 * (sim["tool"][:, 1] - sim["tool_plan"][:, 1])
-        axes[1].plot(sim["time"], dev, color=color, label=label)
-        clear = 1e3 * sim["clearances"].min(axis=2)
-        axes[2].plot(sim["time"], clear[:, -1], color=color, label=f"tool ({label})")
-        axes[2].plot(
-            sim["time"], clear[:, :-1].min(axis=1), "--", color=color, label=f"links ({label})"
-        )
-    tol = 0.5 * (gap - 2 * half)
-    for s in (-tol, tol):
-        axes[1].axhline(s, color="r", ls="--", lw=0.8)
-    axes[1].set_ylabel("tool height - plan [mm]")
-    axes[1].set_title(f"deviation across the slit (tolerance +-{tol:.1f} mm dashed)")
-    axes[2].axhline(0.0, color="r", lw=1)
-    axes[2].set_ylabel("smallest clearance [mm]")
-    axes[2].set_xlabel("time [s]")
-    for a in axes[1:]:
-        a.grid(alpha=0.3)
-        a.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
-    return save_figure(fig, path)
-
-
-def write_series(path, arm: Arm, sim: dict, **extra):
-    """series.npz of a `simulate_crossing` result, with the slit's plates (for `sccm replay`
-    and the animation) and the `extra` arrays."""
-    from sccm_jax.app import io
-
-    return io.write_npz(
-        path,
-        **{k: sim[k] for k in ("time", "theta", "tool", "tool_plan", "clearances")},
-        **extra,
-        body_names=np.asarray(body_names(arm)),
-        **{f"slit_{f}": np.asarray(getattr(sim["slit"], f)) for f in SLIT_FIELDS},
-    )
 
 
 def compensated_simulations(arm: Arm, scenario: SlitScenario, crossing: Crossing) -> dict:
