@@ -5,11 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from sccm_jax.app.commands import (
-    command,
-    out_dir,
-    parse_floats,
-)
+from sccm_jax.app.commands import command, out_dir, parse_floats
 
 # ------------------------------------------------------------------------------------------
 # sccm kinematics

@@ -5,13 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from sccm_jax.app.commands import (
-    _animation_arg,
-    _phase,
-    command,
-    out_dir,
-    write_animation,
-)
+from sccm_jax.app.commands import _animation_arg, _phase, command, out_dir, write_animation
 
 # ------------------------------------------------------------------------------------------
 # sccm sweep

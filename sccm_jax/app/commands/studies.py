@@ -8,12 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sccm_jax.app.commands import (
-    _phase,
-    command,
-    out_dir,
-    write_animation,
-)
+from sccm_jax.app.commands import _phase, command, out_dir, write_animation
 from sccm_jax.errors import InputError
 
 # ------------------------------------------------------------------------------------------

@@ -6,9 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from sccm_jax.app.commands import (
-    command,
-)
+from sccm_jax.app.commands import command
 from sccm_jax.errors import InputError
 
 # ------------------------------------------------------------------------------------------
