@@ -233,3 +233,33 @@ def test_montecarlo_quick_study_finishes_on_forced_devices(devices, tmp_path):
     res = _run(args, devices, timeout=480)
     assert res.returncode == 0, res.stderr[-3000:]
     assert (out / "summary.json").is_file()
+
+
+def test_lu_factor_solve_pair_reuses_one_factorization():
+    """`lu_factor` once, `lu_solve` many times (the Newton iterations of sim.integrators): the
+    values and the derivative in b of jnp.linalg.solve, and under vmap every LAPACK call is on
+    one matrix (the getrf once, not once per solve)."""
+    a, _, b, m = _data()
+    factors = jax.vmap(linalg.lu_factor)(a)
+    for rhs in (b, m):
+        np.testing.assert_allclose(
+            jax.vmap(linalg.lu_solve)(factors, rhs), jax.vmap(jnp.linalg.solve)(a, rhs), atol=1e-12
+        )
+    ref = jax.vmap(jnp.linalg.solve)(a, b)
+    np.testing.assert_allclose(linalg.lu_solve(factors, b), ref, atol=1e-12)  # leading axes
+
+    def loss(solver):
+        return lambda y: jnp.sum(jnp.sin(jax.vmap(solver)(a, y)))
+
+    reused = loss(lambda ai, yi: linalg.lu_solve(linalg.lu_factor(ai), yi))
+    expected = jax.grad(loss(jnp.linalg.solve))(b)
+    np.testing.assert_allclose(jax.grad(reused)(b), expected, atol=1e-10)
+
+    def three_solves(ai, yi):
+        f = linalg.lu_factor(ai)
+        x = linalg.lu_solve(f, yi)
+        return linalg.lu_solve(f, linalg.lu_solve(f, x) + yi)
+
+    calls = _lapack_batch_dims(jax.vmap(three_solves), a, b)
+    assert all(dims == "0" for _, dims in calls), calls
+    assert sum(target == "lapack_dgetrf_ffi" for target, _ in calls) == 1, calls

@@ -35,6 +35,8 @@ axes. Use these instead of `jnp.linalg` / `jax.scipy.linalg` in model code (a te
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import jax
 import jax.numpy as jnp
 from jax import lax
@@ -124,14 +126,50 @@ def _symmetrize(x):
 # -- differentiable operations -----------------------------------------------------------------
 
 
-def _solve(a, b):
-    lu, _, perm = _lu(lax.stop_gradient(a))
+class LUFactors(NamedTuple):
+    """An LU factorization with partial pivoting (`lu_factor`): the matrix (..., n, n), its
+    packed factors (..., n, n) and the row permutation (..., n). A pytree (a `lax.scan` or
+    `lax.while_loop` carry may hold it, so one factorization serves many solves)."""
+
+    matrix: jax.Array
+    lu: jax.Array
+    perm: jax.Array
+
+
+def _factor(a):
+    lu, _, perm = _lu(a)
+    return LUFactors(a, lu, perm)
+
+
+def lu_factor(a) -> LUFactors:
+    """LU of a (..., n, n) for `lu_solve`, one LAPACK call per matrix under any vmap. Held
+    constant: no derivative flows into the factors (`lax.stop_gradient` of a)."""
+    return _leading(_factor, 2)(lax.stop_gradient(jnp.asarray(a)))
+
+
+def _lu_solve_custom(factors: LUFactors, b):
+    lu, perm = factors.lu, factors.perm
     return lax.custom_linear_solve(
-        lambda x: a @ x,
+        lambda x: factors.matrix @ x,
         b,
         solve=lambda _, x: _lu_solve(lu, perm, x),
         transpose_solve=lambda _, x: _lu_solve_t(lu, perm, x),
     )
+
+
+def lu_solve(factors: LUFactors, b):
+    """x with ``A x = b`` from ``factors = lu_factor(A)``: b (..., n) or (..., n, k). Linear
+    in b and differentiable in b (forward and reverse); A is a constant. Reusing the factors
+    costs two triangular solves (O(n^2)) against the O(n^3) of a factorization."""
+    factors, b = LUFactors(*map(jnp.asarray, factors)), jnp.asarray(b)
+    if factors.matrix.ndim > 2:
+        return jax.vmap(lu_solve)(factors, b)
+    return _lu_solve_custom(factors, b)
+
+
+def _solve(a, b):
+    lu, _, perm = _lu(lax.stop_gradient(a))
+    return _lu_solve_custom(LUFactors(a, lu, perm), b)
 
 
 def solve(a, b):

@@ -97,7 +97,7 @@ class AlphaCarry(NamedTuple):
     """State between steps. theta, theta_dot (2N,); acceleration: q_dd at the step end;
     auxiliary: a; friction: the force model's state; step, failure, failure_time as
     `rollout.Carry`; newton: iterations of the last step; lu: the factored iteration matrix
-    (LU, pivots) in use. friction is any pytree (`stick_slip.FrictionState`, or (0,))."""
+    (`linalg.LUFactors`) in use. friction is any pytree (`stick_slip.FrictionState`, or (0,))."""
 
     theta: jax.Array
     theta_dot: jax.Array
@@ -108,7 +108,7 @@ class AlphaCarry(NamedTuple):
     auxiliary: jax.Array
     friction: jax.Array
     newton: jax.Array
-    lu: tuple[jax.Array, jax.Array]
+    lu: linalg.LUFactors
 
 
 def initial_carry(arm: Arm, model: ForceModel, theta0, theta_dot0, settings, t0=0.0):
@@ -135,7 +135,8 @@ def _kinematics(carry: AlphaCarry, qdd_new, h, coef):
 
 
 def iteration_matrix(arm, model: ForceModel, carry: AlphaCarry, t, settings, qdd=None):
-    """LU of ``M + gamma' h D + beta' h^2 K`` at the step's end for the end acceleration `qdd`
+    """`linalg.lu_factor` of ``M + gamma' h D + beta' h^2 K`` at the step's end for the end
+    acceleration `qdd`
     (default: the predictor q_dd' = q_dd)."""
     from sccm_jax.sim.rollout import force_jacobians  # rollout imports this module
 
@@ -153,7 +154,7 @@ def iteration_matrix(arm, model: ForceModel, carry: AlphaCarry, t, settings, qdd
     ratio = (1 - alpha_f) / (1 - alpha_m)
     mass = mass_matrix(arm, theta, tool=settings.tool, backend=settings.backend)
     lhs = mass + ratio * gamma * h * damping + ratio * beta * h * h * stiffness
-    return jax.lax.stop_gradient(lhs)  # factored per solve by model.linalg (deadlock-free on CPU)
+    return linalg.lu_factor(lhs)  # one LAPACK call per matrix under vmap (deadlock-free on CPU)
 
 
 def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refresh):
@@ -191,7 +192,7 @@ def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refres
         qdd, dq, change, lu_k, halvings, evals = c
         trial = qdd - 0.5**halvings * dq
         r, _ = residual(frozen, trial)
-        dq_t = linalg.solve(lu_k, r)
+        dq_t = linalg.lu_solve(lu_k, r)
         change_t = angle_scale * jnp.max(jnp.abs(dq_t))
         accept = (change_t < change) | (halvings >= _HALVINGS)
         stale = (change_t > 0.25 * change) | (refresh & (evals == 0))
@@ -199,7 +200,7 @@ def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refres
 
         def refactor():
             lu_new = iteration_matrix(arm, model, frozen, t, settings, trial)
-            dq_new = linalg.solve(lu_new, r)
+            dq_new = linalg.lu_solve(lu_new, r)
             return lu_new, dq_new, angle_scale * jnp.max(jnp.abs(dq_new))
 
         lu_k, dq_t, change_t = jax.lax.cond(renew, refactor, lambda: (lu_k, dq_t, change_t))
@@ -218,7 +219,7 @@ def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refres
     converged = change <= settings.newton_tol
     # one differentiable Newton step from the converged point (implicit-function derivative)
     r, _ = residual(carry, sg(qdd))
-    qdd = sg(qdd) - linalg.solve(lu, r)
+    qdd = sg(qdd) - linalg.lu_solve(lu, r)
     _, (theta, v, state, mass) = residual(carry, qdd)
     _, _, a_new = _kinematics(carry, qdd, h, coef)
     energy = 0.5 * v @ mass @ v
