@@ -98,11 +98,186 @@ def tool_track(arm, theta):
 def order_table(rows, unit):
     """rows: {h_ms: value (scalar or array)}; prints | h | value | diff to h/2 | order |."""
     hs = sorted(rows, reverse=True)
-    diffs = [np.abs(np.asarray(rows[a]) - np.asarray(rows[b])).max() for a, b in zip(hs, hs[1:])]
-    for i, (a, b) in enumerate(zip(hs, hs[1:])):
+    diffs = [
+        np.abs(np.asarray(rows[a]) - np.asarray(rows[b])).max()
+        for a, b in zip(hs, hs[1:], strict=False)
+    ]
+    for i, (a, b) in enumerate(zip(hs, hs[1:], strict=False)):
         order = np.log2(diffs[i - 1] / diffs[i]) if i else float("nan")
         print(f"| {a:g} vs {b:g} | {diffs[i]:.3e} {unit} | {order:.2f} |")
     return diffs
+
+
+def _alpha(h, law="regularized", rho="0.8", every_s=0.02, **kw):
+    n = max(1, int(round(every_s / h)))
+    return dy.Settings("generalized_alpha", h, n, n, friction_law=law, rho_inf=float(rho), **kw)
+
+
+def paper(law="regularized", rho="0.8", end="20"):
+    """The paper trajectory (friction, linkage damping, tool) at h = 4, 2, 1, 0.5 ms (output
+    and Jacobian refresh every 20 ms): largest tool-centre deviation from the planned one and
+    the largest difference of the tool track between successive steps, with the order."""
+    arm, plan = paper_setup()
+    tracks, devs = {}, {}
+    print(f"paper trajectory, generalized_alpha rho_inf {rho}, {law}, {end} s")
+    for h_ms in STEPS_MS:
+        s = _alpha(h_ms * 1e-3, law, rho, every_s=0.02)
+        theta, carry, c, w, steps = paper_run(arm, plan, s, float(end))
+        tracks[h_ms] = tool_track(arm, theta)
+        knots = np.rint(s.output_dt * np.arange(1, theta.shape[0] + 1) / 0.01).astype(int)
+        planned = tool_track(arm, np.asarray(plan.joint_angles)[knots])
+        devs[h_ms] = np.linalg.norm(tracks[h_ms] - planned, axis=1).max()
+        print(
+            f"  h = {h_ms:g} ms: max |tool - plan| {devs[h_ms] * 1e3:.6f} mm, failure "
+            f"{dy.FAILURES[int(carry.failure)]}, compile {c:.0f} s, {w / steps * 1e3:.2f} ms/step",
+            flush=True,
+        )
+    print("tool track, max over time of |x(h) - x(h/2)|:")
+    order_table({h: 1e3 * tracks[h] for h in tracks}, "mm")
+    print("max tool deviation from the plan:")
+    order_table({h: 1e3 * devs[h] for h in devs}, "mm")
+
+
+def slit(law="regularized", rho="0.8"):
+    """The quick slit crossing (`[quick]` of configs/scenarios/slit_crossing.toml, 20 ms output
+    and Jacobian refresh) at h = 4, 2, 1, 0.5 ms: largest tool deviation after entry and smallest
+    clearance, with the order of their successive differences."""
+    import dataclasses
+
+    from sccm_jax.studies import slit as sl
+
+    arm = sj.load_arm("configs/paper.toml")
+    scenario = sl.load_scenario("configs/scenarios/slit_crossing.toml", quick=True)
+    crossing = sl.prepare_crossing(arm, scenario)
+    print(f"quick slit crossing, generalized_alpha rho_inf {rho}, {law}")
+    dev, clear = {}, {}
+    for h_ms in STEPS_MS:
+        s = _alpha(h_ms * 1e-3, law, rho)
+        s = dataclasses.replace(
+            scenario.settings,
+            **{
+                f.name: getattr(s, f.name)
+                for f in dataclasses.fields(s)
+                if f.name
+                in (
+                    "integrator",
+                    "time_step",
+                    "output_every",
+                    "jacobian_every",
+                    "friction_law",
+                    "rho_inf",
+                )
+            },
+        )
+        t0 = time.perf_counter()
+        m = jax.jit(sl.crossing_sample, static_argnames="settings")(arm, crossing, s)
+        m = jax.tree.map(np.asarray, m)
+        dev[h_ms], clear[h_ms] = 1e3 * float(m.max_deviation), 1e3 * float(m.min_clearance)
+        print(
+            f"  h = {h_ms:g} ms: max deviation {dev[h_ms]:.6f} mm, smallest clearance "
+            f"{clear[h_ms]:.6f} mm, contact {bool(m.contact)} at "
+            f"{float(m.first_contact_time):.3f} s, failure {dy.FAILURES[int(m.failure)]}, "
+            f"{time.perf_counter() - t0:.0f} s",
+            flush=True,
+        )
+    print("max deviation:")
+    order_table(dev, "mm")
+    print("smallest clearance:")
+    order_table(clear, "mm")
+
+
+def _small_release(kick_deg, seed=12345):
+    """The frictionless, undamped 2 x 2 arm of tests/test_integrators.py, motors holding a
+    random bend, released from a `kick_deg` segment kick: (arm, theta0, motor, E0, E_vibration)."""
+    sys.path.insert(0, "tests")
+    from conftest import small_dict
+    from test_integrators import frictionless, released
+
+    from sccm_jax.model import cables
+
+    arm = frictionless(sj.arm_from_dict(small_dict(2, 2), source="small"))
+    theta0, motor, e_min = released(arm, np.random.default_rng(seed), kick_deg, 0.0)
+    e0 = float(cables.cable_energy(arm, jnp.asarray(theta0), motor))
+    return arm, jnp.asarray(theta0), motor, e0, e0 - e_min
+
+
+def energy_run(kick_deg, settings, seconds):
+    """(E(t) - E0) / E_vibration on a 10 ms grid, ms/step of the compiled run, failure."""
+    sys.path.insert(0, "tests")
+    from test_integrators import energies
+
+    arm, theta0, motor, e0, vib = _small_release(kick_deg)
+    force_fn = dy.cable_force_model(arm, jnp.array([0.0, 1.0]), jnp.stack([motor, motor]), settings)
+    n = int(round(seconds / settings.output_dt))
+    start = jax.jit(lambda th: dy.start_carry(arm, force_fn, th, None, settings))
+    run = (
+        jax.jit(lambda c: dy.advance(arm, force_fn, c, n, settings)).lower(start(theta0)).compile()
+    )
+    carry = start(theta0)
+    t0 = time.perf_counter()
+    carry, (theta, theta_dot) = jax.block_until_ready(run(carry))
+    wall = time.perf_counter() - t0
+    err = (np.asarray(energies(arm, theta, theta_dot, motor)) - e0) / vib
+    steps = n * settings.output_every
+    return err, wall / steps * 1e3, dy.FAILURES[int(carry.failure)]
+
+
+def energy(h_ms="0.25", seconds="20", kick="3.0"):
+    """Energy drift of generalized-alpha rho_inf = 1, frictionless undamped small arm, released
+    from a 3 deg segment kick (linkage cables go slack): max |E - E0| / E_vibration."""
+    h = float(h_ms) * 1e-3
+    s = dy.Settings("generalized_alpha", h, int(round(0.01 / h)), rho_inf=1.0)
+    err, ms, fail = energy_run(float(kick), s, float(seconds))
+    print(
+        f"rho_inf 1, h {h_ms} ms, {seconds} s, kick {kick} deg: max |E - E0| "
+        f"{100 * np.abs(err).max():.3f} %, final {100 * err[-1]:+.3f} %, failure {fail}"
+    )
+    k = max(1, len(err) // 20)
+    print("  (E - E0)/E_vib [%] every", k * 10, "ms:", np.round(100 * err[k - 1 :: k], 3))
+
+
+def dissipation(
+    h_ms="2", kick="0.3", rhos="1,0.9,0.8,0.6,0.4,0.2,0", plot="docs/img/dissipation_rho_inf.png"
+):
+    """Energy lost in 1 s by the frictionless, undamped small arm (all the loss is numerical)
+    against rho_inf, and the linearly implicit Euler for comparison; plot to `plot`."""
+    h = float(h_ms) * 1e-3
+    every = int(round(0.01 / h))
+    rows = []
+    for rho in (float(r) for r in rhos.split(",")):
+        s = dy.Settings("generalized_alpha", h, every, rho_inf=rho)
+        err, ms, fail = energy_run(float(kick), s, 1.0)
+        rows.append((rho, -err[-1], ms))
+        print(
+            f"| generalized_alpha rho_inf {rho:g} | {100 * -err[-1]:.3f} % | "
+            f"{100 * np.abs(err).max():.3f} % | {ms:.2f} | {fail} |",
+            flush=True,
+        )
+    s = dy.Settings("linear_implicit_euler", h, every, every)
+    err, ms, fail = energy_run(float(kick), s, 1.0)
+    print(
+        f"| linear_implicit_euler | {100 * -err[-1]:.3f} % | {100 * np.abs(err).max():.3f} % "
+        f"| {ms:.2f} | {fail} |",
+        flush=True,
+    )
+    if plot:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, ax = plt.subplots(figsize=(5, 3.4))
+        r = np.array(rows)
+        ax.plot(r[:, 0], 100 * r[:, 1], "o-", label="generalized-alpha")
+        ax.axhline(100 * -err[-1], color="C3", ls="--", label="linear_implicit_euler")
+        ax.set_xlabel("rho_inf")
+        ax.set_ylabel("energy lost in 1 s [% of vibration]")
+        ax.set_title(f"frictionless undamped 2x2 arm, h = {h_ms} ms, {kick} deg kick", fontsize=9)
+        ax.legend(fontsize=8)
+        ax.grid(alpha=0.3)
+        fig.tight_layout()
+        fig.savefig(plot, dpi=120)
+        print("wrote", plot)
 
 
 if __name__ == "__main__":

@@ -9,6 +9,7 @@ from conftest import small_dict
 
 import sccm_jax as sj
 from sccm_jax.model import cables, chain
+from sccm_jax.model.modal import generalized_eigh
 from sccm_jax.model.statics import equilibrium
 from sccm_jax.sim import integrators as ig
 from sccm_jax.sim import rollout as dy
@@ -47,7 +48,8 @@ def released(arm, rng, kick_deg, noise):
 
 def rollout(arm, theta0, motor, settings, n):
     force_fn = dy.cable_force_model(arm, jnp.array([0.0, 1.0]), jnp.stack([motor, motor]), settings)
-    carry = dy.start_carry(arm, force_fn, jnp.asarray(theta0), None, settings)
+    start = jax.jit(lambda th: dy.start_carry(arm, force_fn, th, None, settings))  # eager: ~10x
+    carry = start(jnp.asarray(theta0))
     carry, (theta, theta_dot) = jax.jit(lambda c: dy.advance(arm, force_fn, c, n, settings))(carry)
     return carry, np.asarray(theta), np.asarray(theta_dot)
 
@@ -89,12 +91,28 @@ def test_energy_is_conserved_without_slack(arm2, rng):
     assert drift < 5e-4
 
 
-@pytest.mark.xfail(strict=True, reason="issue 14 target not met: measured 0.81 % (docs)")
+_NOT_MET = (
+    "issue 14 energy target not met: the trapezoidal rule (rho_inf = 1) is not energy-consistent "
+    "for the nonlinear cable/chain forces at 3 deg; 0.81 % in 1 s at 1 ms, 28 % in 20 s at "
+    "0.25 ms; the same without any slack cable (docs/dynamics.md)"
+)
+
+
+@pytest.mark.xfail(strict=True, reason=_NOT_MET)
 def test_energy_is_conserved_through_slack_linkage_cables(arm2, rng):
-    """The issue's target: rho_inf = 1, 1 s at 1 ms, linkage cables going slack and taut
-    again: within 0.5 % of the vibration energy. Measured 0.81 %: not met (docs/dynamics.md)."""
+    """The issue's target on the default-run horizon: rho_inf = 1, 1 s at 1 ms, linkage cables
+    going slack and taut again: within 0.5 % of the vibration energy. Measured 0.81 %."""
     drift, _, theta = energy_drift(arm2, rng, 1.0, 1e-3)
     assert float(slack_share(frictionless(arm2), jnp.asarray(theta))) > 0.01  # slack occurs
+    assert drift < 5e-3
+
+
+@pytest.mark.slow  # 20 s at 0.25 ms: 80 000 steps
+@pytest.mark.xfail(strict=True, reason=_NOT_MET)
+def test_energy_is_conserved_through_slack_over_20_s(arm2, rng):
+    """The issue's target as stated: 20 s, within 0.5 %, at a step (0.25 ms, omega_max h = 1)
+    that resolves every mode. Measured 28 % (energy grows: benchmarks/integrators.py energy)."""
+    drift, _, _ = energy_drift(arm2, rng, 20.0, 2.5e-4)
     assert drift < 5e-3
 
 
@@ -109,20 +127,54 @@ def test_numerical_dissipation_grows_as_rho_inf_falls(arm2, rng):
     assert losses[0] < losses[1] < losses[2]
 
 
-@pytest.mark.xfail(reason="failed in the 10:27 UTC run, cause not investigated (issue 14 report)")
-def test_second_order_convergence(arm2):
-    """Frictionless released arm, 0.2 s: the error against h / 8 falls ~4x per halving."""
-    arm = frictionless(arm2)
-    theta0, motor, _ = released(arm, np.random.default_rng(3), 0.3, 0.0)
-    runs = {}
-    for h in (4e-3, 2e-3, 1e-3, 5e-4):
-        s = dy.Settings("generalized_alpha", h, int(round(0.02 / h)), rho_inf=0.8, newton_tol=1e-12)
-        runs[h] = rollout(arm, theta0, motor, s, 10)[1]
-    e1 = np.abs(runs[4e-3] - runs[5e-4]).max()
-    e2 = np.abs(runs[2e-3] - runs[5e-4]).max()
-    e3 = np.abs(runs[1e-3] - runs[5e-4]).max()
-    assert e1 > 1e-7
-    assert 3.0 < e1 / e2 < 6.0 and 3.0 < e2 / e3 < 6.0
+def low_mode_release(arm, rng, amplitude_deg):
+    """Released at rest from the bent equilibrium displaced along its two lowest modes only
+    (largest joint offset `amplitude_deg`): every excited mode is resolved by the steps below
+    (omega h <= 0.2 at 4 ms), which a segment kick is not (it excites the 670 Hz mode)."""
+    theta0, motor, _ = released(arm, rng, 0.0, 0.0)
+    force = lambda th: cables.cable_forces(arm, th, jnp.zeros_like(th), motor)  # noqa: E731
+    stiffness = -jax.jacfwd(force)(theta0)
+    mass = chain.mass_matrix(arm, theta0, tool=True)
+    omega2, shapes = generalized_eigh(0.5 * (stiffness + stiffness.T), mass)
+    shape = np.asarray(shapes[:, 0] + shapes[:, 1])
+    offset = np.deg2rad(amplitude_deg) * shape / np.abs(shape).max()
+    return theta0 + offset, motor, float(np.sqrt(omega2[1]))
+
+
+def observed_orders(arm, theta0, motor, steps, rho, seconds):
+    """log2 of the ratio of successive differences max |theta(h) - theta(h/2)| (0.02 s grid)."""
+    runs = []
+    for h in steps:
+        s = dy.Settings("generalized_alpha", h, int(round(0.02 / h)), rho_inf=rho, newton_tol=1e-12)
+        carry, theta, _ = rollout(arm, theta0, motor, s, int(round(seconds / 0.02)))
+        assert int(carry.failure) == 0
+        runs.append(theta)
+    diffs = np.array([np.abs(a - b).max() for a, b in zip(runs, runs[1:], strict=False)])
+    return diffs, np.log2(diffs[:-1] / diffs[1:])
+
+
+@pytest.mark.slow  # 4 compiles (~3 min on a loaded 2-core CPU)
+@pytest.mark.parametrize("rho", [0.8, 1.0])
+def test_second_order_convergence(arm2, rho):
+    """Frictionless released arm (two lowest modes), 0.2 s at h = 4, 2, 1, 0.5 ms: successive
+    differences fall 4x per halving (observed order 2 +- 0.3). The former version released a
+    segment kick, whose stiff modes (omega_max = 4200 rad/s, omega h = 2 - 17) no tested step
+    resolves: its differences did not fall at all (docs/dynamics.md, order tables)."""
+    theta0, motor, omega = low_mode_release(frictionless(arm2), np.random.default_rng(3), 0.3)
+    assert omega * 4e-3 < 0.25
+    diffs, orders = observed_orders(
+        frictionless(arm2), theta0, motor, (4e-3, 2e-3, 1e-3, 5e-4), rho, 0.2
+    )
+    assert diffs[0] > 1e-7
+    assert np.all(np.abs(orders - 2.0) < 0.3), (diffs, orders)
+
+
+def test_second_order_convergence_fast(arm2):
+    """Default-run variant: h = 2, 1, 0.5 ms over 0.1 s, one observed order, 2 +- 0.3."""
+    theta0, motor, _ = low_mode_release(frictionless(arm2), np.random.default_rng(3), 0.3)
+    diffs, orders = observed_orders(frictionless(arm2), theta0, motor, (2e-3, 1e-3, 5e-4), 0.8, 0.1)
+    assert diffs[0] > 1e-8
+    assert abs(orders[0] - 2.0) < 0.3, (diffs, orders)
 
 
 def test_newton_failure_is_reported_with_its_time(arm2, rng):
