@@ -16,6 +16,7 @@ reference solution needed: for an order-p method the differences fall 2^p per ha
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import sys
 import time
 
@@ -142,8 +143,6 @@ def slit(law="regularized", rho="0.8"):
     """The quick slit crossing (`[quick]` of configs/scenarios/slit_crossing.toml, 20 ms output
     and Jacobian refresh) at h = 4, 2, 1, 0.5 ms: largest tool deviation after entry and smallest
     clearance, with the order of their successive differences."""
-    import dataclasses
-
     from sccm_jax.studies import slit as sl
 
     arm = sj.load_arm("configs/paper.toml")
@@ -188,7 +187,8 @@ def slit(law="regularized", rho="0.8"):
 
 def _small_release(kick_deg, seed=12345):
     """The frictionless, undamped 2 x 2 arm of tests/test_integrators.py, motors holding a
-    random bend, released from a `kick_deg` segment kick: (arm, theta0, motor, E0, E_vibration)."""
+    random bend, released from a `kick_deg` segment kick (negative: along the two lowest modes):
+    (arm, theta0, motor, E0, E_vibration)."""
     sys.path.insert(0, "tests")
     from conftest import small_dict
     from test_integrators import frictionless, released
@@ -196,7 +196,13 @@ def _small_release(kick_deg, seed=12345):
     from sccm_jax.model import cables
 
     arm = frictionless(sj.arm_from_dict(small_dict(2, 2), source="small"))
-    theta0, motor, e_min = released(arm, np.random.default_rng(seed), kick_deg, 0.0)
+    if kick_deg < 0:  # along the two lowest modes, |offset| <= -kick_deg (the order test's)
+        from test_integrators import low_mode_release
+
+        _, motor, e_min = released(arm, np.random.default_rng(seed), 0.0, 0.0)
+        theta0, motor, _ = low_mode_release(arm, np.random.default_rng(seed), -kick_deg)
+    else:
+        theta0, motor, e_min = released(arm, np.random.default_rng(seed), kick_deg, 0.0)
     e0 = float(cables.cable_energy(arm, jnp.asarray(theta0), motor))
     return arm, jnp.asarray(theta0), motor, e0, e0 - e_min
 
@@ -278,6 +284,29 @@ def dissipation(
         fig.tight_layout()
         fig.savefig(plot, dpi=120)
         print("wrote", plot)
+
+
+def default(end="0.6"):
+    """ms/step on the first `end` seconds of the paper trajectory (regularized law, 2 ms,
+    Jacobian every 25 steps), same process: linearly implicit Euler against generalized-alpha
+    (rho_inf 0.8); largest joint-angle difference between them."""
+    arm, plan = paper_setup()
+    cases = [
+        ("linear_implicit_euler", dy.Settings("linear_implicit_euler", 2e-3, 5, 25)),
+        ("generalized_alpha 0.8", _alpha(2e-3, rho="0.8", every_s=0.01)),
+    ]
+    thetas = {}
+    for name, s in cases:
+        s = dataclasses.replace(s, jacobian_every=25, output_every=5)
+        theta, carry, c, w, steps = paper_run(arm, plan, s, float(end))
+        thetas[name] = theta
+        print(
+            f"  {name:24s}: compile {c:5.1f} s, {w / steps * 1e3:.3f} ms/step ({steps} steps), "
+            f"failure {dy.FAILURES[int(carry.failure)]}",
+            flush=True,
+        )
+    a, b = thetas.values()
+    print(f"max |theta_LIE - theta_alpha| {np.abs(a - b).max():.2e} rad")
 
 
 if __name__ == "__main__":
