@@ -309,6 +309,26 @@ def default(end="0.6"):
     print(f"max |theta_LIE - theta_alpha| {np.abs(a - b).max():.2e} rad")
 
 
+def order(rho="0.8", kick="-0.3", seconds="0.2"):
+    """Frictionless small arm released along its two lowest modes (kick < 0) or from a segment
+    kick (kick > 0): max |theta(h) - theta(h/2)| over `seconds` (20 ms grid), observed order."""
+    sys.path.insert(0, "tests")
+    from test_integrators import rollout
+
+    arm, theta0, motor, _, _ = _small_release(float(kick), seed=3)
+    runs = {}
+    for h_ms in STEPS_MS:
+        h = h_ms * 1e-3
+        s = dy.Settings(
+            "generalized_alpha", h, int(round(0.02 / h)), rho_inf=float(rho), newton_tol=1e-12
+        )
+        carry, theta, _ = rollout(arm, theta0, motor, s, int(round(float(seconds) / 0.02)))
+        runs[h_ms] = theta
+        print(f"  h = {h_ms:g} ms: failure {dy.FAILURES[int(carry.failure)]}", flush=True)
+    print(f"rho_inf {rho}, kick {kick}, {seconds} s:")
+    order_table(runs, "rad")
+
+
 if __name__ == "__main__":
     what = sys.argv[1] if len(sys.argv) > 1 else "lu"
     globals()[what](*sys.argv[2:])
