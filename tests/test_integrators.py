@@ -169,14 +169,6 @@ def test_second_order_convergence(arm2, rho):
     assert np.all(np.abs(orders - 2.0) < 0.3), (diffs, orders)
 
 
-def test_second_order_convergence_fast(arm2):
-    """Default-run variant: h = 2, 1, 0.5 ms over 0.1 s, one observed order, 2 +- 0.3."""
-    theta0, motor, _ = low_mode_release(frictionless(arm2), np.random.default_rng(3), 0.3)
-    diffs, orders = observed_orders(frictionless(arm2), theta0, motor, (2e-3, 1e-3, 5e-4), 0.8, 0.1)
-    assert diffs[0] > 1e-8
-    assert abs(orders[0] - 2.0) < 0.3, (diffs, orders)
-
-
 def test_newton_failure_is_reported_with_its_time(arm2, rng):
     theta0, motor, _ = released(arm2, rng, 0.3, 0.0)
     s = dy.Settings("generalized_alpha", 2e-3, 5, newton_max_iter=1, newton_tol=1e-15)
