@@ -122,22 +122,28 @@ def presliding_stiffness(arm: Arm, state: FrictionState, p: Pieces | None = None
 
 
 def update(
-    arm: Arm, theta: jax.Array, motor: jax.Array, state: FrictionState, presliding: float = 1.0
+    arm: Arm,
+    theta: jax.Array,
+    motor: jax.Array,
+    state: FrictionState,
+    presliding_length: float = 0.0,
 ) -> FrictionState:
-    """Elastic predictor and return mapping from the committed `state` to (theta, l_m);
-    `presliding` scales lambda (1: the cable's elasticity; other values for sensitivity
-    studies only)."""
+    """Dahl's law integrated exactly over the slide from the committed `state` to
+    (theta, l_m) (module docstring): ``q = q* + (q_n - q*) exp(-|w| / s_h)``, q* = +-mu eta in
+    the direction of the slide w, with the presliding length ``s_h = sigma + mu eta_h /
+    lambda_h`` [m]: `presliding_length` sigma [m] in series with the cable's own elasticity
+    (sigma = 0: the cable-elastic law alone)."""
     p = pieces(arm)
     crossing = crossing_lengths(arm, theta)
     t0 = smooth_tension(arm, driving_cable_stiffness(arm) * driving_elongation(arm, theta, motor))
     slide = hole_shortening(arm, crossing - state.crossing)
     slide = slide + _beyond_compliance(arm, p) * (t0 - state.motor_tension)[:, None, None]
-    lam = jax.lax.stop_gradient(presliding_stiffness(arm, state, p)) * presliding
+    lam = jax.lax.stop_gradient(presliding_stiffness(arm, state, p))
     bound = arm.hole_mu * hole_wrap_angles(arm, theta)
-    safe = jnp.maximum(bound, 1e-12)
-    # Dahl's law dq/dw = lambda (1 - q sign(w) / bound), integrated exactly over the slide
+    length = jnp.maximum(presliding_length + jax.lax.stop_gradient(bound) / lam, 1e-30)
+    # Dahl's law dq/dw = (mu eta / s)(1 - q sign(w) / (mu eta)), integrated exactly over w
     target = jnp.where(slide >= 0, bound, -bound)
-    q = target + (state.q - target) * jnp.exp(-lam * jnp.abs(slide) / safe)
+    q = target + (state.q - target) * jnp.exp(-jnp.abs(slide) / length)
     q = jnp.clip(q, -bound, bound)
     return FrictionState(jnp.where(hole_mask(arm), q, 0.0), crossing, t0)
 
@@ -155,11 +161,11 @@ def stick_slip_forces(
     theta_dot: jax.Array,
     motor: jax.Array,
     state: FrictionState,
-    presliding: float = 1.0,
+    presliding_length: float = 0.0,
 ) -> tuple[jax.Array, FrictionState]:
     """(2N,) generalized cable force [N m] (driving cables with sticking capstan friction,
     linkage cables with damping, Eq. 18, 29-32) and the updated `FrictionState`."""
-    new = update(arm, theta, motor, state, presliding)
+    new = update(arm, theta, motor, state, presliding_length)
     tau = cable_forces(arm, theta, theta_dot, motor, sliding=kappa_of(arm, theta, new.q))
     return tau, new
 

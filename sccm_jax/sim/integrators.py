@@ -63,10 +63,13 @@ def stateless(force_fn) -> ForceModel:
     return ForceModel(lambda th, td, t, s: (force_fn(th, td, t), s), lambda th, t: jnp.zeros((0,)))
 
 
-def cable_force_model(arm: Arm, plan_time, motor, law: str, presliding=1.0) -> ForceModel:
+def cable_force_model(
+    arm: Arm, plan_time, motor, law: str, presliding_length: float = 0.0
+) -> ForceModel:
     """The cable network driven by the motor knots `motor` (K, W) at `plan_time` (K,) under
     the friction law: "stick_slip" (`stick_slip.stick_slip_forces`, slip state starting from
-    the frictionless tension distribution) or "regularized" (`cables.cable_forces`,
+    the frictionless tension distribution, Dahl presliding length `presliding_length` [m]) or
+    "regularized" (`cables.cable_forces`,
     kappa = tanh(v / v_s), no state)."""
     from sccm_jax.model.cables import cable_forces
     from sccm_jax.model.stick_slip import relaxed_state, stick_slip_forces
@@ -76,7 +79,7 @@ def cable_force_model(arm: Arm, plan_time, motor, law: str, presliding=1.0) -> F
 
     def force(theta, theta_dot, t, state):
         m = motor_at(plan_time, motor, t)
-        return stick_slip_forces(arm, theta, theta_dot, m, state, presliding)
+        return stick_slip_forces(arm, theta, theta_dot, m, state, presliding_length)
 
     def initial(theta0, t0):
         return relaxed_state(arm, theta0, motor_at(plan_time, motor, t0))

@@ -100,7 +100,9 @@ class Settings:
     former for generalized_alpha, the latter for the other integrators; rho_inf:
     generalized-alpha spectral radius at infinite frequency in [0, 1] (1: no numerical
     dissipation); newton_tol: generalized-alpha Newton tolerance on the angle correction [rad];
-    newton_max_iter: iterations after which a step counts as failed.
+    newton_max_iter: iterations after which a step counts as failed; presliding_length: Dahl
+    presliding length sigma [m] of the stick_slip law (`stick_slip.update`; its convergence
+    study in docs/dynamics.md).
     """
 
     integrator: str = DEFAULT_INTEGRATOR
@@ -117,6 +119,7 @@ class Settings:
     rho_inf: float = 0.8
     newton_tol: float = 1e-9
     newton_max_iter: int = 30
+    presliding_length: float = 1e-5
 
     def __post_init__(self):
         if self.integrator not in INTEGRATORS:
@@ -138,6 +141,10 @@ class Settings:
             )
         if not 0.0 <= self.rho_inf <= 1.0:
             raise InputError("rho_inf", f"must lie in [0, 1], got {self.rho_inf}")
+        if not (np.isfinite(self.presliding_length) and self.presliding_length >= 0):
+            raise InputError(
+                "presliding_length", f"must be a length >= 0 [m], got {self.presliding_length}"
+            )
         if not self.newton_tol > 0:
             raise InputError("newton_tol", f"must be positive, got {self.newton_tol}")
         if not (isinstance(self.newton_max_iter, int) and self.newton_max_iter >= 1):
@@ -365,7 +372,9 @@ def cable_force_model(arm: Arm, plan_time: jax.Array, motor: jax.Array, settings
         return cable_force_fn(arm, plan_time, motor)
     from sccm_jax.sim import integrators
 
-    return integrators.cable_force_model(arm, plan_time, motor, settings.friction_law)
+    return integrators.cable_force_model(
+        arm, plan_time, motor, settings.friction_law, settings.presliding_length
+    )
 
 
 def cable_force_fn(arm: Arm, plan_time: jax.Array, motor: jax.Array) -> ForceFn:
