@@ -2,6 +2,7 @@
 
     python benchmarks/friction.py speed          # new law vs old, same process
     python benchmarks/friction.py convergence    # h = 4, 2, 1, 0.5 ms; tool deviation, order
+    python benchmarks/friction.py sigma          # Dahl presliding length: quick slit crossing
 
 Speed: compile and wall time of the compiled 20 s rollout (`dynamics.motor_rollout`, one
 `lax.scan`), the stick-slip law with generalized-alpha against the regularized law (tanh(v / v_s))
@@ -55,25 +56,49 @@ def tool_track(arm, theta):
     return np.asarray(jax.jit(jax.vmap(lambda th: tool_centre(arm, *sj.end_pose(arm, th))))(theta))
 
 
-def speed():
+def speed(end="20"):
+    """Compile and wall time of the compiled rollout over `end` seconds of the trajectory: the
+    stick_slip law (Dahl, default presliding length) and the regularized law under
+    generalized-alpha, and the regularized law under the linearly implicit Euler, one process."""
+    import os
+
     arm, scenario, plan = setup()
+    end = float(end)
+    sigma = dy.Settings().presliding_length
     cases = [
-        ("generalized_alpha, stick_slip", dy.Settings("generalized_alpha", 2e-3, 5, 25)),
+        (
+            f"generalized_alpha, stick_slip (sigma {sigma:g} m)",
+            dy.Settings("generalized_alpha", 2e-3, 5, 25, friction_law="stick_slip"),
+        ),
         (
             "generalized_alpha, regularized",
             dy.Settings("generalized_alpha", 2e-3, 5, 25, friction_law="regularized"),
         ),
-        ("linear_implicit_euler, regularized", dy.Settings("linear_implicit_euler", 2e-3, 5, 25)),
+        (
+            "linear_implicit_euler, regularized",
+            dy.Settings("linear_implicit_euler", 2e-3, 5, 25, friction_law="regularized"),
+        ),
     ]
+    print(f"paper trajectory, {end:g} s, h = 2 ms, load average {os.getloadavg()[0]:.1f}")
+    walls = {}
     for name, s in cases:
-        theta, carry, c, w, steps = run(arm, plan, s)
+        theta, carry, c, w, steps = run(arm, plan, s, end)
+        walls[name] = w
         dev = np.abs(theta - np.asarray(plan.joint_angles[1 : theta.shape[0] + 1])).max()
         print(
-            f"{name:36s} h=2 ms: compile {c:6.1f} s, wall {w:6.2f} s "
-            f"({w / steps * 1e3:.3f} ms/step), "
+            f"{name:46s}: compile {c:6.1f} s, wall {w:6.2f} s ({w / steps * 1e3:.3f} ms/step), "
             f"failure {dy.FAILURES[int(carry.failure)]}, max|theta - plan| {dev:.3e} rad",
             flush=True,
         )
+    names = list(walls)
+    print(
+        "ratio stick_slip / regularized (generalized_alpha): "
+        f"{walls[names[0]] / walls[names[1]]:.2f}"
+    )
+    print(
+        f"ratio stick_slip / regularized (implicit Euler): {walls[names[0]] / walls[names[2]]:.2f}"
+    )
+    print(f"load average at the end {os.getloadavg()[0]:.1f}")
 
 
 def convergence(law="stick_slip", integrator="generalized_alpha"):
@@ -191,8 +216,57 @@ def hysteresis(periods="4,8,16"):
         )
 
 
+def sigma(values="1e-4,3e-5,1e-5,3e-6,1e-6", quick="1", h_ms=""):
+    """Convergence in the Dahl presliding length sigma of the stick_slip law: the slit crossing
+    (quick horizon unless quick = 0) under generalized-alpha, first contact, smallest clearance,
+    largest tool deviation; the regularized law under the scenario's integrator for reference."""
+    import dataclasses
+
+    from sccm_jax.studies import slit as sl
+
+    arm = sj.load_arm("configs/paper.toml")
+    scenario = sl.load_scenario("configs/scenarios/slit_crossing.toml", quick=quick == "1")
+    crossing = sl.prepare_crossing(arm, scenario)
+    base = scenario.settings
+    if h_ms:
+        h = float(h_ms) * 1e-3
+        every = int(round(base.output_dt / h))
+        base = dataclasses.replace(base, time_step=h, output_every=every, jacobian_every=every)
+    alpha = dataclasses.replace(
+        base,
+        integrator="generalized_alpha",
+        friction_law="stick_slip",
+        jacobian_every=5 * base.output_every,
+    )
+    cases = [
+        (f"stick_slip sigma = {v} m", dataclasses.replace(alpha, presliding_length=float(v)))
+        for v in values.split(",")
+    ]
+    cases.append((f"regularized, {base.integrator}", base))
+    print(f"slit crossing ({'quick' if quick == '1' else 'full'}), h = {1e3 * base.time_step:g} ms")
+    print(
+        "| law | first contact [s] | smallest clearance [mm] | max deviation [mm] | failure "
+        "| compile + wall [s] |"
+    )
+    for name, s in cases:
+        t0 = time.perf_counter()
+        m = jax.tree.map(
+            np.asarray, jax.jit(sl.crossing_sample, static_argnames="settings")(arm, crossing, s)
+        )
+        w = time.perf_counter() - t0
+        print(
+            f"| {name} | {float(m.first_contact_time):.3f} | {1e3 * float(m.min_clearance):.4f} | "
+            f"{1e3 * float(m.max_deviation):.4f} | {dy.FAILURES[int(m.failure)]} | {w:.0f} |",
+            flush=True,
+        )
+
+
 if __name__ == "__main__":
     what = sys.argv[1] if len(sys.argv) > 1 else "speed"
-    {"speed": speed, "convergence": convergence, "slit": slit, "hysteresis": hysteresis}[what](
-        *sys.argv[2:]
-    )
+    {
+        "speed": speed,
+        "convergence": convergence,
+        "slit": slit,
+        "hysteresis": hysteresis,
+        "sigma": sigma,
+    }[what](*sys.argv[2:])

@@ -9,6 +9,9 @@ from conftest import small_dict
 import sccm_jax as sj
 from sccm_jax.model import friction
 from sccm_jax.model import stick_slip as ss
+from sccm_jax.model.kinematics import crossing_lengths
+from sccm_jax.sim import rollout as dy
+from sccm_jax.sim.planning import Waypoint, motor_at, plan_trajectory
 
 forces = jax.jit(ss.stick_slip_forces)
 update = jax.jit(ss.update)
@@ -99,3 +102,130 @@ def test_consistent_tangent_matches_finite_differences(small_arm, rng, move):
     eps = 1e-10 if move < 1e-6 else 1e-8  # stay on one side of the kinks
     fd = (jax.jit(tau)(at + eps * d) - jax.jit(tau)(at - eps * d)) / (2 * eps)
     np.testing.assert_allclose(jac @ d, fd, rtol=1e-4, atol=1e-6 * float(jnp.abs(fd).max()))
+
+
+def test_dahl_update_with_a_presliding_length_is_the_closed_form(one_joint_arm):
+    """One hole per cable: after a slide w the state is ``q* + (q_n - q*) exp(-|w| / s)``,
+    s = sigma + mu eta / lambda (sigma in series with the cable's own elasticity); sigma = 0
+    is the cable-elastic law, and a larger sigma leaves the hole further from its bound."""
+    arm = one_joint_arm
+    theta0 = jnp.array([0.3, 0.0])
+    motor = sj.cable_lengths(arm, theta0) - sj.cable_lengths(arm, 0 * theta0)
+    state = ss.relaxed_state(arm, theta0, motor)
+    moved = theta0 + jnp.array([2e-4, 0.0])
+    p = ss.pieces(arm)
+    crossing = np.asarray(crossing_lengths(arm, moved))
+    t0 = ss.relaxed_state(arm, moved, motor).motor_tension
+    slide = np.asarray(friction.hole_shortening(arm, crossing - state.crossing))
+    slide = slide + np.asarray(
+        ss._beyond_compliance(arm, p) * (t0 - state.motor_tension)[:, None, None]
+    )
+    lam = np.asarray(ss.presliding_stiffness(arm, state, p))
+    bound = float(arm.hole_mu) * np.asarray(friction.hole_wrap_angles(arm, moved))
+    hole = np.asarray(friction.hole_mask(arm))
+    slide, lam, bound = slide[hole], lam[hole], bound[hole]
+    target = np.where(slide >= 0, bound, -bound)
+    uses = []
+    for sigma in (0.0, 1e-5, 1e-4):
+        q = np.asarray(update(arm, moved, motor, state, sigma).q)[hole]
+        expect = target * (1 - np.exp(-np.abs(slide) / (sigma + bound / lam)))
+        np.testing.assert_allclose(q, expect, rtol=1e-10, atol=1e-15)
+        uses.append(np.abs(q).sum())
+    assert uses[0] > uses[1] > uses[2] > 0
+
+
+@pytest.fixture(scope="module")
+def arm2():
+    return sj.arm_from_dict(small_dict(2, 2), source="small")
+
+
+def hold(arm, seconds, bend_s=0.5):
+    """Bend segment 0 by 12 deg in `bend_s` (the motors follow the plan), then the motors stop;
+    simulated for `seconds` after the stop (stick_slip, generalized-alpha, 2 ms)."""
+    bent = np.deg2rad([[12.0, 0.0], [0.0, 0.0]])
+    wps = [Waypoint(0.0, np.zeros((2, 2))), Waypoint(bend_s, bent, leg="joint")]
+    plan = plan_trajectory(arm, wps)
+    s = dy.Settings("generalized_alpha", 2e-3, 5, 25, friction_law="stick_slip")
+    return dy.simulate_plan(arm, plan, s, end_time=bend_s + seconds)
+
+
+def drift_after(sim, t):
+    k = np.searchsorted(sim.time, t)
+    return np.abs(sim.theta[k:] - sim.theta[-1]).max()
+
+
+@pytest.fixture(scope="module")
+def held_and_free(arm2):
+    return hold(arm2, 1.5), hold(arm2.replace(hole_mu=jnp.zeros(())), 1.5)
+
+
+def test_friction_holds_the_pose_after_the_motors_stop(held_and_free):
+    """mu = 0.309: 1 s after the stop the joints drift by < 1e-6 rad (to the end, 0.5 s);
+    mu = 0 (same law, same settings) still moves by more and ends at another pose."""
+    held, free = held_and_free
+    assert held.failure == "none" and free.failure == "none"
+    assert drift_after(held, 1.5) < 1e-6
+    assert drift_after(free, 1.5) > 10 * max(drift_after(held, 1.5), 1e-9)
+    assert np.abs(held.theta[-1] - free.theta[-1]).max() > 1e-5
+
+
+def test_frictionless_stick_slip_relaxes_like_the_regularized_arm(arm2):
+    """mu = 0: the stick_slip law is the frictionless network, so the rollout equals the one
+    of the regularized law (kappa = tanh(v / v_s) multiplies mu = 0) under the same integrator."""
+    arm = arm2.replace(hole_mu=jnp.zeros(()))
+    bent = np.deg2rad([[12.0, 0.0], [0.0, 0.0]])
+    plan = plan_trajectory(arm, [Waypoint(0.0, np.zeros((2, 2))), Waypoint(0.2, bent, leg="joint")])
+    runs = [
+        dy.simulate_plan(
+            arm, plan, dy.Settings("generalized_alpha", 2e-3, 5, 25, friction_law=law), end_time=0.4
+        )
+        for law in ("stick_slip", "regularized")
+    ]
+    np.testing.assert_allclose(runs[0].theta, runs[1].theta, rtol=0, atol=1e-9)
+
+
+def test_tension_ratio_on_the_bound_while_sliding_inside_while_holding(arm2, held_and_free):
+    """During the bend the pulling cable slides: motor/anchor = e^(mu sum eta) (every hole on
+    its bound, to 1e-6 of the exponent); after the stop every cable's ratio stays within
+    [e^(-mu sum eta), e^(mu sum eta)] and the pulling one comes off the bound."""
+    held, _ = held_and_free
+    wrap = np.asarray(jax.jit(jax.vmap(lambda th: friction.hole_wrap_angles(arm2, th)))(held.theta))
+    bound = float(arm2.hole_mu) * wrap.sum(axis=(2, 3))  # (T, W)
+    use = np.log(held.motor_tension / held.anchor_tension) / np.where(bound > 0, bound, np.inf)
+    mid = np.searchsorted(held.time, 0.25)
+    pulled = int(np.argmax(-held.motor[mid]))  # the cable reeled in most
+    assert abs(use[mid, pulled] - 1.0) < 1e-6
+    after = held.time > 0.6
+    assert np.all(np.abs(use[after]) <= 1.0 + 1e-12)
+    assert use[-1, pulled] < 1.0 - 1e-3
+
+
+def test_gradient_of_a_short_stick_slip_rollout_matches_finite_differences(arm2):
+    """d(tracking loss)/d(pretension, mu) through 20 ms of the stick_slip law while sliding
+    (Newton to 1e-12, matrix refreshed every step: the derivative step is exact)."""
+    bent = np.deg2rad([[8.0, 5.0], [-6.0, 4.0]])
+    plan = plan_trajectory(arm2, [Waypoint(0.0, bent), Waypoint(0.3, 1.5 * bent, leg="joint")])
+    settings = dy.Settings(
+        "generalized_alpha", 2e-3, 5, 1, friction_law="stick_slip", newton_tol=1e-12
+    )
+    n = 2
+    times = settings.output_dt * jnp.arange(1, n + 1)
+    target = jax.vmap(lambda t: motor_at(plan.time, plan.joint_angles, t))(times)
+
+    def loss(params):
+        pretension, mu = params
+        arm = arm2.replace(cable_pretension=jnp.full(arm2.n_cables, pretension), hole_mu=mu)
+        theta0 = plan.joint_angles[0] + 1e-3
+        _, (theta, _) = dy.motor_rollout(arm, plan.time, plan.motor, theta0, None, n, settings)
+        return jnp.sum((theta - target) ** 2) * 1e6
+
+    x = jnp.array([30.0, 0.309])
+    grad = np.asarray(jax.jit(jax.grad(loss))(x))
+    f = jax.jit(loss)
+    fd = []
+    for i, e in enumerate([1e-4, 1e-5]):
+        d = np.zeros(2)
+        d[i] = e
+        fd.append((float(f(x + d)) - float(f(x - d))) / (2 * e))
+    assert np.all(np.abs(grad) > 1e-8)
+    np.testing.assert_allclose(grad, fd, rtol=1e-4)
