@@ -139,13 +139,20 @@ def arm2():
     return sj.arm_from_dict(small_dict(2, 2), source="small")
 
 
-def hold(arm, seconds, bend_s=0.5):
+def hold(arm, seconds, bend_s=0.5, presliding_length=0.0):
     """Bend segment 0 by 12 deg in `bend_s` (the motors follow the plan), then the motors stop;
     simulated for `seconds` after the stop (stick_slip, generalized-alpha, 2 ms)."""
     bent = np.deg2rad([[12.0, 0.0], [0.0, 0.0]])
     wps = [Waypoint(0.0, np.zeros((2, 2))), Waypoint(bend_s, bent, leg="joint")]
     plan = plan_trajectory(arm, wps)
-    s = dy.Settings("generalized_alpha", 2e-3, 5, 25, friction_law="stick_slip")
+    s = dy.Settings(
+        "generalized_alpha",
+        2e-3,
+        5,
+        25,
+        friction_law="stick_slip",
+        presliding_length=presliding_length,
+    )
     return dy.simulate_plan(arm, plan, s, end_time=bend_s + seconds)
 
 
@@ -156,12 +163,14 @@ def drift_after(sim, t):
 
 @pytest.fixture(scope="module")
 def held_and_free(arm2):
-    return hold(arm2, 1.5), hold(arm2.replace(hole_mu=jnp.zeros(())), 1.5)
+    return hold(arm2, 2.0), hold(arm2.replace(hole_mu=jnp.zeros(())), 2.0)
 
 
+@pytest.mark.slow  # two generalized-alpha rollouts of 2.5 s (minutes on the loaded 2 cores)
 def test_friction_holds_the_pose_after_the_motors_stop(held_and_free):
-    """mu = 0.309: 1 s after the stop the joints drift by < 1e-6 rad (to the end, 0.5 s);
-    mu = 0 (same law, same settings) still moves by more and ends at another pose."""
+    """mu = 0.309, cable-elastic law (sigma = 0): from 1 s after the stop to the end (1 s) the
+    joints drift by < 1e-6 rad (measured 7.6e-7 over 1.5-5.5 s of a longer run); mu = 0 (same
+    law, same settings) still moves by more and ends at another pose."""
     held, free = held_and_free
     assert held.failure == "none" and free.failure == "none"
     assert drift_after(held, 1.5) < 1e-6
@@ -169,6 +178,15 @@ def test_friction_holds_the_pose_after_the_motors_stop(held_and_free):
     assert np.abs(held.theta[-1] - free.theta[-1]).max() > 1e-5
 
 
+@pytest.mark.slow  # 10 s of holding (docs/dynamics.md, friction)
+def test_friction_holds_the_pose_for_10_s(arm2):
+    """The issue's criterion: joint drift over 10 s after the stop transient < 1e-6 rad."""
+    held = hold(arm2, 11.0)
+    assert held.failure == "none"
+    assert drift_after(held, 1.5) < 1e-6
+
+
+@pytest.mark.slow  # two generalized-alpha compiles
 def test_frictionless_stick_slip_relaxes_like_the_regularized_arm(arm2):
     """mu = 0: the stick_slip law is the frictionless network, so the rollout equals the one
     of the regularized law (kappa = tanh(v / v_s) multiplies mu = 0) under the same integrator."""
@@ -184,6 +202,7 @@ def test_frictionless_stick_slip_relaxes_like_the_regularized_arm(arm2):
     np.testing.assert_allclose(runs[0].theta, runs[1].theta, rtol=0, atol=1e-9)
 
 
+@pytest.mark.slow  # shares the holding rollouts
 def test_tension_ratio_on_the_bound_while_sliding_inside_while_holding(arm2, held_and_free):
     """During the bend the pulling cable slides: motor/anchor = e^(mu sum eta) (every hole on
     its bound, to 1e-6 of the exponent); after the stop every cable's ratio stays within
@@ -200,6 +219,7 @@ def test_tension_ratio_on_the_bound_while_sliding_inside_while_holding(arm2, hel
     assert use[-1, pulled] < 1.0 - 1e-3
 
 
+@pytest.mark.slow  # reverse mode through the Newton loop: a long compile
 def test_gradient_of_a_short_stick_slip_rollout_matches_finite_differences(arm2):
     """d(tracking loss)/d(pretension, mu) through 20 ms of the stick_slip law while sliding
     (Newton to 1e-12, matrix refreshed every step: the derivative step is exact)."""

@@ -101,8 +101,9 @@ class Settings:
     generalized-alpha spectral radius at infinite frequency in [0, 1] (1: no numerical
     dissipation); newton_tol: generalized-alpha Newton tolerance on the angle correction [rad];
     newton_max_iter: iterations after which a step counts as failed; presliding_length: Dahl
-    presliding length sigma [m] of the stick_slip law (`stick_slip.update`; its convergence
-    study in docs/dynamics.md).
+    presliding length sigma [m] of the stick_slip law in series with the cable's elasticity
+    (`stick_slip.update`; 0: the cable-elastic law; larger values are cheaper but move the
+    results, docs/dynamics.md).
     """
 
     integrator: str = DEFAULT_INTEGRATOR
@@ -119,7 +120,7 @@ class Settings:
     rho_inf: float = 0.8
     newton_tol: float = 1e-9
     newton_max_iter: int = 30
-    presliding_length: float = 1e-5
+    presliding_length: float = 0.0
 
     def __post_init__(self):
         if self.integrator not in INTEGRATORS:
