@@ -23,7 +23,13 @@ Update from the committed state (q_n, crossing lengths l_n, motor-end tension T0
   piece compliances ``c_p = L_p / (E A)`` (`pieces`): the presliding stiffness is the cable's
   own elasticity (for the paper arm a hole traverses its whole band within about 0.1 um of
   slide), not a regularization;
-* return mapping ``q = clip(q_trial, -mu eta(theta), +mu eta(theta))``.
+* Dahl's law ``dq/dw = (mu eta / s)(1 - q sign(w) / (mu eta))`` integrated exactly over the
+  slide, ``q = q* + (q_n - q*) exp(-|w| / s)`` (q* = +-mu eta in the direction of w), then
+  ``q = clip(q, -mu eta(theta), +mu eta(theta))``; the presliding length ``s = sigma + mu eta /
+  lambda`` [m] is the band of slide over which a hole goes from sticking to sliding: the
+  cable-elastic ``mu eta / lambda`` (sigma = 0, the default) plus an optional sigma
+  (`Settings.presliding_length`; it smooths the law for Newton but moves the results and lets
+  the arm vibrate in the presliding spring, docs/dynamics.md).
 
 Tensions: motor end ``T0 = c(k dl)`` (Eq. 31-32, one elastic cable as in `cables`), then hole
 by hole ``T_(h+1) = T_h e^(-q_h)`` (Eq. 30 with kappa mu eta = q): `cables.cable_forces` with
@@ -34,8 +40,7 @@ result depends on the time step only through the states it is evaluated at.
 
 Approximation: each hole takes its slide with its own two pieces (neighbouring holes are not
 solved together, and ``w`` is the frictionless motion of the material); the presliding range
-is ~1e-7 m against cable motions of mm, which makes the law effectively rigid-plastic
-(its sensitivity to lambda is not measured yet, docs/dynamics.md).
+is ~1e-7 m against cable motions of mm, which makes the law effectively rigid-plastic.
 """
 
 from __future__ import annotations
