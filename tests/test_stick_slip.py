@@ -7,6 +7,7 @@ import pytest
 from conftest import small_dict
 
 import sccm_jax as sj
+from sccm_jax.errors import InputError
 from sccm_jax.model import friction
 from sccm_jax.model import stick_slip as ss
 from sccm_jax.model.kinematics import crossing_lengths
@@ -132,6 +133,12 @@ def test_dahl_update_with_a_presliding_length_is_the_closed_form(one_joint_arm):
         np.testing.assert_allclose(q, expect, rtol=1e-10, atol=1e-15)
         uses.append(np.abs(q).sum())
     assert uses[0] > uses[1] > uses[2] > 0
+
+
+@pytest.mark.parametrize("bad", [-1e-6, float("nan"), float("inf")])
+def test_presliding_length_must_be_a_length(bad):
+    with pytest.raises(InputError, match="presliding_length"):
+        dy.Settings("generalized_alpha", presliding_length=bad)
 
 
 @pytest.fixture(scope="module")

@@ -69,8 +69,7 @@ def cable_force_model(
     """The cable network driven by the motor knots `motor` (K, W) at `plan_time` (K,) under
     the friction law: "stick_slip" (`stick_slip.stick_slip_forces`, slip state starting from
     the frictionless tension distribution, Dahl presliding length `presliding_length` [m]) or
-    "regularized" (`cables.cable_forces`,
-    kappa = tanh(v / v_s), no state)."""
+    "regularized" (`cables.cable_forces`, kappa = tanh(v / v_s), no state)."""
     from sccm_jax.model.cables import cable_forces
     from sccm_jax.model.stick_slip import relaxed_state, stick_slip_forces
 
