@@ -143,9 +143,9 @@ def update(
     t0 = smooth_tension(arm, driving_cable_stiffness(arm) * driving_elongation(arm, theta, motor))
     slide = hole_shortening(arm, crossing - state.crossing)
     slide = slide + _beyond_compliance(arm, p) * (t0 - state.motor_tension)[:, None, None]
-    lam = jax.lax.stop_gradient(presliding_stiffness(arm, state, p))
+    lam = presliding_stiffness(arm, state, p)
     bound = arm.hole_mu * hole_wrap_angles(arm, theta)
-    length = jnp.maximum(presliding_length + jax.lax.stop_gradient(bound) / lam, 1e-30)
+    length = jnp.maximum(presliding_length + bound / lam, 1e-30)
     # Dahl's law dq/dw = (mu eta / s)(1 - q sign(w) / (mu eta)), integrated exactly over w
     target = jnp.where(slide >= 0, bound, -bound)
     q = target + (state.q - target) * jnp.exp(-jnp.abs(slide) / length)
