@@ -232,9 +232,10 @@ def test_tension_ratio_on_the_bound_while_sliding_inside_while_holding(arm2, hel
 
 @pytest.mark.slow  # reverse mode through the Newton loop: a long compile (12 min, load 20)
 @pytest.mark.xfail(
-    reason="session 4: AD -0.1941, -34.85 against central differences -0.2116, -36.84 (8 %); "
-    "cause not found (stale iteration matrix in the derivative step, the stop-gradient "
-    "presliding stiffness, or differences across a stick/slip switch)",
+    reason="session 4: AD -0.1943, -34.87 against central differences -0.2116, -36.84 (8 %), "
+    "with or without stop-gradient on the presliding stiffness; cause not isolated (the "
+    "derivative step's iteration matrix is the predictor's, or the differences cross a "
+    "stick/slip switch)",
     strict=True,
 )
 def test_gradient_of_a_short_stick_slip_rollout_matches_finite_differences(arm2):
