@@ -371,6 +371,9 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
         progress=progress if writer else None,
         setup=setup,
         sensitivity_progress=(lambda done, n: sens_bar.update(done, n)) if writer else None,
+        phase=(lambda label, name: _phase(args, label, args.study, name, study.samples, n_sens))
+        if writer
+        else None,
     )
     print_result(run_command(study_run, out), out)
     if writer and args.animate_sample is not None:

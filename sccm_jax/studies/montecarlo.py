@@ -627,6 +627,12 @@ class MonteCarloRun(NamedTuple):
     setup: Setup | None = None
     sensitivity_progress: object = None
     command: str = "montecarlo"
+    phase: object = None  # phase(label, name) -> context manager (app.progress heartbeat)
+
+    def _phase(self, label: str, name: str):
+        import contextlib
+
+        return contextlib.nullcontext() if self.phase is None else self.phase(label, name)
 
     def _mesh(self):
         return sample_mesh() if self.mesh is None else self.mesh
@@ -669,16 +675,19 @@ class MonteCarloRun(NamedTuple):
             if self.progress is not None:
                 self.progress(done, n)
 
-        res = run_samples(study, setup, study.samples, study.chunk, mesh, tick)
+        with self._phase(f"{study.samples} samples (the first chunk compiles)", "samples"):
+            res = run_samples(study, setup, study.samples, study.chunk, mesh, tick)
         t_samples = time.perf_counter() - t0
         grads = None
         t0 = time.perf_counter()
         n_sens = min(study.sensitivity_samples, study.samples)
         if n_sens:
             small = dataclasses.replace(study, batch=min(study.batch, n_sens))
-            grads = run_sensitivities(
-                small, setup, n_sens, min(study.chunk, n_sens), mesh, self.sensitivity_progress
-            )
+            label = f"sensitivities of {n_sens} samples (reverse mode; the first chunk compiles)"
+            with self._phase(label, "sensitivities"):
+                grads = run_sensitivities(
+                    small, setup, n_sens, min(study.chunk, n_sens), mesh, self.sensitivity_progress
+                )
         t_sens = time.perf_counter() - t0
         seconds = {"plan": t_plan, "samples": t_samples, "sensitivities": t_sens}
         return {"samples": res, "gradients": grads, "seconds": seconds, "stamps": stamps}
