@@ -6,6 +6,7 @@ sample's result sensitive to the last bit of its arithmetic (a different vmap wi
 smallest clearance by ~1e-5 m), which would hide what these tests check (the machinery).
 """
 
+import dataclasses
 import json
 import os
 import subprocess
@@ -211,7 +212,8 @@ def test_summary_statistics_and_failed_samples(case):
 def test_clearance_sensitivities_match_finite_differences(case):
     """Reverse-mode d(min clearance)/d(pretension, mu, joint-offset scale) through the rollout."""
     arm, _, study, setup = case
-    grads = MC.run_sensitivities(study, setup, 1, 1)[0]
+    res, grads = MC.run_sensitivities(study, setup, 1, 1, exact=True)
+    grads = grads[0]
     dist = MC.distributions(study)
     d = MC.draw(dist, arm, 0)
 
@@ -225,6 +227,25 @@ def test_clearance_sensitivities_match_finite_differences(case):
         e = jnp.zeros(len(MC.PARAMETERS)).at[q].set(h)
         fd = (float(clearance(d.values + e)) - float(clearance(d.values - e))) / (2 * h)
         assert grads[q] == pytest.approx(fd, rel=1e-4), name
+    assert float(res["min_clearance"][0]) == float(clearance(d.values))
+
+
+@pytest.mark.slow
+def test_montecarlo_run_takes_the_samples_from_the_sensitivity_pass(case, chunked):
+    """Every sample with a sensitivity: one reverse pass gives the metrics (equal to the
+    value-only rollouts to round-off) and the gradients with the Jacobians held constant (the
+    values are the same; the gradient moves by O(h) from the exact one, docs/performance.md)."""
+    arm, _, study, setup = case
+    study = dataclasses.replace(study, sensitivity_samples=N_SAMPLES)
+    raw = MC.MonteCarloRun(study, arm, setup=setup).run()
+    assert raw["seconds"]["samples"] < raw["seconds"]["sensitivities"]
+    for key, value in chunked.items():
+        np.testing.assert_allclose(raw["samples"][key], value, rtol=1e-9, atol=1e-12, err_msg=key)
+    _, exact = MC.run_sensitivities(study, setup, N_SAMPLES, 2, exact=True)
+    frozen = raw["gradients"]
+    scale = np.abs(exact).max(axis=1, keepdims=True)
+    assert np.all(np.abs(frozen - exact) <= 1e-2 * scale)
+    assert np.any(frozen != exact)
 
 
 def test_cli_montecarlo_end_to_end(tmp_path, case):

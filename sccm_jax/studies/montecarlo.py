@@ -25,7 +25,9 @@ first 100 samples of a 1000-sample run are those of the 100-sample run); results
 round-off across chunkings, devices and processes (`batch.map_samples`).
 
 Sensitivities: ``d min_clearance / d p`` by reverse-mode autodiff through the whole rollout
-for the first `sensitivity_samples` samples, per parameter p of the scalar vector below (for
+for the first `sensitivity_samples` samples (with the implicit step's force Jacobians held
+constant: `run_sensitivities`; when every sample gets one, the same pass gives the metrics and
+the value-only rollouts are skipped), per parameter p of the scalar vector below (for
 the two error fields, p scales the sample's error pattern, so the derivative is the linearized
 effect of that sample's errors). Reported as the mean gradient and the "one-sigma effect":
 mean gradient x standard deviation for scalar parameters, RMS of the derivative for the fields.
@@ -387,14 +389,17 @@ def _sample(settings: Settings, data, index):
 
 
 def _sensitivity(settings: Settings, data, index):
-    """``d min_clearance / d p`` (8,) of sample i (reverse mode through the rollout)."""
+    """(Draw.values, CrossingMetrics, ``d min_clearance / d p`` (8,)) of sample i: one
+    reverse-mode pass through the rollout, whose forward half gives the metrics too."""
     dist, arm, crossing = data
     d = draw(dist, arm, index)
 
     def clearance(values):
-        return crossing_sample(perturbed_arm(arm, values, d), crossing, settings).min_clearance
+        metrics = crossing_sample(perturbed_arm(arm, values, d), crossing, settings)
+        return metrics.min_clearance, metrics
 
-    return jax.grad(clearance)(d.values)
+    grads, metrics = jax.grad(clearance, has_aux=True)(d.values)
+    return d.values, metrics, grads
 
 
 def prepare(study: MonteCarloStudy, arm: Arm, scenario=None) -> Setup:
@@ -442,12 +447,29 @@ def sample_rollout(study: MonteCarloStudy, setup: Setup, index: int) -> dict:
 
 
 def run_sensitivities(
-    study: MonteCarloStudy, setup: Setup, n: int, chunk: int, mesh=None, progress=None
-) -> np.ndarray:
-    """(n, 8) gradients of the smallest clearance for samples 0 .. n - 1; progress(done, n)
-    after each chunk."""
+    study: MonteCarloStudy,
+    setup: Setup,
+    n: int,
+    chunk: int,
+    mesh=None,
+    progress=None,
+    exact: bool = False,
+) -> tuple[dict, np.ndarray]:
+    """Samples 0 .. n - 1 as `run_samples` gives them (values and metrics, from the same
+    rollouts) and their (n, 8) gradients of the smallest clearance; progress(done, n) after
+    each chunk.
+
+    exact=False (what `sccm montecarlo` reports): the force Jacobians of the implicit step are
+    held constant in the derivative (`Settings.differentiate_jacobians`; no second derivatives
+    of the cable forces: docs/performance.md measures the cost and the O(h) difference);
+    True: the exact derivative of the computed rollout. The values are the same either way.
+    """
+    settings = dataclasses.replace(setup.settings, differentiate_jacobians=exact)
     data = (distributions(study), setup.arm, setup.crossing)
-    return map_samples(_sensitivity, n, chunk, data, setup.settings, mesh, progress, study.batch)
+    values, metrics, grads = map_samples(
+        _sensitivity, n, chunk, data, settings, mesh, progress, study.batch
+    )
+    return {"values": values, **metrics._asdict()}, grads
 
 
 def summarize(study: MonteCarloStudy, arm: Arm, res: dict, grads: np.ndarray | None) -> dict:
@@ -675,19 +697,22 @@ class MonteCarloRun(NamedTuple):
             if self.progress is not None:
                 self.progress(done, n)
 
-        with self._phase(f"{study.samples} samples (the first chunk compiles)", "samples"):
-            res = run_samples(study, setup, study.samples, study.chunk, mesh, tick)
-        t_samples = time.perf_counter() - t0
-        grads = None
-        t0 = time.perf_counter()
         n_sens = min(study.sensitivity_samples, study.samples)
+        res = grads = None
+        if n_sens < study.samples:  # else the sensitivity pass gives every sample's metrics
+            with self._phase(f"{study.samples} samples (the first chunk compiles)", "samples"):
+                res = run_samples(study, setup, study.samples, study.chunk, mesh, tick)
+        t_samples = time.perf_counter() - t0
+        t0 = time.perf_counter()
         if n_sens:
             small = dataclasses.replace(study, batch=min(study.batch, n_sens))
-            label = f"sensitivities of {n_sens} samples (reverse mode; the first chunk compiles)"
+            what = "samples and their" if res is None else "the first samples'"
+            label = f"{n_sens} {what} sensitivities (reverse mode; the first chunk compiles)"
             with self._phase(label, "sensitivities"):
-                grads = run_sensitivities(
+                res_sens, grads = run_sensitivities(
                     small, setup, n_sens, min(study.chunk, n_sens), mesh, self.sensitivity_progress
                 )
+            res = res_sens if res is None else res
         t_sens = time.perf_counter() - t0
         seconds = {"plan": t_plan, "samples": t_samples, "sensitivities": t_sens}
         return {"samples": res, "gradients": grads, "seconds": seconds, "stamps": stamps}
@@ -697,7 +722,8 @@ class MonteCarloRun(NamedTuple):
         summary = summarize(study, self.arm, raw["samples"], raw["gradients"])
         summary["plan"] = study.plan
         summary["seconds"] = t
-        summary["samples_per_second"] = study.samples / t["samples"]  # compilation included
+        # compilation included; the sensitivity pass when it gave the samples
+        summary["samples_per_second"] = study.samples / (t["samples"] or t["sensitivities"])
         n_sens = min(study.sensitivity_samples, study.samples)
         summary["sizes"] = self._sizes() | {"sensitivity_samples": n_sens}
         if len(stamps) > 1:  # the chunks after the first (compiled) one
@@ -730,8 +756,8 @@ class MonteCarloRun(NamedTuple):
         padded = sizes["samples_computed"] - sizes["samples"]
         out = [
             f"study {study.name} ({study.plan} plan): {res['samples']} samples, seed "
-            f"{study.seed}, {res['samples_per_second']:.2f} samples/s ({sec['samples']:.1f} s, "
-            "compilation included)"
+            f"{study.seed}, {res['samples_per_second']:.2f} samples/s "
+            f"({sec['samples'] or sec['sensitivities']:.1f} s, compilation included)"
         ]
         if sizes["batch_used"] != sizes["batch_requested"] or padded:
             out.append(
@@ -739,9 +765,10 @@ class MonteCarloRun(NamedTuple):
                 f"{sizes['samples_computed']} computed, {padded} padding samples dropped"
             )
         if sizes["sensitivity_samples"]:
+            both = " (the samples' metrics from the same pass)" if not sec["samples"] else ""
             out.append(
                 f"  sensitivities (reverse mode) of the first {sizes['sensitivity_samples']} "
-                f"samples: {sec['sensitivities']:.1f} s"
+                f"samples: {sec['sensitivities']:.1f} s{both}"
             )
         out.append(
             f"P(contact) = {'n/a' if p is None else f'{p:.4f}'} (95 % Wilson [{lo:.4f}, "
