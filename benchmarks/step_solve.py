@@ -10,12 +10,14 @@ call; the machine is shared, so compare rows of one run only):
 * the whole step with its LU solve;
 * the same step with the solve replaced by a diagonal scaling (``rhs / diag(lhs)``: same
   inputs and outputs, no factorization): the rest of the step;
-* the LU solve alone on the step's matrix (``M + h D + h^2 K`` at the sample's state);
+* the LU solve (`model.linalg.solve`) alone on the step's matrix (``M + h D + h^2 K`` at
+  the sample's state);
 * the batched jaxlib solve (`jnp.linalg.solve`) and a Cholesky solve of the same matrix (only
   valid where the matrix is symmetric positive definite: here D is not symmetric under
   friction, so this row is a lower bound on what a symmetric factorization could give).
 
-share = (whole - rest) / whole.
+share = (whole - rest) / whole. The rows are timed round-robin, so that load from other
+processes hits them alike.
 """
 
 from __future__ import annotations
@@ -28,15 +30,18 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 
-def _best(fn, args, repeat: int) -> float:
+def _best(calls, repeat: int) -> list[float]:
+    """Best wall time of each (fn, args) over `repeat` rounds, interleaved (compiled first)."""
     import jax
 
-    jax.block_until_ready(fn(*args))
-    best = float("inf")
-    for _ in range(repeat):
-        t0 = time.perf_counter()
+    for fn, args in calls:
         jax.block_until_ready(fn(*args))
-        best = min(best, time.perf_counter() - t0)
+    best = [float("inf")] * len(calls)
+    for _ in range(repeat):
+        for i, (fn, args) in enumerate(calls):
+            t0 = time.perf_counter()
+            jax.block_until_ready(fn(*args))
+            best[i] = min(best[i], time.perf_counter() - t0)
     return best
 
 
@@ -74,20 +79,12 @@ def main(argv=None) -> int:
         mass = chain.mass_matrix(arm, th + h * td, tool=settings.tool)
         return mass + h * d + h * h * k
 
-    def lu(th, td, k, d):
-        return linalg.solve(lhs_of(th, td, k, d), td)
-
-    def batched_lu(th, td, k, d):
-        return jnp.linalg.solve(lhs_of(th, td, k, d), td)
-
-    def cholesky(th, td, k, d):
-        a = lhs_of(th, td, k, d)
+    def cholesky(a, b):
         a = 0.5 * (a + a.T)  # timing only (module docstring)
-        c = jax.scipy.linalg.cho_factor(a)
-        return jax.scipy.linalg.cho_solve(c, td)
+        return jax.scipy.linalg.cho_solve(jax.scipy.linalg.cho_factor(a), b)
 
     rng = np.random.default_rng(0)
-    print(f"device {jax.devices()[0]}, best of {args.repeat}, us per batched call")
+    print(f"device {jax.devices()[0]}, best of {args.repeat} (interleaved), us per batched call")
     print(
         f"{'batch':>5s} {'whole':>9s} {'rest':>9s} {'LU alone':>9s} {'jnp LU':>9s} "
         f"{'Cholesky':>9s} {'share':>6s}"
@@ -97,18 +94,20 @@ def main(argv=None) -> int:
         td = jnp.asarray(rng.uniform(-0.05, 0.05, (batch, 2 * arm.n_joints)))
         m = jnp.asarray(rng.uniform(-1e-3, 1e-3, (batch, arm.n_cables)))
         k, d = jax.jit(jax.vmap(lambda a, b, c: parts(a, b, c)[1]))(th, td, m)
-        t_whole = _best(jax.jit(jax.vmap(whole)), (th, td, m, k, d), args.repeat)
+        step_args = (th, td, m, k, d)
+        full = jax.jit(jax.vmap(whole)).lower(*step_args).compile()
         original = linalg.solve
         linalg.solve = lambda a, b: b / jnp.diagonal(a)
         try:
-            rest = jax.jit(jax.vmap(whole)).lower(th, td, m, k, d).compile()
+            rest = jax.jit(jax.vmap(whole)).lower(*step_args).compile()
         finally:
             linalg.solve = original
-        t_rest = _best(rest, (th, td, m, k, d), args.repeat)
-        row = [
-            _best(jax.jit(jax.vmap(f)), (th, td, k, d), args.repeat)
-            for f in (lu, batched_lu, cholesky)
+        solve_args = (jax.jit(jax.vmap(lhs_of))(th, td, k, d), td)
+        calls = [(full, step_args), (rest, step_args)]
+        calls += [
+            (jax.jit(jax.vmap(f)), solve_args) for f in (linalg.solve, jnp.linalg.solve, cholesky)
         ]
+        t_whole, t_rest, *row = _best(calls, args.repeat)
         us = [1e6 * t for t in (t_whole, t_rest, *row)]
         share = (t_whole - t_rest) / t_whole
         print(f"{batch:5d} " + " ".join(f"{u:9.1f}" for u in us) + f" {share:6.2f}", flush=True)
