@@ -702,7 +702,7 @@ class MonteCarloRun(NamedTuple):
         if n_sens < study.samples:  # else the sensitivity pass gives every sample's metrics
             with self._phase(f"{study.samples} samples (the first chunk compiles)", "samples"):
                 res = run_samples(study, setup, study.samples, study.chunk, mesh, tick)
-        t_samples = time.perf_counter() - t0
+        t_samples = 0.0 if res is None else time.perf_counter() - t0
         t0 = time.perf_counter()
         if n_sens:
             small = dataclasses.replace(study, batch=min(study.batch, n_sens))
