@@ -238,7 +238,7 @@ def test_montecarlo_run_takes_the_samples_from_the_sensitivity_pass(case, chunke
     arm, _, study, setup = case
     study = dataclasses.replace(study, sensitivity_samples=N_SAMPLES)
     raw = MC.MonteCarloRun(study, arm, setup=setup).run()
-    assert raw["seconds"]["samples"] < raw["seconds"]["sensitivities"]
+    assert raw["seconds"]["samples"] == 0.0  # no value-only rollouts
     for key, value in chunked.items():
         np.testing.assert_allclose(raw["samples"][key], value, rtol=1e-9, atol=1e-12, err_msg=key)
     _, exact = MC.run_sensitivities(study, setup, N_SAMPLES, 2, exact=True)
