@@ -1,6 +1,6 @@
 """Monte-Carlo sensitivities: which derivative mode, at which cost (compile and run apart).
 
-    python benchmarks/sensitivity_modes.py [--full] [--samples 8] [--modes value,grad,grad_frozen]
+    python benchmarks/sensitivity_modes.py [--full] [--samples 8] [--modes value,grad]
 
 The sensitivity of `sccm montecarlo` is d(min clearance)/d(8 scalar parameters) of one slit
 crossing (studies.montecarlo._sensitivity), vmap-ed over the first `--samples` samples of
@@ -9,9 +9,10 @@ Modes (each compiled with `jit(...).lower(...).compile()`, then run `--repeats` 
 
 * ``value``: the smallest clearance only (what the sample phase computes per sample);
 * ``grad`` / ``jacfwd``: reverse / forward mode, exact derivative of the computed rollout
-  (through the force Jacobians K, D of the implicit step: second derivatives of the forces);
-* ``grad_frozen`` / ``jacfwd_frozen``: the same with K, D held constant
-  (`Settings.differentiate_jacobians = False`).
+  (through the force Jacobians K, D of the implicit step: second derivatives of the forces).
+
+Commit 3cede33 also had ``grad_frozen`` / ``jacfwd_frozen`` (K and D held constant): cheaper,
+but up to 100 % off under stiff friction (docs/performance.md), so withdrawn.
 
 Prints wall and CPU seconds (CPU: this process, every thread; the machine is shared, so the CPU
 time is the steadier figure) of each compile and run, the agreement of every mode with the
@@ -35,7 +36,7 @@ import numpy as np  # noqa: E402
 import sccm_jax as sj  # noqa: E402
 from sccm_jax.studies import montecarlo as mc  # noqa: E402
 
-MODES = ("value", "grad", "grad_frozen", "jacfwd", "jacfwd_frozen")
+MODES = ("value", "grad", "jacfwd")
 
 
 def _timed(fn):
@@ -72,14 +73,7 @@ def main(argv=None) -> int:
         return clearance
 
     exact = clearance_fn(setup.settings)
-    frozen = clearance_fn(dataclasses.replace(setup.settings, differentiate_jacobians=False))
-    fns = {
-        "value": exact,
-        "grad": jax.grad(exact),
-        "grad_frozen": jax.grad(frozen),
-        "jacfwd": jax.jacfwd(exact),
-        "jacfwd_frozen": jax.jacfwd(frozen),
-    }
+    fns = {"value": exact, "grad": jax.grad(exact), "jacfwd": jax.jacfwd(exact)}
     print(
         f"{'full' if args.full else 'quick'} crossing, {args.samples} samples vmap-ed, "
         f"{setup.crossing.time.shape[0] - 1} output samples x {setup.settings.output_every} steps",

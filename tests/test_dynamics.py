@@ -1,7 +1,5 @@
 """Dynamics rollout (Eq. 28-32): MuJoCo C references, energy, convergence, divergence, gradients."""
 
-import dataclasses
-
 import jax
 import jax.numpy as jnp
 import mujoco
@@ -319,40 +317,6 @@ def test_gradients_match_finite_differences(arm2):
         fd.append((float(f(x + d)) - float(f(x - d))) / (2 * e))
     assert np.all(np.abs(grad) > 1e-6)
     np.testing.assert_allclose(grad, fd, rtol=1e-4)
-
-
-@pytest.mark.slow
-def test_frozen_jacobian_gradient_is_the_exact_one_to_first_order_in_h(arm2):
-    """`Settings.differentiate_jacobians=False` (the Monte-Carlo sensitivities): the same values,
-    and a gradient that differs from the exact one of the computed rollout by O(h) (the force
-    Jacobians only shape the W-method's iteration matrix): halving h over the same 40 ms
-    halves the difference."""
-    bent = np.deg2rad([[8.0, 5.0], [-6.0, 4.0]])
-    plan = plan_trajectory(arm2, [Waypoint(0.0, bent), Waypoint(0.3, 1.5 * bent, leg="joint")])
-
-    def loss_fn(settings, n):
-        def loss(params):
-            pretension, mu = params
-            arm = arm2.replace(cable_pretension=jnp.full(arm2.n_cables, pretension), hole_mu=mu)
-            _, (theta, _) = dy.motor_rollout(
-                arm, plan.time, plan.motor, plan.joint_angles[0] + 1e-3, None, n, settings
-            )
-            return jnp.sum(theta[-1] ** 2) * 1e6
-
-        return loss
-
-    x = jnp.array([30.0, 0.309])
-    gaps = []
-    for h, n in ((2e-3, 4), (1e-3, 8)):
-        exact = dy.Settings("linear_implicit_euler", h, output_every=5, jacobian_every=5)
-        frozen = dataclasses.replace(exact, differentiate_jacobians=False)
-        v_exact, g_exact = jax.jit(jax.value_and_grad(loss_fn(exact, n)))(x)
-        v_frozen, g_frozen = jax.jit(jax.value_and_grad(loss_fn(frozen, n)))(x)
-        assert float(v_frozen) == float(v_exact)
-        gaps.append(np.abs(np.asarray(g_frozen - g_exact)) / np.abs(np.asarray(g_exact)))
-    assert np.all(gaps[0] > 0) and np.all(gaps[0] < 1e-2)
-    ratio = gaps[0] / gaps[1]
-    assert np.all((ratio > 1.5) & (ratio < 3.0)), ratio
 
 
 # ------------------------------------------------------------------------------------------

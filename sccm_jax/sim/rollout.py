@@ -101,11 +101,6 @@ class Settings:
     generalized-alpha spectral radius at infinite frequency in [0, 1] (1: no numerical
     dissipation); newton_tol: generalized-alpha Newton tolerance on the angle correction [rad];
     newton_max_iter: iterations after which a step counts as failed.
-    differentiate_jacobians: derivatives of the rollout (grad, jvp) flow through the force
-    Jacobians (K, D) of the linearly implicit schemes (True: the exact derivative of the
-    computed rollout); False holds them constant (`lax.stop_gradient`, the derivative of the
-    W-method with a frozen iteration matrix: no second derivatives of the cable forces, an
-    O(h) change of the sensitivity, measured in docs/performance.md). Values are unchanged.
     """
 
     integrator: str = DEFAULT_INTEGRATOR
@@ -122,7 +117,6 @@ class Settings:
     rho_inf: float = 0.8
     newton_tol: float = 1e-9
     newton_max_iter: int = 30
-    differentiate_jacobians: bool = True
 
     def __post_init__(self):
         if self.integrator not in INTEGRATORS:
@@ -293,8 +287,7 @@ def advance(
     def jacobians_at(carry: Carry):
         if not implicit:
             return None
-        jac = force_jacobians(force_fn, carry.theta, carry.theta_dot, t0 + carry.step * h)
-        return jac if settings.differentiate_jacobians else jax.lax.stop_gradient(jac)
+        return force_jacobians(force_fn, carry.theta, carry.theta_dot, t0 + carry.step * h)
 
     every, reuse = settings.output_every, settings.jacobian_every
     if reuse <= every:  # samples of (every / reuse) Jacobian windows

@@ -25,12 +25,12 @@ first 100 samples of a 1000-sample run are those of the 100-sample run); results
 round-off across chunkings, devices and processes (`batch.map_samples`).
 
 Sensitivities: ``d min_clearance / d p`` by reverse-mode autodiff through the whole rollout
-for the first `sensitivity_samples` samples (with the implicit step's force Jacobians held
-constant: `run_sensitivities`; when every sample gets one, the same pass gives the metrics and
-the value-only rollouts are skipped), per parameter p of the scalar vector below (for
-the two error fields, p scales the sample's error pattern, so the derivative is the linearized
-effect of that sample's errors). Reported as the mean gradient and the "one-sigma effect":
-mean gradient x standard deviation for scalar parameters, RMS of the derivative for the fields.
+for the first `sensitivity_samples` samples (when every sample gets one, the same pass gives
+the metrics and the value-only rollouts are skipped), per parameter p of the scalar vector
+below (for the two error fields, p scales the sample's error pattern, so the derivative is
+the linearized effect of that sample's errors). Reported as the mean gradient and the
+"one-sigma effect": mean gradient x standard deviation for scalar parameters, RMS of the
+derivative for the fields.
 """
 
 from __future__ import annotations
@@ -453,21 +453,16 @@ def run_sensitivities(
     chunk: int,
     mesh=None,
     progress=None,
-    exact: bool = False,
 ) -> tuple[dict, np.ndarray]:
     """Samples 0 .. n - 1 as `run_samples` gives them (values and metrics, from the same
     rollouts) and their (n, 8) gradients of the smallest clearance; progress(done, n) after
-    each chunk.
-
-    exact=False (what `sccm montecarlo` reports): the force Jacobians of the implicit step are
-    held constant in the derivative (`Settings.differentiate_jacobians`; no second derivatives
-    of the cable forces: docs/performance.md measures the cost and the O(h) difference);
-    True: the exact derivative of the computed rollout. The values are the same either way.
+    each chunk. The gradient is the exact derivative of the computed rollout (through the
+    implicit step's force Jacobians too: holding them constant was measured to move it by up
+    to 100 % under stiff friction, docs/performance.md).
     """
-    settings = dataclasses.replace(setup.settings, differentiate_jacobians=exact)
     data = (distributions(study), setup.arm, setup.crossing)
     values, metrics, grads = map_samples(
-        _sensitivity, n, chunk, data, settings, mesh, progress, study.batch
+        _sensitivity, n, chunk, data, setup.settings, mesh, progress, study.batch
     )
     return {"values": values, **metrics._asdict()}, grads
 
