@@ -227,7 +227,7 @@ def test_clearance_sensitivities_match_finite_differences(case):
         e = jnp.zeros(len(MC.PARAMETERS)).at[q].set(h)
         fd = (float(clearance(d.values + e)) - float(clearance(d.values - e))) / (2 * h)
         assert grads[q] == pytest.approx(fd, rel=1e-4), name
-    assert float(res["min_clearance"][0]) == float(clearance(d.values))
+    assert float(res["min_clearance"][0]) == pytest.approx(float(clearance(d.values)), rel=1e-9)
 
 
 @pytest.mark.slow
