@@ -308,9 +308,15 @@ def _montecarlo_args(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--plan",
-        choices=("open_loop", "compensated"),
+        choices=("open_loop", "feedforward", "refined", "compensated"),
         default=None,
-        help="override the study's plan (compensated: friction-aware plan of the nominal arm)",
+        help="override the study's plan (friction-aware plan of the nominal arm: feedforward, "
+        "refined = feedforward + refinement, compensated = the scenario's [compensation] table)",
+    )
+    p.add_argument(
+        "--compare-plans",
+        action="store_true",
+        help="also run the same samples under the plan's simpler stages (open loop, feedforward)",
     )
     from sccm_jax.app import distributed
 
@@ -351,6 +357,8 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     study = dataclasses.replace(study, quick=study.quick or args.quick, **changes)
     if args.plan is not None:
         study = dataclasses.replace(study, plan=args.plan)
+    if args.compare_plans:
+        study = dataclasses.replace(study, compare_plans=True)
     out = out_dir(args)
 
     from sccm_jax.app.progress import Progress

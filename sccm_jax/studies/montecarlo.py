@@ -134,7 +134,8 @@ class MonteCarloStudy:
     quick: bool
     parameters: tuple[tuple[str, Distribution], ...]
     source: str
-    plan: str = "open_loop"  # or "compensated": the friction-aware plan of the nominal arm
+    plan: str = "open_loop"  # or a friction-aware plan of the nominal arm (PLANS)
+    compare_plans: bool = False  # also run the same samples under the plan's simpler stages
 
     def distribution(self, name: str) -> Distribution | None:
         return dict(self.parameters).get(name)
@@ -152,8 +153,11 @@ _STUDY_KEYS = {
     "quick",
     "parameters",
     "plan",
+    "compare_plans",
 }
-PLANS = ("open_loop", "compensated")
+# open_loop: Eq. 32; feedforward: `compensation` alone; refined: feedforward + gradient
+# refinement (`refinement`); compensated: the scenario's [compensation] table as it stands
+PLANS = ("open_loop", "feedforward", "refined", "compensated")
 _SCALAR_KEYS = {
     "distribution",
     "mean",
@@ -248,6 +252,7 @@ def study_from_dict(data: dict, arm: Arm, source: str = "<dict>") -> MonteCarloS
         parameters=tuple(dists),
         source=source,
         plan=top.string("plan", "open_loop", PLANS),
+        compare_plans=top.boolean("compare_plans", False),
     )
 
 
@@ -372,11 +377,15 @@ def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, floa
 
 @dataclasses.dataclass(frozen=True)
 class Setup:
-    """What every sample shares: the nominal arm, the planned crossing and the settings."""
+    """What every sample shares: the nominal arm, the planned crossing and the settings;
+    plans: the take-ups (K, W) of the plan and of its simpler stages (`refinement.plan_motors`);
+    plan_method: the compensation's own record (None for the open loop)."""
 
     arm: Arm
     crossing: Crossing
     settings: Settings
+    plans: dict | None = None
+    plan_method: dict | None = None
 
 
 def _sample(settings: Settings, data, index):
@@ -400,18 +409,18 @@ def _sensitivity(settings: Settings, data, index):
 def prepare(study: MonteCarloStudy, arm: Arm, scenario=None) -> Setup:
     """Load the study's scenario (or take `scenario`) and plan the crossing on the nominal arm.
 
-    ``study.plan == "compensated"``: the motors follow the friction-aware plan
-    (`refinement.compensate_crossing` with the scenario's ``[compensation]`` options), made
-    once for the nominal arm; every sample replays it.
+    A friction-aware ``study.plan`` (`refinement.plan_motors`, the scenario's ``[compensation]``
+    options) is made once for the nominal arm; every sample replays it.
     """
     sc = load_scenario(study.scenario, quick=study.quick) if scenario is None else scenario
     crossing = prepare_crossing(arm, sc)
-    if study.plan == "compensated":
-        from sccm_jax.studies.refinement import compensate_crossing
+    plans, method = {"open_loop": np.asarray(crossing.motor)}, None
+    if study.plan != "open_loop":
+        from sccm_jax.studies.refinement import plan_motors
 
-        comp = compensate_crossing(arm, crossing, sc.settings, sc.compensation)
-        crossing = crossing._replace(motor=jnp.asarray(comp["compensated"]))
-    return Setup(arm, crossing, sc.settings)
+        plans, method = plan_motors(arm, crossing, sc, study.plan)
+        crossing = crossing._replace(motor=jnp.asarray(plans[study.plan]))
+    return Setup(arm, crossing, sc.settings, plans, method)
 
 
 def run_samples(
@@ -680,13 +689,40 @@ class MonteCarloRun(NamedTuple):
                 small, setup, n_sens, min(study.chunk, n_sens), mesh, self.sensitivity_progress
             )
         t_sens = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        others = {}  # the same samples under the plan's simpler stages (compare_plans)
+        for name, motor in (setup.plans or {}).items() if study.compare_plans else ():
+            if name != study.plan:
+                crossing = setup.crossing._replace(motor=jnp.asarray(motor))
+                other = dataclasses.replace(setup, crossing=crossing)
+                others[name] = run_samples(study, other, study.samples, study.chunk, mesh)
         seconds = {"plan": t_plan, "samples": t_samples, "sensitivities": t_sens}
-        return {"samples": res, "gradients": grads, "seconds": seconds, "stamps": stamps}
+        seconds["compared_plans"] = time.perf_counter() - t0
+        return {
+            "samples": res,
+            "gradients": grads,
+            "seconds": seconds,
+            "stamps": stamps,
+            "compared": others,
+            "setup": setup,
+        }
 
     def summarize(self, raw: dict, seconds: float) -> dict:
         study, stamps, t = self._sized(), raw["stamps"], raw["seconds"]
         summary = summarize(study, self.arm, raw["samples"], raw["gradients"])
         summary["plan"] = study.plan
+        setup = raw.get("setup")
+        if setup is not None and setup.plan_method is not None:
+            summary["plan_method"] = setup.plan_method
+        if raw.get("compared"):  # P(contact) of every plan on the same samples
+            keys = ("p_contact", "p_contact_wilson95", "contacts", "simulated", "diverged")
+            summary["plans"] = {study.plan: {k: summary[k] for k in keys}}
+            for name, res in raw["compared"].items():
+                s = summarize(study, self.arm, res, None)
+                summary["plans"][name] = {k: s[k] for k in keys} | {
+                    "max_deviation_m": s["max_deviation_m"],
+                    "min_clearance_m": s["min_clearance_m"],
+                }
         summary["seconds"] = t
         summary["samples_per_second"] = study.samples / t["samples"]  # compilation included
         n_sens = min(study.sensitivity_samples, study.samples)
@@ -708,9 +744,15 @@ class MonteCarloRun(NamedTuple):
             **res,
             **({"clearance_gradients": grads} if grads is not None else {}),
         )
+        files = []
+        setup = raw.get("setup")
+        if setup is not None and setup.plans is not None and study.plan != "open_loop":
+            motors = {f"motor_{k}": v for k, v in setup.plans.items()}
+            io.write_npz(out_dir / "plans.npz", time=np.asarray(setup.crossing.time), **motors)
+            files.append("plans.npz")
         figs = histograms(res, out_dir, f"{study.name}: {study.samples} samples, seed {study.seed}")
         figs += sensitivity_figure(raw["summary"], out_dir)
-        return ["samples.npz", *[Path(f).name for f in figs]]
+        return ["samples.npz", *files, *[Path(f).name for f in figs]]
 
     def lines(self, res: dict) -> list[str]:
         """What `sccm montecarlo` prints."""
@@ -738,6 +780,14 @@ class MonteCarloRun(NamedTuple):
             f"P(contact) = {'n/a' if p is None else f'{p:.4f}'} (95 % Wilson [{lo:.4f}, "
             f"{hi:.4f}]) over {res['simulated']} simulated samples; {res['diverged']} diverged"
         )
+        for name, other in res.get("plans", {}).items():
+            if name != study.plan:
+                lo, hi = other["p_contact_wilson95"]
+                p = other["p_contact"]
+                out.append(
+                    f"  same samples, {name} plan: P(contact) = "
+                    f"{'n/a' if p is None else f'{p:.4f}'} (95 % Wilson [{lo:.4f}, {hi:.4f}])"
+                )
         a = res["amplitude_m"]
         if a is not None:
             out.append(

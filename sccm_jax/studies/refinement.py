@@ -30,7 +30,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sccm_jax.errors import InputError
+from sccm_jax.errors import ConfigError, InputError
 from sccm_jax.model.arm import Arm
 from sccm_jax.model.clearance import trajectory_clearances
 from sccm_jax.sim.optim import adam, log_barrier
@@ -238,6 +238,31 @@ def compensate_crossing(arm: Arm, crossing: Crossing, settings: Settings, option
         "refinement": ref,
         "wall_seconds": _time.perf_counter() - t0,
     }
+
+
+def plan_motors(arm: Arm, crossing: Crossing, scenario, plan: str) -> tuple[dict, dict]:
+    """The take-ups (K, W) [m] of a friction-aware `plan` and of its simpler stages, made once
+    for `arm` with the scenario's ``[compensation]`` options, and `compensation_numbers`.
+
+    plan "feedforward": the feedforward alone (refine_steps ignored); "refined": feedforward +
+    refinement (the scenario's refine_steps, which must be >= 1); "compensated": the options as
+    they stand. The dict always holds "open_loop" (Eq. 32) and "feedforward" as well.
+    """
+    import dataclasses
+
+    options = scenario.compensation
+    if plan == "feedforward":
+        options = dataclasses.replace(options, refine_steps=0)
+    elif plan == "refined" and options.refine_steps < 1:
+        raise ConfigError(
+            scenario.source, "compensation.refine_steps", "must be >= 1 for the 'refined' plan"
+        )
+    elif plan not in ("refined", "compensated"):
+        raise InputError("plan", f"must be feedforward, refined or compensated, got {plan!r}")
+    comp = compensate_crossing(arm, crossing, scenario.settings, options)
+    motors = {"open_loop": np.asarray(crossing.motor), "feedforward": comp["feedforward"]}
+    motors[plan] = comp["compensated"]
+    return motors, compensation_numbers(comp)
 
 
 def compensation_numbers(result: dict) -> dict:
