@@ -5,8 +5,8 @@ h / 4). `sccm_jax.studies.refinement_convergence`; the table is in docs/studies.
     python experiments/refinement_convergence.py [--config configs/paper.toml] [--quick]
         [--out DIR] [--only LABEL ...] [--friction-law regularized|stick_slip]
 
-Writes DIR/convergence.json (rewritten after every row) and DIR/nominal_plan.npz (the nominal
-refined take-up); prints one line per row.
+Writes DIR/convergence.json (rewritten after every row) and DIR/plans.npz (the nominal
+plans: open loop, feedforward, refined; a Monte-Carlo study's plan_file); prints one line per row.
 """
 
 from __future__ import annotations
@@ -46,9 +46,9 @@ def main() -> None:
     header = {"config": args.config, "scenario": scenario.source, "quick": args.quick}
 
     def on_row(row: dict) -> None:
-        if "motor" in row:
-            io.write_npz(out / "nominal_plan.npz", motor=row["motor"])
-        rows.append({k: v for k, v in row.items() if k != "motor"})
+        if "plans" in row:
+            io.write_npz(out / "plans.npz", **row["plans"])
+        rows.append({k: v for k, v in row.items() if k != "plans"})
         io.write_json(out / "convergence.json", header | {"rows": rows})
         at = row["at_h"]
         finer = "".join(

@@ -314,6 +314,11 @@ def _montecarlo_args(p: argparse.ArgumentParser) -> None:
         "refined = feedforward + refinement, compensated = the scenario's [compensation] table)",
     )
     p.add_argument(
+        "--plan-file",
+        default=None,
+        help="take the plan's take-ups from a plans.npz made earlier (time, motor_<plan>)",
+    )
+    p.add_argument(
         "--compare-plans",
         action="store_true",
         help="also run the same samples under the plan's simpler stages (open loop, feedforward)",
@@ -357,6 +362,8 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     study = dataclasses.replace(study, quick=study.quick or args.quick, **changes)
     if args.plan is not None:
         study = dataclasses.replace(study, plan=args.plan)
+    if args.plan_file is not None:
+        study = dataclasses.replace(study, plan_file=args.plan_file)
     if args.compare_plans:
         study = dataclasses.replace(study, compare_plans=True)
     out = out_dir(args)

@@ -46,6 +46,7 @@ import numpy as np
 from sccm_jax.batch import chunk_size, device_summary, map_samples, sample_mesh
 from sccm_jax.config.fields import SAMPLES_MAX, Fields, read_toml
 from sccm_jax.config.fields import seed as config_seed
+from sccm_jax.errors import ConfigError
 from sccm_jax.model.arm import Arm
 from sccm_jax.model.clearance import body_names
 from sccm_jax.sim.rollout import FAILURES, Settings
@@ -136,6 +137,7 @@ class MonteCarloStudy:
     source: str
     plan: str = "open_loop"  # or a friction-aware plan of the nominal arm (PLANS)
     compare_plans: bool = False  # also run the same samples under the plan's simpler stages
+    plan_file: str = ""  # take-ups made earlier (plans.npz) instead of making the plan again
 
     def distribution(self, name: str) -> Distribution | None:
         return dict(self.parameters).get(name)
@@ -154,6 +156,7 @@ _STUDY_KEYS = {
     "parameters",
     "plan",
     "compare_plans",
+    "plan_file",
 }
 # open_loop: Eq. 32; feedforward: `compensation` alone; refined: feedforward + gradient
 # refinement (`refinement`); compensated: the scenario's [compensation] table as it stands
@@ -253,6 +256,7 @@ def study_from_dict(data: dict, arm: Arm, source: str = "<dict>") -> MonteCarloS
         source=source,
         plan=top.string("plan", "open_loop", PLANS),
         compare_plans=top.boolean("compare_plans", False),
+        plan_file=top.string("plan_file", ""),
     )
 
 
@@ -415,12 +419,41 @@ def prepare(study: MonteCarloStudy, arm: Arm, scenario=None) -> Setup:
     sc = load_scenario(study.scenario, quick=study.quick) if scenario is None else scenario
     crossing = prepare_crossing(arm, sc)
     plans, method = {"open_loop": np.asarray(crossing.motor)}, None
-    if study.plan != "open_loop":
+    if study.plan_file:
+        plans, method = _read_plans(study, crossing), {"plan_file": study.plan_file}
+        crossing = crossing._replace(motor=jnp.asarray(plans[study.plan]))
+    elif study.plan != "open_loop":
         from sccm_jax.studies.refinement import plan_motors
 
         plans, method = plan_motors(arm, crossing, sc, study.plan)
         crossing = crossing._replace(motor=jnp.asarray(plans[study.plan]))
     return Setup(arm, crossing, sc.settings, plans, method)
+
+
+def _read_plans(study: MonteCarloStudy, crossing: Crossing) -> dict:
+    """The take-ups of ``study.plan_file`` (a plans.npz: time (K,) [s], motor_<plan> (K, W) [m]),
+    checked against the crossing's grid."""
+    try:
+        with np.load(study.plan_file) as f:
+            data = {k: np.asarray(f[k]) for k in f.files}
+    except (OSError, ValueError) as e:
+        raise ConfigError(study.source, "plan_file", f"cannot be read: {e}") from None
+    plans = {k.removeprefix("motor_"): v for k, v in data.items() if k.startswith("motor_")}
+    time = np.asarray(crossing.time)
+    if (
+        "time" not in data
+        or data["time"].shape != time.shape
+        or not np.allclose(data["time"], time, rtol=0, atol=1e-9)
+    ):
+        raise ConfigError(study.source, "plan_file", "was made on another crossing time grid")
+    if study.plan not in plans or plans[study.plan].shape != tuple(crossing.motor.shape):
+        raise ConfigError(
+            study.source,
+            "plan_file",
+            f"has no motor_{study.plan} of shape {tuple(crossing.motor.shape)} (has "
+            f"{sorted(plans)})",
+        )
+    return plans
 
 
 def run_samples(

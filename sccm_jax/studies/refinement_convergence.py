@@ -137,9 +137,14 @@ def convergence_study(
             "barrier_phase_ran": ref.contact_free_start,
             "wall_seconds": time.perf_counter() - t0,
         }
+        if i == 0:  # the nominal plans (not JSON): `montecarlo` reads them (plan_file)
+            row["plans"] = {
+                "time": np.asarray(crossing.time),
+                "motor_open_loop": np.asarray(crossing.motor),
+                "motor_feedforward": np.asarray(ff.motor),
+                "motor_refined": np.asarray(ref.motor),
+            }
         done(row, ref.motor, i == 0)
-        if i == 0:
-            row["motor"] = np.asarray(ref.motor)  # the nominal refined plan (not JSON)
     return {
         "friction_law": settings.friction_law,
         "integrator": settings.integrator,
