@@ -46,9 +46,7 @@ def main() -> None:
     header = {"config": args.config, "scenario": scenario.source, "quick": args.quick}
 
     def on_row(row: dict) -> None:
-        if "plans" in row:
-            io.write_npz(out / "plans.npz", **row["plans"])
-        rows.append({k: v for k, v in row.items() if k != "plans"})
+        rows.append(row)
         io.write_json(out / "convergence.json", header | {"rows": rows})
         at = row["at_h"]
         finer = "".join(
@@ -62,7 +60,11 @@ def main() -> None:
             flush=True,
         )
 
-    result = convergence_study(arm, scenario, variants, on_row=on_row)
+    def on_plans(plans: dict) -> None:
+        io.write_npz(out / "plans.npz", **plans)
+        print(f"{out / 'plans.npz'} ({time.perf_counter() - t0:.0f} s)", flush=True)
+
+    result = convergence_study(arm, scenario, variants, on_row=on_row, on_plans=on_plans)
     header |= {k: result[k] for k in ("friction_law", "integrator", "time_step_s")}
     io.write_json(out / "convergence.json", header | {"rows": rows})
 

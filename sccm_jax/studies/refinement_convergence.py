@@ -81,6 +81,7 @@ def convergence_study(
     variants: tuple[Variant, ...] = DEFAULT_VARIANTS,
     finer_factors: tuple[int, ...] = (2, 4),
     on_row: Callable[[dict], None] | None = None,
+    on_plans: Callable[[dict], None] | None = None,
 ) -> dict:
     """Refine the scenario's feedforward once per variant (module docstring).
 
@@ -88,7 +89,9 @@ def convergence_study(
     ``[compensation]`` table: the nominal knobs). Returns the law, h and one row per plan
     ("feedforward", then the variants): its knobs, its objective history and its figures at h
     (``"at_h"``) and, for the feedforward and the first variant, at h / f for f in
-    `finer_factors` (``"at_h_over"``). on_row(row) is called as each row is done.
+    `finer_factors` (``"at_h_over"``). on_row(row) is called as each row is done; on_plans(plans)
+    as soon as the nominal refined plan exists (time and motor_<plan> arrays: a plans.npz for
+    `montecarlo`'s plan_file).
     """
     from sccm_jax.sim.compensation import crossing_feedforward
 
@@ -96,20 +99,8 @@ def convergence_study(
     crossing = prepare_crossing(arm, scenario)
     t0 = time.perf_counter()
     ff = crossing_feedforward(arm, crossing.time, crossing.theta_plan, options, settings.tool)
+    pending = [({"label": "feedforward", "wall_seconds": time.perf_counter() - t0}, ff.motor)]
     rows = []
-
-    def done(row, motor, replay):
-        row["at_h"] = plan_figures(arm, crossing, settings, motor)
-        if replay:
-            row["at_h_over"] = {
-                str(f): plan_figures(arm, crossing, finer(settings, f), motor)
-                for f in finer_factors
-            }
-        rows.append(row)
-        if on_row is not None:
-            on_row(row)
-
-    done({"label": "feedforward", "wall_seconds": time.perf_counter() - t0}, ff.motor, True)
     for i, v in enumerate(variants):
         knots = options.n_knots if v.n_knots is None else v.n_knots
         steps = options.refine_steps if v.steps is None else v.steps
@@ -137,14 +128,27 @@ def convergence_study(
             "barrier_phase_ran": ref.contact_free_start,
             "wall_seconds": time.perf_counter() - t0,
         }
-        if i == 0:  # the nominal plans (not JSON): `montecarlo` reads them (plan_file)
-            row["plans"] = {
-                "time": np.asarray(crossing.time),
-                "motor_open_loop": np.asarray(crossing.motor),
-                "motor_feedforward": np.asarray(ff.motor),
-                "motor_refined": np.asarray(ref.motor),
-            }
-        done(row, ref.motor, i == 0)
+        if i == 0 and on_plans is not None:  # the nominal plans, before any evaluation
+            on_plans(
+                {
+                    "time": np.asarray(crossing.time),
+                    "motor_open_loop": np.asarray(crossing.motor),
+                    "motor_feedforward": np.asarray(ff.motor),
+                    "motor_refined": np.asarray(ref.motor),
+                }
+            )
+        pending.append((row, ref.motor))
+        for done, motor in pending:  # the feedforward and the nominal: replayed at h / f
+            done["at_h"] = plan_figures(arm, crossing, settings, motor)
+            if i == 0:
+                done["at_h_over"] = {
+                    str(f): plan_figures(arm, crossing, finer(settings, f), motor)
+                    for f in finer_factors
+                }
+            rows.append(done)
+            if on_row is not None:
+                on_row(done)
+        pending = []
     return {
         "friction_law": settings.friction_law,
         "integrator": settings.integrator,
