@@ -71,6 +71,15 @@ def test_feedforward_gives_the_planned_equilibrium(small_crossing):
         assert np.asarray(tension)[:, owner == s].mean(axis=1) == pytest.approx(30.0, abs=1e-6)
     open_loop = balance(cr.theta_plan, cr.motor, kappa, load)
     assert float(jnp.max(jnp.abs(open_loop))) > 1e-2
+    # pure statics (no d'Alembert load; the same compiled solve with a zero load): the take-up
+    # holds the planned pose with the cable torques alone, residual <= 1e-9 N m
+    zero = jnp.zeros_like(cr.theta_plan)
+    static = C._feedforward_jit(arm, cr.theta_plan, kappa, None, zero, iterations=3)
+    assert bool(jnp.all(static.converged))
+    assert float(jnp.max(jnp.abs(balance(static.theta, static.motor, kappa, zero)))) <= 1e-9
+    err = np.asarray(pose(static.theta) - pose(cr.theta_plan))
+    assert np.linalg.norm(err[:, :3], axis=1).max() < 1e-9
+    assert float(jnp.max(jnp.abs(static.motor - ff.motor))) > 0  # the load mattered
 
 
 def test_spline_basis_is_a_partition_of_unity_without_the_start():
@@ -164,10 +173,54 @@ def test_montecarlo_study_plan_key(small_crossing):
     arm = small_crossing[0]
     data, _ = read_toml("configs/studies/slit_mc_compensated.toml")
     assert MC.study_from_dict(data, arm).plan == "compensated"
+    assert MC.study_from_dict(data | {"plan": "refined"}, arm).plan == "refined"
     data.pop("plan")
     assert MC.study_from_dict(data, arm).plan == "open_loop"  # the default
     with pytest.raises(ConfigError, match=r"plan.*open_loop"):
         MC.study_from_dict(data | {"plan": "feedback"}, arm)
+
+
+def test_montecarlo_replays_a_plan_file_and_compares_the_stages(tmp_path):
+    """plan_file: the samples follow the file's motor_<plan> (here the open-loop take-up under
+    the name "refined", so every metric must equal the open-loop run's, bit for bit), and
+    compare_plans runs the same samples under the file's other plans into summary["plans"];
+    a file made on another time grid is a ConfigError naming plan_file."""
+    from test_montecarlo import _arm_dict, _study_dict
+
+    from sccm_jax.studies import montecarlo as MC
+
+    arm = sj.arm_from_dict(_arm_dict(), source="small3x2")
+    sc = S.scenario_from_dict(_scenario_dict())
+    sizes = dict(samples=2, chunk=2, batch=2, sensitivity_samples=0)
+    open_study = MC.study_from_dict(_study_dict(**sizes), arm)
+    open_setup = MC.prepare(open_study, arm, sc)
+    motor = np.asarray(open_setup.crossing.motor)
+    time = np.asarray(open_setup.crossing.time)
+    plans = tmp_path / "plans.npz"
+    np.savez(plans, time=time, motor_refined=motor, motor_feedforward=motor + 2e-4)
+    changes = dict(plan="refined", plan_file=str(plans), compare_plans=True)
+    study = MC.study_from_dict(_study_dict(**sizes, **changes), arm)
+    setup = MC.prepare(study, arm, sc)
+    assert setup.plan_method == {"plan_file": str(plans)}
+    run = MC.MonteCarloRun(study, arm, setup=setup)
+    raw = run.run()
+    summary = run.summarize(raw, 0.0)
+    reference = MC.run_samples(open_study, open_setup, 2, 2)
+    for key, value in reference.items():
+        assert np.array_equal(np.asarray(raw["samples"][key]), np.asarray(value)), key
+    assert set(summary["plans"]) == {"refined", "feedforward"}
+    moved = raw["compared"]["feedforward"]["max_deviation"]
+    assert not np.array_equal(moved, reference["max_deviation"])  # another take-up, run
+    assert summary["plans"]["refined"]["p_contact"] == summary["p_contact"]
+    assert any("feedforward plan: P(contact)" in line for line in run.lines(summary))
+    (tmp_path / "out").mkdir()
+    assert "plans.npz" in run.figures(raw, tmp_path / "out")
+    np.savez(plans, time=time[:-1], motor_refined=motor[:-1])
+    with pytest.raises(ConfigError, match="plan_file.*time grid"):
+        MC.prepare(study, arm, sc)
+    np.savez(plans, time=time, motor_feedforward=motor)
+    with pytest.raises(ConfigError, match="plan_file.*motor_refined"):
+        MC.prepare(study, arm, sc)
 
 
 @pytest.mark.slow
