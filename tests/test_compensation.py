@@ -180,11 +180,9 @@ def test_montecarlo_study_plan_key(small_crossing):
         MC.study_from_dict(data | {"plan": "feedback"}, arm)
 
 
-def test_montecarlo_replays_a_plan_file_and_compares_the_stages(tmp_path):
-    """plan_file: the samples follow the file's motor_<plan> (here the open-loop take-up under
-    the name "refined", so every metric must equal the open-loop run's, bit for bit), and
-    compare_plans runs the same samples under the file's other plans into summary["plans"];
-    a file made on another time grid is a ConfigError naming plan_file."""
+def _plan_file_case(tmp_path):
+    """The small Monte-Carlo case of tests/test_montecarlo.py and a plans.npz whose "refined"
+    take-up is the open-loop plan's (feedforward: 0.2 mm more on every cable)."""
     from test_montecarlo import _arm_dict, _study_dict
 
     from sccm_jax.studies import montecarlo as MC
@@ -200,9 +198,40 @@ def test_montecarlo_replays_a_plan_file_and_compares_the_stages(tmp_path):
     np.savez(plans, time=time, motor_refined=motor, motor_feedforward=motor + 2e-4)
     changes = dict(plan="refined", plan_file=str(plans), compare_plans=True)
     study = MC.study_from_dict(_study_dict(**sizes, **changes), arm)
+    return arm, sc, open_study, open_setup, study, plans
+
+
+def test_montecarlo_plan_file_is_read_and_checked(tmp_path):
+    """plan_file: the setup's crossing follows the file's motor_<plan> and keeps the others for
+    compare_plans; a file made on another time grid, or without the plan, is a ConfigError
+    naming plan_file."""
+    from sccm_jax.studies import montecarlo as MC
+
+    arm, sc, _, open_setup, study, plans = _plan_file_case(tmp_path)
     setup = MC.prepare(study, arm, sc)
+    motor, time = np.asarray(open_setup.crossing.motor), np.asarray(open_setup.crossing.time)
     assert setup.plan_method == {"plan_file": str(plans)}
-    run = MC.MonteCarloRun(study, arm, setup=setup)
+    assert np.array_equal(np.asarray(setup.crossing.motor), motor)
+    assert set(setup.plans) == {"refined", "feedforward"}
+    assert np.array_equal(setup.plans["feedforward"], motor + 2e-4)
+    np.savez(plans, time=time[:-1], motor_refined=motor[:-1])
+    with pytest.raises(ConfigError, match="plan_file.*time grid"):
+        MC.prepare(study, arm, sc)
+    np.savez(plans, time=time, motor_feedforward=motor)
+    with pytest.raises(ConfigError, match="plan_file.*motor_refined"):
+        MC.prepare(study, arm, sc)
+
+
+@pytest.mark.slow
+def test_montecarlo_replays_a_plan_file_and_compares_the_stages(tmp_path):
+    """The samples follow the file's "refined" take-up (the open-loop plan's, so every metric
+    equals the open-loop run's, bit for bit), and compare_plans runs the same samples under the
+    file's feedforward into summary["plans"], the printed lines and plans.npz (~3 min on the
+    loaded 2-core CPU: two sample programs compile)."""
+    from sccm_jax.studies import montecarlo as MC
+
+    arm, sc, open_study, open_setup, study, _ = _plan_file_case(tmp_path)
+    run = MC.MonteCarloRun(study, arm, setup=MC.prepare(study, arm, sc))
     raw = run.run()
     summary = run.summarize(raw, 0.0)
     reference = MC.run_samples(open_study, open_setup, 2, 2)
@@ -215,12 +244,6 @@ def test_montecarlo_replays_a_plan_file_and_compares_the_stages(tmp_path):
     assert any("feedforward plan: P(contact)" in line for line in run.lines(summary))
     (tmp_path / "out").mkdir()
     assert "plans.npz" in run.figures(raw, tmp_path / "out")
-    np.savez(plans, time=time[:-1], motor_refined=motor[:-1])
-    with pytest.raises(ConfigError, match="plan_file.*time grid"):
-        MC.prepare(study, arm, sc)
-    np.savez(plans, time=time, motor_feedforward=motor)
-    with pytest.raises(ConfigError, match="plan_file.*motor_refined"):
-        MC.prepare(study, arm, sc)
 
 
 @pytest.mark.slow
