@@ -160,6 +160,12 @@ def test_run_scenario_reports_the_compensated_plan(small_crossing, tmp_path):
     assert np.isfinite(comp["contact"]["smallest_clearance_m"])
     assert comp["method"]["feedforward_static_pose_error_max_m"] < 1e-9
     assert comp["max_deviation_m"] == res["compensated"]["max_deviation_m"]
+    # the fast variant of issue 15's target: on this small arm too the feedforward keeps the
+    # tool within the tolerance of the path with no contact, and closer than the open loop
+    tol = 0.5 * (sc.gap - float(arm.tool_height))
+    assert comp["failure"] == "none" and comp["entered"]
+    assert comp["max_deviation_m"] < min(tol, res["max_deviation_m"])
+    assert not comp["contact"]["contact"]
     assert (tmp_path / "crossing.png").stat().st_size > 0
     with np.load(tmp_path / "series.npz") as series:
         assert series["tool_compensated"].shape == series["tool"].shape
