@@ -266,3 +266,41 @@ def test_compensated_quick_crossing_stays_within_tolerance(paper_arm):
     assert comp["failure"] == "none" and comp["entered"]
     assert comp["max_deviation_m"] < tol
     assert not comp["contact"]["contact"]
+
+
+def test_finer_keeps_the_output_grid_and_the_jacobian_window():
+    from sccm_jax.studies.refinement_convergence import finer
+
+    settings = S.load_scenario("configs/scenarios/slit_crossing.toml", quick=True).settings
+    fine = finer(settings, 4)
+    assert fine.time_step == pytest.approx(settings.time_step / 4)
+    assert fine.output_dt == pytest.approx(settings.output_dt)
+    assert fine.jacobian_every * fine.time_step == pytest.approx(
+        settings.jacobian_every * settings.time_step
+    )
+    assert fine.friction_law == settings.friction_law and fine.integrator == settings.integrator
+
+
+# precision at which docs/studies.md states the refined plan's figures (largest deviation after
+# entry and smallest clearance, quick crossing): 0.1 mm, so a figure must move < 0.05 mm
+REFINED_FIGURE_PRECISION_M = 5e-5
+
+
+@pytest.mark.slow
+def test_refined_plan_holds_at_a_finer_time_step(paper_arm):
+    """Issue 15's convergence in h (docs/studies.md, *Convergence in the refinement's knobs*):
+    the nominal refined plan, optimized through the h = 5 ms rollout of the quick crossing and
+    replayed at h / 2 (same motor knots), keeps its largest deviation and smallest clearance to
+    within half the precision at which they are reported; the feedforward likewise. (About
+    20-60 min on the 2-core CPU: one refinement.)"""
+    from sccm_jax.studies.refinement_convergence import Variant, convergence_study
+
+    sc = S.load_scenario("configs/scenarios/slit_crossing.toml", quick=True)
+    result = convergence_study(paper_arm, sc, (Variant("nominal"),), finer_factors=(2,))
+    assert result["friction_law"] == sc.settings.friction_law
+    for row in result["rows"]:
+        coarse, fine = row["at_h"], row["at_h_over"]["2"]
+        assert coarse["failure"] == fine["failure"] == 0
+        assert not coarse["contact"] and not fine["contact"], row["label"]
+        for key in ("max_deviation_m", "min_clearance_m"):
+            assert abs(coarse[key] - fine[key]) < REFINED_FIGURE_PRECISION_M, (row["label"], key)
