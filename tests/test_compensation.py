@@ -45,7 +45,8 @@ def test_feedforward_gives_the_planned_equilibrium(small_crossing):
     At the reported equilibria the force residual, evaluated afresh, is <= 1e-9 N m, the tool
     centre within 1e-9 m and the end axis within 1e-9 of the plan at every sample, and the mean
     motor-end tension of every segment's own cables is the requested 30 N; the open-loop
-    take-up leaves more than 1e-2 N m unbalanced at the planned posture.
+    take-up leaves more than 1e-2 N m unbalanced at the planned posture. In pure statics (zero
+    load) the same holds: residual <= 1e-9 N m, tool centre within 1e-9 m of the plan.
     """
     arm, sc, cr = small_crossing
     options = C.CompensationOptions()  # common-mode tension: the mean pretension, 30 N
