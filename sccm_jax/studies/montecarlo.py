@@ -724,8 +724,9 @@ class MonteCarloRun(NamedTuple):
         t_sens = time.perf_counter() - t0
         t0 = time.perf_counter()
         others = {}  # the same samples under the plan's simpler stages (compare_plans)
-        for name, motor in (setup.plans or {}).items() if study.compare_plans else ():
-            if name != study.plan:
+        plans = setup.plans or {}
+        for name, motor in plans.items() if study.compare_plans else ():
+            if name != study.plan and not np.array_equal(motor, plans[study.plan]):
                 crossing = setup.crossing._replace(motor=jnp.asarray(motor))
                 other = dataclasses.replace(setup, crossing=crossing)
                 others[name] = run_samples(study, other, study.samples, study.chunk, mesh)
