@@ -4,6 +4,7 @@ h / 4). `sccm_jax.studies.refinement_convergence`; the table is in docs/studies.
 
     python experiments/refinement_convergence.py [--config configs/paper.toml] [--quick]
         [--out DIR] [--only LABEL ...] [--friction-law regularized|stick_slip]
+        [--integrator generalized_alpha]
 
 Writes DIR/convergence.json (rewritten after every row) and DIR/plans.npz (the nominal
 plans: open loop, feedforward, refined; a Monte-Carlo study's plan_file); prints one line per row.
@@ -30,12 +31,17 @@ def main() -> None:
     parser.add_argument("--out", default="out/refinement_convergence")
     parser.add_argument("--only", nargs="*", default=None, help="variant labels to run")
     parser.add_argument("--friction-law", default=None, help="override the scenario's law")
+    parser.add_argument(
+        "--integrator", default=None, help="override the scenario's (stick_slip: generalized_alpha)"
+    )
     args = parser.parse_args()
     compile_cache.setup(no_cache=False)  # the CLI's cache: shared with `sccm montecarlo` runs
     arm = load_arm(args.config)
     scenario = load_scenario(args.scenario, quick=args.quick)
-    if args.friction_law is not None:
-        settings = dataclasses.replace(scenario.settings, friction_law=args.friction_law)
+    changes = {"friction_law": args.friction_law, "integrator": args.integrator}
+    changes = {k: v for k, v in changes.items() if v is not None}
+    if changes:
+        settings = dataclasses.replace(scenario.settings, **changes)
         scenario = dataclasses.replace(scenario, settings=settings)
     variants = DEFAULT_VARIANTS
     if args.only:
