@@ -48,6 +48,7 @@ import numpy as np
 from sccm_jax.batch import chunk_size, device_summary, map_samples, sample_mesh
 from sccm_jax.config.fields import SAMPLES_MAX, Fields, read_toml
 from sccm_jax.config.fields import seed as config_seed
+from sccm_jax.errors import ConfigError
 from sccm_jax.model.arm import Arm
 from sccm_jax.model.clearance import body_names
 from sccm_jax.sim.rollout import FAILURES, Settings
@@ -136,7 +137,9 @@ class MonteCarloStudy:
     quick: bool
     parameters: tuple[tuple[str, Distribution], ...]
     source: str
-    plan: str = "open_loop"  # or "compensated": the friction-aware plan of the nominal arm
+    plan: str = "open_loop"  # or a friction-aware plan of the nominal arm (PLANS)
+    compare_plans: bool = False  # also run the same samples under the plan's simpler stages
+    plan_file: str = ""  # take-ups made earlier (plans.npz) instead of making the plan again
 
     def distribution(self, name: str) -> Distribution | None:
         return dict(self.parameters).get(name)
@@ -154,8 +157,12 @@ _STUDY_KEYS = {
     "quick",
     "parameters",
     "plan",
+    "compare_plans",
+    "plan_file",
 }
-PLANS = ("open_loop", "compensated")
+# open_loop: Eq. 32; feedforward: `compensation` alone; refined: feedforward + gradient
+# refinement (`refinement`); compensated: the scenario's [compensation] table as it stands
+PLANS = ("open_loop", "feedforward", "refined", "compensated")
 _SCALAR_KEYS = {
     "distribution",
     "mean",
@@ -250,6 +257,8 @@ def study_from_dict(data: dict, arm: Arm, source: str = "<dict>") -> MonteCarloS
         parameters=tuple(dists),
         source=source,
         plan=top.string("plan", "open_loop", PLANS),
+        compare_plans=top.boolean("compare_plans", False),
+        plan_file=top.string("plan_file", ""),
     )
 
 
@@ -374,11 +383,15 @@ def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, floa
 
 @dataclasses.dataclass(frozen=True)
 class Setup:
-    """What every sample shares: the nominal arm, the planned crossing and the settings."""
+    """What every sample shares: the nominal arm, the planned crossing and the settings;
+    plans: the take-ups (K, W) of the plan and of its simpler stages (`refinement.plan_motors`);
+    plan_method: the compensation's own record (None for the open loop)."""
 
     arm: Arm
     crossing: Crossing
     settings: Settings
+    plans: dict | None = None
+    plan_method: dict | None = None
 
 
 def _sample(settings: Settings, data, index):
@@ -405,18 +418,47 @@ def _sensitivity(settings: Settings, data, index):
 def prepare(study: MonteCarloStudy, arm: Arm, scenario=None) -> Setup:
     """Load the study's scenario (or take `scenario`) and plan the crossing on the nominal arm.
 
-    ``study.plan == "compensated"``: the motors follow the friction-aware plan
-    (`refinement.compensate_crossing` with the scenario's ``[compensation]`` options), made
-    once for the nominal arm; every sample replays it.
+    A friction-aware ``study.plan`` (`refinement.plan_motors`, the scenario's ``[compensation]``
+    options) is made once for the nominal arm; every sample replays it.
     """
     sc = load_scenario(study.scenario, quick=study.quick) if scenario is None else scenario
     crossing = prepare_crossing(arm, sc)
-    if study.plan == "compensated":
-        from sccm_jax.studies.refinement import compensate_crossing
+    plans, method = {"open_loop": np.asarray(crossing.motor)}, None
+    if study.plan_file:
+        plans, method = _read_plans(study, crossing), {"plan_file": study.plan_file}
+        crossing = crossing._replace(motor=jnp.asarray(plans[study.plan]))
+    elif study.plan != "open_loop":
+        from sccm_jax.studies.refinement import plan_motors
 
-        comp = compensate_crossing(arm, crossing, sc.settings, sc.compensation)
-        crossing = crossing._replace(motor=jnp.asarray(comp["compensated"]))
-    return Setup(arm, crossing, sc.settings)
+        plans, method = plan_motors(arm, crossing, sc, study.plan)
+        crossing = crossing._replace(motor=jnp.asarray(plans[study.plan]))
+    return Setup(arm, crossing, sc.settings, plans, method)
+
+
+def _read_plans(study: MonteCarloStudy, crossing: Crossing) -> dict:
+    """The take-ups of ``study.plan_file`` (a plans.npz: time (K,) [s], motor_<plan> (K, W) [m]),
+    checked against the crossing's grid."""
+    try:
+        with np.load(study.plan_file) as f:
+            data = {k: np.asarray(f[k]) for k in f.files}
+    except (OSError, ValueError) as e:
+        raise ConfigError(study.source, "plan_file", f"cannot be read: {e}") from None
+    plans = {k.removeprefix("motor_"): v for k, v in data.items() if k.startswith("motor_")}
+    time = np.asarray(crossing.time)
+    if (
+        "time" not in data
+        or data["time"].shape != time.shape
+        or not np.allclose(data["time"], time, rtol=0, atol=1e-9)
+    ):
+        raise ConfigError(study.source, "plan_file", "was made on another crossing time grid")
+    if study.plan not in plans or plans[study.plan].shape != tuple(crossing.motor.shape):
+        raise ConfigError(
+            study.source,
+            "plan_file",
+            f"has no motor_{study.plan} of shape {tuple(crossing.motor.shape)} (has "
+            f"{sorted(plans)})",
+        )
+    return plans
 
 
 def run_samples(
@@ -709,13 +751,41 @@ class MonteCarloRun(NamedTuple):
                 )
             res = res_sens if res is None else res
         t_sens = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        others = {}  # the same samples under the plan's simpler stages (compare_plans)
+        plans = setup.plans or {}
+        for name, motor in plans.items() if study.compare_plans else ():
+            if name != study.plan and not np.array_equal(motor, plans[study.plan]):
+                crossing = setup.crossing._replace(motor=jnp.asarray(motor))
+                other = dataclasses.replace(setup, crossing=crossing)
+                others[name] = run_samples(study, other, study.samples, study.chunk, mesh)
         seconds = {"plan": t_plan, "samples": t_samples, "sensitivities": t_sens}
-        return {"samples": res, "gradients": grads, "seconds": seconds, "stamps": stamps}
+        seconds["compared_plans"] = time.perf_counter() - t0
+        return {
+            "samples": res,
+            "gradients": grads,
+            "seconds": seconds,
+            "stamps": stamps,
+            "compared": others,
+            "setup": setup,
+        }
 
     def summarize(self, raw: dict, seconds: float) -> dict:
         study, stamps, t = self._sized(), raw["stamps"], raw["seconds"]
         summary = summarize(study, self.arm, raw["samples"], raw["gradients"])
         summary["plan"] = study.plan
+        setup = raw.get("setup")
+        if setup is not None and setup.plan_method is not None:
+            summary["plan_method"] = setup.plan_method
+        if raw.get("compared"):  # P(contact) of every plan on the same samples
+            keys = ("p_contact", "p_contact_wilson95", "contacts", "simulated", "diverged")
+            summary["plans"] = {study.plan: {k: summary[k] for k in keys}}
+            for name, res in raw["compared"].items():
+                s = summarize(study, self.arm, res, None)
+                summary["plans"][name] = {k: s[k] for k in keys} | {
+                    "max_deviation_m": s["max_deviation_m"],
+                    "min_clearance_m": s["min_clearance_m"],
+                }
         summary["seconds"] = t
         # compilation included; the sensitivity pass when it gave the samples
         summary["samples_per_second"] = study.samples / (t["samples"] or t["sensitivities"])
@@ -738,9 +808,15 @@ class MonteCarloRun(NamedTuple):
             **res,
             **({"clearance_gradients": grads} if grads is not None else {}),
         )
+        files = []
+        setup = raw.get("setup")
+        if setup is not None and setup.plans is not None and study.plan != "open_loop":
+            motors = {f"motor_{k}": v for k, v in setup.plans.items()}
+            io.write_npz(out_dir / "plans.npz", time=np.asarray(setup.crossing.time), **motors)
+            files.append("plans.npz")
         figs = histograms(res, out_dir, f"{study.name}: {study.samples} samples, seed {study.seed}")
         figs += sensitivity_figure(raw["summary"], out_dir)
-        return ["samples.npz", *[Path(f).name for f in figs]]
+        return ["samples.npz", *files, *[Path(f).name for f in figs]]
 
     def lines(self, res: dict) -> list[str]:
         """What `sccm montecarlo` prints."""
@@ -769,6 +845,14 @@ class MonteCarloRun(NamedTuple):
             f"P(contact) = {'n/a' if p is None else f'{p:.4f}'} (95 % Wilson [{lo:.4f}, "
             f"{hi:.4f}]) over {res['simulated']} simulated samples; {res['diverged']} diverged"
         )
+        for name, other in res.get("plans", {}).items():
+            if name != study.plan:
+                lo, hi = other["p_contact_wilson95"]
+                p = other["p_contact"]
+                out.append(
+                    f"  same samples, {name} plan: P(contact) = "
+                    f"{'n/a' if p is None else f'{p:.4f}'} (95 % Wilson [{lo:.4f}, {hi:.4f}])"
+                )
         a = res["amplitude_m"]
         if a is not None:
             out.append(
