@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from benchmarks import run
 
 
@@ -49,6 +51,9 @@ def test_case_that_fails_leaves_a_row(tmp_path):
     assert "| no_such_workload |" in run.table(rows)
 
 
+# compiles the full-size K_e kernel (the benchmark itself); test_case_that_fails_leaves_a_row
+# covers the harness
+@pytest.mark.slow
 def test_kernel_case_measures_and_writes(tmp_path):
     env = dict(run.os.environ, JAX_PLATFORMS="cpu", PYTHONPATH=str(run.ROOT))
     case = {

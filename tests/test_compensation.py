@@ -96,6 +96,8 @@ def test_spline_basis_is_a_partition_of_unity_without_the_start():
         R.spline_basis(t, 3)
 
 
+# reverse mode through the whole crossing rollout plus 4 rollouts (minutes on 2 cores)
+@pytest.mark.slow
 def test_refinement_gradient_matches_finite_differences():
     """d J / d c by reverse mode through the whole rollout (barrier included) against central
     differences along a random direction, at two step sizes.

@@ -231,6 +231,9 @@ SWEEP = {
 }
 
 
+# two processes each compile the sweep; test_map_samples_on_two_processes_equals_one stays in the
+# default run
+@pytest.mark.slow
 def test_sweep_on_two_processes_equals_one(tmp_path):
     """A 5-segment arm of 2 joints per segment (fast to compile)."""
     study, cfg = tmp_path / "tiny.toml", tmp_path / "arm.toml"

@@ -211,6 +211,9 @@ def test_energy_never_increases_with_friction_or_damping(arm2, rng, dissipation,
 # ------------------------------------------------------------------------------------------
 
 
+# 4 rollout compiles; the order of convergence is measured in benchmarks/integrators.py and the
+# slow order test
+@pytest.mark.slow
 def test_halving_the_step_converges(arm2):
     """Small scenario (friction, damping, tool), default integrator (implicit Euler): the joint
     trajectories at 1 ms and 0.5 ms differ by less than 5e-4 rad (0.6% of the 0.09 rad motion;

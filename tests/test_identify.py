@@ -78,6 +78,7 @@ def _problem_dict(targets, steps=150, **extra) -> dict:
     }
 
 
+@pytest.mark.slow  # the whole identify command; the fit's pieces are tested in the default run
 def test_recovers_known_parameters_through_the_cli(arm, tmp_path):
     cfg, targets, out = tmp_path / "arm.toml", tmp_path / "targets.toml", tmp_path / "out"
     cfg.write_text(tomli_w.dumps(small_dict(2, 3)))

@@ -83,6 +83,9 @@ def energy_drift(arm, rng, seconds, h, rho=1.0, kick_deg=3.0):
     return np.abs(energy - e0).max() / vibration, (energy[-1] - e0) / vibration, theta
 
 
+# generalized-alpha compile + 1 s; test_numerical_dissipation_grows_as_rho_inf_falls covers
+# rho_inf = 1 in the default run
+@pytest.mark.slow
 def test_energy_is_conserved_without_slack(arm2, rng):
     """rho_inf = 1 (trapezoidal rule), 1 s at 1 ms, 0.3 deg release (every cable taut):
     within 0.05 % of the vibration energy (measured 0.02 %)."""

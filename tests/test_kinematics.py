@@ -180,13 +180,13 @@ def test_other_arm_shapes(n_seg, n_j, n_w):
     np.testing.assert_allclose(sj.cable_jacobian(arm, theta).sum(0), 0, atol=1e-15)
 
 
-def test_per_joint_jvp_matches_plain_autodiff(paper_arm, rng):
+def test_per_joint_jvp_matches_plain_autodiff(small_arm, rng):
     """The local JVP of `per_joint` (2 seeded passes, then multiply-adds) gives the same first
     and second derivatives as plain autodiff of the same function, in the angles and in the arm
     leaves (hole radii), for the crossing lengths and for the friction wrap angles."""
     from sccm_jax.model import friction
 
-    arm = paper_arm
+    arm = small_arm  # the same per-joint code as the paper arm, at a fraction of the compile
     theta = jnp.asarray(rng.uniform(-0.2, 0.2, 2 * arm.n_joints))
 
     def lengths(fn, th, radius):
