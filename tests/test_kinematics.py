@@ -210,7 +210,7 @@ def test_per_joint_jvp_matches_plain_autodiff(small_arm, rng):
     # the wrap angles: against central differences of the same function
     jw = jax.jacfwd(lambda th: friction.hole_wrap_angles(arm, th))(theta)
     step = 1e-6
-    for i in (0, 1, 17, 2 * arm.n_joints - 1):
+    for i in (0, 1, arm.n_joints + 1, 2 * arm.n_joints - 1):
         e = jnp.zeros_like(theta).at[i].set(step)
         fd = (
             friction.hole_wrap_angles(arm, theta + e) - friction.hole_wrap_angles(arm, theta - e)
