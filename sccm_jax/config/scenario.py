@@ -1,4 +1,4 @@
-"""Scenario TOML loader (configs/scenarios/*.toml) -> `sim.rollout.Scenario`.
+"""Scenario TOML loader (configs/scenarios/*.toml) -> `sim.scenario.Scenario`.
 
 Values are read with the one config reader (`config.fields`); defaults are those of the
 dataclasses (`Settings`, `Scenario`), and the invariants `Settings` checks itself (integrator
@@ -14,7 +14,8 @@ from sccm_jax.config.fields import Fields, read_toml
 from sccm_jax.errors import ConfigError, InputError
 from sccm_jax.model.chain import BACKENDS
 from sccm_jax.sim.planning import Waypoint
-from sccm_jax.sim.rollout import Scenario, Settings
+from sccm_jax.sim.scenario import Scenario
+from sccm_jax.sim.settings import Settings
 
 _SCENARIO_KEYS = {
     "": {"name", "description", "plan", "simulation"},

@@ -10,7 +10,7 @@ import numpy as np
 from sccm_jax.config.fields import Fields, read_toml
 from sccm_jax.errors import ConfigError, InputError
 from sccm_jax.sim.compensation import CompensationOptions
-from sccm_jax.sim.rollout import DEFAULT_INTEGRATOR, FRICTION_LAWS, INTEGRATORS, Settings
+from sccm_jax.sim.settings import DEFAULT_INTEGRATOR, FRICTION_LAWS, INTEGRATORS, Settings
 
 # ------------------------------------------------------------------------------------------
 # The scenario: slit placement and approach path

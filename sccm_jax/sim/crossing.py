@@ -24,8 +24,9 @@ from sccm_jax.model.clearance import (
 )
 from sccm_jax.model.kinematics import end_pose, joint_angles
 from sccm_jax.model.statics import equilibrium, static_residual
+from sccm_jax.sim.linear_implicit import motor_rollout
 from sccm_jax.sim.planning import Waypoint, aligned_posture, motor_at, plan_trajectory
-from sccm_jax.sim.rollout import Settings, motor_rollout
+from sccm_jax.sim.settings import Settings
 
 if TYPE_CHECKING:  # the scenario's type only (config sits above sim)
     from sccm_jax.config.slit import SlitScenario

@@ -140,7 +140,7 @@ def iteration_matrix(arm, model: ForceModel, carry: AlphaCarry, t, settings, qdd
     """`linalg.lu_factor` of ``M + gamma' h D + beta' h^2 K`` at the step's end for the end
     acceleration `qdd`
     (default: the predictor q_dd' = q_dd)."""
-    from sccm_jax.sim.rollout import force_jacobians  # rollout imports this module
+    from sccm_jax.sim.linear_implicit import force_jacobians  # it imports this module
 
     h = settings.time_step
     coef = coefficients(settings.rho_inf)
