@@ -3,7 +3,7 @@
     python benchmarks/sensitivity_modes.py [--full] [--samples 8] [--modes value,grad]
 
 The sensitivity of `sccm montecarlo` is d(min clearance)/d(8 scalar parameters) of one slit
-crossing (studies.montecarlo._sensitivity), vmap-ed over the first `--samples` samples of
+crossing (studies.montecarlo_run._sensitivity), vmap-ed over the first `--samples` samples of
 configs/studies/slit_mc.toml (quick crossing unless --full), as `sccm montecarlo` runs them.
 Modes (each compiled with `jit(...).lower(...).compile()`, then run `--repeats` times):
 
