@@ -19,42 +19,31 @@ import contextlib
 import dataclasses
 import sys
 import time
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 import sccm_jax as sj
-from sccm_jax.config.scenario import load_scenario
 from sccm_jax.model import linalg
 from sccm_jax.model.clearance import tool_centre
 from sccm_jax.sim import rollout as dy
 
-SCENARIO = "configs/scenarios/paper_trajectory.toml"
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+from benchmarks import friction as friction_bench  # noqa: E402
+
 STEPS_MS = (4.0, 2.0, 1.0, 0.5)
 
 
 def paper_setup():
-    arm = sj.load_arm("configs/paper.toml")
-    scenario = load_scenario(SCENARIO)
-    arm = scenario.arm_for(arm)
-    return arm, dy.plan_scenario(arm, scenario)
+    """The paper arm and the plan of the paper trajectory (`benchmarks/friction.py`'s setup)."""
+    arm, _, plan = friction_bench.setup()
+    return arm, plan
 
 
-def paper_run(arm, plan, settings, end):
-    """Compiled rollout of the plan to `end` [s]: (theta, carry, compile [s], wall [s], steps)."""
-    n = int(round(end / settings.output_dt))
-
-    def f(arm, motor, theta0):
-        return dy.motor_rollout(arm, plan.time, motor, theta0, None, n, settings)
-
-    t0 = time.perf_counter()
-    exe = jax.jit(f).lower(arm, plan.motor, plan.joint_angles[0]).compile()
-    compile_s = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    carry, (theta, _) = exe(arm, plan.motor, plan.joint_angles[0])
-    theta = np.asarray(jax.block_until_ready(theta))
-    return theta, carry, compile_s, time.perf_counter() - t0, n * settings.output_every
+# Compiled rollout of the plan to `end` [s]: (theta, carry, compile [s], wall [s], steps).
+paper_run = friction_bench.run
 
 
 @contextlib.contextmanager
