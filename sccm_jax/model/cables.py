@@ -229,12 +229,32 @@ def cable_forces(
     rollout (None: computed here).
     """
     state, grads, radius = _state_and_gradients(arm, theta, theta_dot, motor, sliding, rest)
-    driving = -jnp.einsum("wn,wnk->nk", state.driving_tension, grads)
-    pair_torque = -radius * (state.linkage_tension[..., 0] - state.linkage_tension[..., 1])
+    return generalized_force(arm, state.driving_tension, grads, state.linkage_tension, radius)
+
+
+def generalized_force(
+    arm: Arm,
+    driving_tension: jax.Array,
+    crossing_gradient: jax.Array,
+    linkage_tension: jax.Array,
+    linkage_radius: jax.Array,
+) -> jax.Array:
+    """(2N,) ``tau = -sum_y T_yj dl_yj/dtheta_j - sum_linkage T dstretch/dtheta`` [N m] from the
+    crossing tensions (W, N), crossing gradients (W, N, 2), linkage tensions (P, 2, 2) and
+    radii (P, 2) (`cable_forces`; `stick_slip` with its own crossing tensions)."""
+    driving = -jnp.einsum("wn,wnk->nk", driving_tension, crossing_gradient)
+    pair_torque = -linkage_radius * (linkage_tension[..., 0] - linkage_tension[..., 1])
     pairs = arm.linkage_pairs
     linkage = jnp.zeros((arm.n_joints, 2)).at[pairs[:, 0]].add(pair_torque)
     linkage = linkage.at[pairs[:, 1]].add(-pair_torque)
     return jnp.reshape(driving + linkage, (2 * arm.n_joints,))
+
+
+def linkage_force(arm: Arm, theta: jax.Array, theta_dot: jax.Array) -> jax.Array:
+    """(2N,) generalized force of the linkage cables alone (Eq. 29) [N m]."""
+    force, radius, _ = _linkage_forces(arm, theta, theta_dot)
+    zero = jnp.zeros((arm.n_cables, arm.n_joints))
+    return generalized_force(arm, zero, zero[..., None], smooth_tension(arm, force), radius)
 
 
 def cable_energy(arm: Arm, theta: jax.Array, motor: jax.Array) -> jax.Array:

@@ -54,13 +54,21 @@ import numpy as np
 from sccm_jax.model.arm import Arm, driving_cable_stiffness
 from sccm_jax.model.cables import (
     CableState,
-    cable_forces,
+    _linkage_forces,
     cable_state,
     driving_elongation,
+    generalized_force,
+    rest_lengths,
     smooth_tension,
 )
-from sccm_jax.model.friction import _inbound_pieces, hole_mask, hole_shortening, hole_wrap_angles
-from sccm_jax.model.kinematics import crossing_lengths
+from sccm_jax.model.friction import (
+    _inbound_pieces,
+    capstan_factors,
+    hole_mask,
+    hole_shortening,
+    hole_wrap_angles,
+)
+from sccm_jax.model.kinematics import crossing_gradients, crossing_lengths
 
 
 class Pieces(NamedTuple):
@@ -126,31 +134,83 @@ def presliding_stiffness(arm: Arm, state: FrictionState, p: Pieces | None = None
     return lam.reshape(w, n, 2)
 
 
+class Constants(NamedTuple):
+    """Arm-only quantities of the law, computed once per rollout (`constants`): the `Pieces`,
+    rest lengths l0 (W,) [m] (Eq. 32), driving stiffness k (W,) [N/m] and the compliance of the
+    cable beyond every hole (W, N, 2) [m/N]."""
+
+    pieces: Pieces
+    rest: jax.Array
+    stiffness: jax.Array
+    beyond: jax.Array
+
+
+def constants(arm: Arm) -> Constants:
+    """`Constants` of `arm` (pass them to `update` / `stick_slip_forces` in a loop)."""
+    p = pieces(arm)
+    return Constants(p, rest_lengths(arm), driving_cable_stiffness(arm), _beyond_compliance(arm, p))
+
+
+def hole_law(q_n, slide, bound, lam, presliding_length):
+    """Elementwise Dahl update (module docstring): ``q = q* + (q_n - q*) exp(-|w| / s)``,
+    q* = +-mu eta in the direction of the slide w [m], s = sigma + mu eta / lambda, then
+    clipped to [-mu eta, mu eta]."""
+    length = jnp.maximum(presliding_length + bound / lam, 1e-30)
+    # Dahl's law dq/dw = (mu eta / s)(1 - q sign(w) / (mu eta)), integrated exactly over w
+    target = jnp.where(slide >= 0, bound, -bound)
+    q = target + (q_n - target) * jnp.exp(-jnp.abs(slide) / length)
+    return jnp.clip(q, -bound, bound)
+
+
+class Holes(NamedTuple):
+    """What the update of one configuration shares with the force and its tangent: crossing
+    lengths (W, N) [m], wrap angles (W, N, 2) [rad], the unclamped motor-end force k dl (W,)
+    [N], the kinematic slide (W, N, 2) [m], the bound mu eta and lambda (W, N, 2)."""
+
+    crossing: jax.Array
+    wrap: jax.Array
+    elastic: jax.Array
+    slide: jax.Array
+    bound: jax.Array
+    lam: jax.Array
+
+
+def holes(arm: Arm, theta, motor, state: FrictionState, consts: Constants) -> Holes:
+    """The `Holes` quantities at (theta, l_m) from the committed `state`."""
+    crossing = crossing_lengths(arm, theta)
+    wrap = hole_wrap_angles(arm, theta)
+    elastic = consts.stiffness * (jnp.sum(crossing, axis=1) - consts.rest - motor)
+    t0 = smooth_tension(arm, elastic)
+    slide = hole_shortening(arm, crossing - state.crossing)
+    slide = slide + consts.beyond * (t0 - state.motor_tension)[:, None, None]
+    lam = presliding_stiffness(arm, state, consts.pieces)
+    return Holes(crossing, wrap, elastic, slide, arm.hole_mu * wrap, lam)
+
+
 def update(
     arm: Arm,
     theta: jax.Array,
     motor: jax.Array,
     state: FrictionState,
     presliding_length: float = 0.0,
+    consts: Constants | None = None,
 ) -> FrictionState:
     """Dahl's law integrated exactly over the slide from the committed `state` to
-    (theta, l_m) (module docstring): ``q = q* + (q_n - q*) exp(-|w| / s_h)``, q* = +-mu eta in
-    the direction of the slide w, with the presliding length ``s_h = sigma + mu eta_h /
-    lambda_h`` [m]: `presliding_length` sigma [m] in series with the cable's own elasticity
-    (sigma = 0: the cable-elastic law alone)."""
-    p = pieces(arm)
-    crossing = crossing_lengths(arm, theta)
-    t0 = smooth_tension(arm, driving_cable_stiffness(arm) * driving_elongation(arm, theta, motor))
-    slide = hole_shortening(arm, crossing - state.crossing)
-    slide = slide + _beyond_compliance(arm, p) * (t0 - state.motor_tension)[:, None, None]
-    lam = presliding_stiffness(arm, state, p)
-    bound = arm.hole_mu * hole_wrap_angles(arm, theta)
-    length = jnp.maximum(presliding_length + bound / lam, 1e-30)
-    # Dahl's law dq/dw = (mu eta / s)(1 - q sign(w) / (mu eta)), integrated exactly over w
-    target = jnp.where(slide >= 0, bound, -bound)
-    q = target + (state.q - target) * jnp.exp(-jnp.abs(slide) / length)
-    q = jnp.clip(q, -bound, bound)
-    return FrictionState(jnp.where(hole_mask(arm), q, 0.0), crossing, t0)
+    (theta, l_m) (module docstring, `hole_law`) with the presliding length ``s_h = sigma +
+    mu eta_h / lambda_h`` [m]: `presliding_length` sigma [m] in series with the cable's own
+    elasticity (sigma = 0: the cable-elastic law alone). consts: `constants(arm)` (None:
+    computed here)."""
+    return _update(arm, theta, motor, state, presliding_length, consts)[0]
+
+
+def _update(arm, theta, motor, state, presliding_length, consts):
+    consts = constants(arm) if consts is None else consts
+    h = holes(arm, theta, motor, state, consts)
+    q = hole_law(state.q, h.slide, h.bound, h.lam, presliding_length)
+    new = FrictionState(
+        jnp.where(hole_mask(arm), q, 0.0), h.crossing, smooth_tension(arm, h.elastic)
+    )
+    return new, h
 
 
 def kappa_of(arm: Arm, theta: jax.Array, q: jax.Array) -> jax.Array:
@@ -167,11 +227,18 @@ def stick_slip_forces(
     motor: jax.Array,
     state: FrictionState,
     presliding_length: float = 0.0,
+    consts: Constants | None = None,
 ) -> tuple[jax.Array, FrictionState]:
     """(2N,) generalized cable force [N m] (driving cables with sticking capstan friction,
-    linkage cables with damping, Eq. 18, 29-32) and the updated `FrictionState`."""
-    new = update(arm, theta, motor, state, presliding_length)
-    tau = cable_forces(arm, theta, theta_dot, motor, sliding=kappa_of(arm, theta, new.q))
+    linkage cables with damping, Eq. 18, 29-32) and the updated `FrictionState`: the tensions
+    of `cables.cable_forces` with ``sliding = q / (mu eta)``, the geometry computed once."""
+    new, h = _update(arm, theta, motor, state, presliding_length, consts)
+    positive = h.bound > 0
+    kappa = jnp.where(positive, new.q / jnp.where(positive, h.bound, 1.0), 0.0)
+    tension = new.motor_tension[:, None] * capstan_factors(arm, h.wrap, kappa)
+    link, radius, _ = _linkage_forces(arm, theta, theta_dot)
+    grads = crossing_gradients(arm, theta)
+    tau = generalized_force(arm, tension, grads, smooth_tension(arm, link), radius)
     return tau, new
 
 

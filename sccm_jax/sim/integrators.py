@@ -52,10 +52,13 @@ StatefulForce = Callable[[jax.Array, jax.Array, jax.Array, jax.Array], tuple[jax
 
 class ForceModel(NamedTuple):
     """A generalized force with an internal state: ``force(theta, theta_dot, t, state) ->
-    (f, state')`` and ``initial(theta0, t0) -> state`` (the state a rollout starts from)."""
+    (f, state')``, ``initial(theta0, t0) -> state`` (the state a rollout starts from) and
+    optionally ``jacobians(theta, theta_dot, t, state) -> (K, D)``, ``K = -df/dtheta``,
+    ``D = -df/dtheta_dot`` (None: `linear_implicit.force_jacobians`, forward mode)."""
 
     force: StatefulForce
     initial: Callable[[jax.Array, jax.Array], jax.Array]
+    jacobians: Callable | None = None
 
 
 def stateless(force_fn) -> ForceModel:
@@ -68,22 +71,30 @@ def cable_force_model(
 ) -> ForceModel:
     """The cable network driven by the motor knots `motor` (K, W) at `plan_time` (K,) under
     the friction law: "stick_slip" (`stick_slip.stick_slip_forces`, slip state starting from
-    the frictionless tension distribution, Dahl presliding length `presliding_length` [m]) or
-    "regularized" (`cables.cable_forces`, kappa = tanh(v / v_s), no state)."""
+    the frictionless tension distribution, Dahl presliding length `presliding_length` [m];
+    the arm-only constants computed once; closed-form Jacobians,
+    `stick_slip_tangent.stick_slip_jacobians`) or "regularized" (`cables.cable_forces`,
+    kappa = tanh(v / v_s), no state)."""
     from sccm_jax.model.cables import cable_forces
-    from sccm_jax.model.stick_slip import relaxed_state, stick_slip_forces
+    from sccm_jax.model.stick_slip import constants, relaxed_state, stick_slip_forces
+    from sccm_jax.model.stick_slip_tangent import stick_slip_jacobians
 
     if law == "regularized":
         return stateless(lambda th, td, t: cable_forces(arm, th, td, motor_at(plan_time, motor, t)))
+    consts = constants(arm)
 
     def force(theta, theta_dot, t, state):
         m = motor_at(plan_time, motor, t)
-        return stick_slip_forces(arm, theta, theta_dot, m, state, presliding_length)
+        return stick_slip_forces(arm, theta, theta_dot, m, state, presliding_length, consts)
+
+    def jacobians(theta, theta_dot, t, state):
+        m = motor_at(plan_time, motor, t)
+        return stick_slip_jacobians(arm, theta, theta_dot, m, state, presliding_length, consts)
 
     def initial(theta0, t0):
         return relaxed_state(arm, theta0, motor_at(plan_time, motor, t0))
 
-    return ForceModel(force, initial)
+    return ForceModel(force, initial, jacobians)
 
 
 def coefficients(rho_inf: float) -> tuple[float, float, float, float]:
@@ -152,7 +163,10 @@ def iteration_matrix(arm, model: ForceModel, carry: AlphaCarry, t, settings, qdd
     def force(th, td, tt):
         return model.force(th, td, tt, carry.friction)[0]
 
-    stiffness, damping = force_jacobians(force, theta, v, t_new)
+    if model.jacobians is None:
+        stiffness, damping = force_jacobians(force, theta, v, t_new)
+    else:
+        stiffness, damping = model.jacobians(theta, v, t_new, carry.friction)
     ratio = (1 - alpha_f) / (1 - alpha_m)
     mass = mass_matrix(arm, theta, tool=settings.tool, backend=settings.backend)
     lhs = mass + ratio * gamma * h * damping + ratio * beta * h * h * stiffness

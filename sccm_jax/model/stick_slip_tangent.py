@@ -1,0 +1,104 @@
+"""Closed-form force Jacobians of the sticking capstan law (`stick_slip`): the iteration matrix
+of generalized-alpha without forward-mode passes through the whole force.
+
+The driving part of the generalized force is ``tau_j = -sum_y T_yj g_yj`` with g_yj = d l_yj /
+d(t1_j, t2_j) (W, N, 2) and the crossing tension ``T_yj = T0_y exp(-Q_yj)``, Q_yj the sum of
+the hole states q_p over the holes p = 0 .. 2j of cable y before crossing j (proximal hole of
+joint i: p = 2i, distal: 2i + 1). With the per-hole partials of `stick_slip.hole_law`,
+``alpha_p = dq_p / dw_p`` [1/m] (cable elasticity while sticking, 0 on the bound) and
+``beta_p = dq_p / d(mu eta_p)`` (1 while sliding on the bound), the chain rule through the
+kinematic slide ``w_p = -sum_(2k >= p) dl_yk + C_p dT0_y`` and ``dT0_y = a_y sum_k dl_yk``
+(a_y = k_y c'(k dl), Eq. 31) gives ``K = -d tau / d theta`` in closed form:
+
+    K_(ja, kb) = delta_jk sum_y T_yj H_yjab + sum_y g_yja dT_yj / dtheta_kb,
+    dT_yj / dtheta_kb = g_ykb (e^(-Q_yj) a_y - T_yj (A_yj - B_yjk)) - T_yj E_yjkb,
+
+with ``A_yj = a_y sum_(p <= 2j) alpha_p C_p``, ``B_yjk = sum_(p <= 2 min(j, k)) alpha_p``,
+``E_yjkb = beta_(2k) d(mu eta_(2k)) / dt_kb [k <= j] + beta_(2k+1) d(mu eta_(2k+1)) / dt_kb
+[k < j]`` and H_yj the 2 x 2 crossing Hessians. Every per-joint derivative (g, H, d eta) takes
+two forward passes of its joint-local function (`kinematics.per_joint`), the rest is
+(W, N, N) arithmetic: a few force evaluations instead of the 2N tangents of `jax.jacfwd`.
+Linkage cables: `jax.jacfwd` of `cables.linkage_force` alone (no geometry). The driving force
+does not depend on theta_dot (the hole state carries the friction), so D is the linkage
+damping. Same values as `jax.jacfwd` of `stick_slip.stick_slip_forces` to rounding
+(tests/test_stick_slip.py).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from sccm_jax.model.arm import Arm
+from sccm_jax.model.cables import linkage_force, smooth_tension
+from sccm_jax.model.friction import hole_mask, hole_wrap_angles
+from sccm_jax.model.kinematics import crossing_gradients, crossing_hessians
+from sccm_jax.model.stick_slip import Constants, FrictionState, constants, hole_law, holes
+
+
+def _per_joint_derivative(fn, theta: jax.Array) -> jax.Array:
+    """(..., 2) d fn / d(t1_j, t2_j) of a joint-local fn of theta (output [..., j] depends on
+    joint j only): one forward pass per angle of every joint at once."""
+    n = theta.shape[0] // 2
+    seeds = jnp.eye(2, dtype=theta.dtype)
+    return jnp.stack([jax.jvp(fn, (theta,), (jnp.tile(e, n),))[1] for e in seeds], axis=-1)
+
+
+def stick_slip_jacobians(
+    arm: Arm,
+    theta: jax.Array,
+    theta_dot: jax.Array,
+    motor: jax.Array,
+    state: FrictionState,
+    presliding_length: float = 0.0,
+    consts: Constants | None = None,
+) -> tuple[jax.Array, jax.Array]:
+    """``K = -d tau / d theta`` [N m/rad] and ``D = -d tau / d theta_dot`` [N m s/rad], (2N, 2N),
+    of `stick_slip.stick_slip_forces` at (theta, theta_dot, l_m) from the committed `state`
+    (module docstring)."""
+    consts = constants(arm) if consts is None else consts
+    w, n = arm.n_cables, arm.n_joints
+    h = holes(arm, theta, motor, state, consts)
+    positive = hole_mask(arm) & (h.bound > 0)  # the holes whose q enters the tensions
+
+    def law(slide, bound):
+        return hole_law(state.q, slide, bound, h.lam, presliding_length)
+
+    ones = jnp.ones_like(h.slide)
+    q, alpha = jax.jvp(lambda s: law(s, h.bound), (h.slide,), (ones,))
+    beta = jax.jvp(lambda b: law(h.slide, b), (h.bound,), (ones,))[1]
+    q, alpha, beta = (jnp.where(positive, x, 0.0) for x in (q, alpha, beta))
+
+    t0, dt0 = jax.jvp(lambda e: smooth_tension(arm, e), (h.elastic,), (jnp.ones_like(h.elastic),))
+    a = dt0 * consts.stiffness  # (W,) dT0 / dl [N/m]
+    flat = lambda x: x.reshape(w, 2 * n)  # noqa: E731  (W, N, 2) -> holes p = 0 .. 2N - 1
+    before = np.arange(n) * 2  # crossing j lies after holes p <= 2j
+    decay = jnp.where(arm.crossing_mask, jnp.exp(-jnp.cumsum(flat(q), 1)[:, before]), 0.0)
+    tension = t0[:, None] * decay  # (W, N)
+    big_a = a[:, None] * jnp.cumsum(flat(alpha * consts.beyond), 1)[:, before]  # (W, N)
+    cum_alpha = jnp.cumsum(flat(alpha), 1)[:, before]  # (W, N)
+    idx = np.minimum(np.arange(n)[:, None], np.arange(n)[None, :])
+    big_b = cum_alpha[:, idx]  # (W, N, N): p <= 2 min(j, k)
+
+    dbound = _per_joint_derivative(lambda th: arm.hole_mu * hole_wrap_angles(arm, th), theta)
+    e_hole = beta[..., None] * dbound  # (W, N, 2 holes, 2 angles)
+    lower = np.arange(n)[None, :] <= np.arange(n)[:, None]  # [j, k]: k <= j
+    strict = np.arange(n)[None, :] < np.arange(n)[:, None]  # k < j
+    big_e = (
+        lower[None, :, :, None] * e_hole[:, None, :, 0]
+        + strict[None, :, :, None] * e_hole[:, None, :, 1]
+    )  # (W, N, N, 2)
+
+    g = crossing_gradients(arm, theta)  # (W, N, 2)
+    scale = decay * a[:, None] - tension * big_a  # (W, N)
+    coef = scale[:, :, None] + tension[:, :, None] * big_b  # (W, N, N)
+    d_tension = coef[..., None] * g[:, None, :, :] - tension[:, :, None, None] * big_e
+    coupled = jnp.einsum("yja,yjkb->jakb", g, d_tension)
+    local = jnp.einsum("yj,yjab->jab", tension, crossing_hessians(arm, theta))
+    coupled = coupled + jnp.eye(n)[:, None, :, None] * local[:, :, None, :]
+    driving = coupled.reshape(2 * n, 2 * n)
+
+    k_link = -jax.jacfwd(linkage_force, argnums=1)(arm, theta, theta_dot)
+    d_link = -jax.jacfwd(linkage_force, argnums=2)(arm, theta, theta_dot)
+    return driving + k_link, d_link
