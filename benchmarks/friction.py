@@ -1,6 +1,6 @@
 """Friction law and integrator: speed and convergence on the 20 s paper trajectory (printed).
 
-    python benchmarks/friction.py speed          # new law vs old, same process
+    python benchmarks/friction.py speed [end_s] [before]  # stick_slip vs regularized, one process
     python benchmarks/friction.py convergence    # h = 4, 2, 1, 0.5 ms; tool deviation, order
     python benchmarks/friction.py sigma          # Dahl presliding length: quick slit crossing
 
@@ -23,6 +23,7 @@ import numpy as np
 import sccm_jax as sj
 from sccm_jax.config.scenario import load_scenario
 from sccm_jax.model.clearance import tool_centre
+from sccm_jax.sim import integrators
 from sccm_jax.sim import rollout as dy
 
 SCENARIO = "configs/scenarios/paper_trajectory.toml"
@@ -36,11 +37,20 @@ def setup():
     return arm, scenario, plan
 
 
-def run(arm, plan, settings, end=20.0):
+def run(arm, plan, settings, end=20.0, autodiff_jacobians=False):
+    """Compile and run the rollout; `autodiff_jacobians`: the stick_slip iteration matrix from
+    `jax.jacfwd` of the force (the former route) instead of `stick_slip_tangent`."""
     n = int(round(end / settings.output_dt))
 
     def f(arm, motor, theta0):
-        return dy.motor_rollout(arm, plan.time, motor, theta0, None, n, settings)
+        if not autodiff_jacobians:
+            return dy.motor_rollout(arm, plan.time, motor, theta0, None, n, settings)
+        model = integrators.cable_force_model(
+            arm, plan.time, motor, settings.friction_law, settings.presliding_length
+        )._replace(jacobians=None)
+        carry = integrators.initial_carry(arm, model, theta0, None, settings)
+        carry, (theta, theta_dot, _) = integrators.advance(arm, model, carry, n, settings)
+        return carry, (theta, theta_dot)
 
     t0 = time.perf_counter()
     exe = jax.jit(f).lower(arm, plan.motor, plan.joint_angles[0]).compile()
@@ -56,48 +66,52 @@ def tool_track(arm, theta):
     return np.asarray(jax.jit(jax.vmap(lambda th: tool_centre(arm, *sj.end_pose(arm, th))))(theta))
 
 
-def speed(end="20"):
-    """Compile and wall time of the compiled rollout over `end` seconds of the trajectory: the
-    stick_slip law (Dahl, default presliding length) and the regularized law under
-    generalized-alpha, and the regularized law under the linearly implicit Euler, one process."""
+def speed(end="20", before="1"):
+    """Compile and wall time of the compiled rollout over `end` seconds of the trajectory, one
+    process: the stick_slip law (Dahl, default presliding length) under generalized-alpha with
+    the closed-form iteration matrix and, unless before = "0", with the former `jax.jacfwd`
+    one; the regularized law under generalized-alpha and under the linearly implicit Euler.
+    Ratios against the regularized generalized-alpha run."""
     import os
 
     arm, scenario, plan = setup()
     end = float(end)
     sigma = dy.Settings().presliding_length
-    cases = [
-        (
-            f"generalized_alpha, stick_slip (sigma {sigma:g} m)",
-            dy.Settings("generalized_alpha", 2e-3, 5, 25, friction_law="stick_slip"),
-        ),
+    stick = dy.Settings("generalized_alpha", 2e-3, 5, 25, friction_law="stick_slip")
+    cases = [(f"generalized_alpha, stick_slip (sigma {sigma:g} m)", stick, False)]
+    if before != "0":
+        cases.append(("  same, jacfwd iteration matrix (before)", stick, True))
+    cases += [
         (
             "generalized_alpha, regularized",
             dy.Settings("generalized_alpha", 2e-3, 5, 25, friction_law="regularized"),
+            False,
         ),
         (
             "linear_implicit_euler, regularized",
             dy.Settings("linear_implicit_euler", 2e-3, 5, 25, friction_law="regularized"),
+            False,
         ),
     ]
     print(f"paper trajectory, {end:g} s, h = 2 ms, load average {os.getloadavg()[0]:.1f}")
-    walls = {}
-    for name, s in cases:
-        theta, carry, c, w, steps = run(arm, plan, s, end)
-        walls[name] = w
+    walls, tracks = {}, {}
+    for name, s, autodiff in cases:
+        theta, carry, c, w, steps = run(arm, plan, s, end, autodiff)
+        walls[name], tracks[name] = w, theta
         dev = np.abs(theta - np.asarray(plan.joint_angles[1 : theta.shape[0] + 1])).max()
         print(
-            f"{name:46s}: compile {c:6.1f} s, wall {w:6.2f} s ({w / steps * 1e3:.3f} ms/step), "
-            f"failure {dy.FAILURES[int(carry.failure)]}, max|theta - plan| {dev:.3e} rad",
+            f"{name:46s}: compile {c:6.1f} s, wall {w:7.2f} s ({w / steps * 1e3:.3f} ms/step), "
+            f"failure {dy.FAILURES[int(carry.failure)]}, max|theta - plan| {dev:.3e} rad, "
+            f"load {os.getloadavg()[0]:.1f}",
             flush=True,
         )
     names = list(walls)
-    print(
-        "ratio stick_slip / regularized (generalized_alpha): "
-        f"{walls[names[0]] / walls[names[1]]:.2f}"
-    )
-    print(
-        f"ratio stick_slip / regularized (implicit Euler): {walls[names[0]] / walls[names[2]]:.2f}"
-    )
+    ref = "generalized_alpha, regularized"
+    for name in names:
+        print(f"ratio {name.strip()} / {ref}: {walls[name] / walls[ref]:.2f}")
+    if before != "0":
+        diff = np.abs(tracks[names[0]] - tracks[names[1]]).max()
+        print(f"stick_slip closed-form vs jacfwd iteration matrix: max |d theta| {diff:.2e} rad")
     print(f"load average at the end {os.getloadavg()[0]:.1f}")
 
 
