@@ -226,7 +226,7 @@ def hold_run(arm, seconds):
     return sim
 
 
-@pytest.mark.slow  # 84-108 ms per stick-slip step on the paper-size Newton solve
+@pytest.mark.slow  # long stick-slip rollouts (docs/dynamics.md, speed of the cable-elastic law)
 @pytest.mark.parametrize("seconds", [10.0, 4.0])
 def test_sticking_friction_holds_the_pose(arm2, seconds):
     """Bend one segment in 1 s with mu = 0.309, then the motors stop. After the stop

@@ -169,3 +169,30 @@ def test_rollout_with_closed_form_matrix_equals_the_forward_mode_one():
     assert fail_new == fail_old == fail_ref == 0
     diff, band = np.abs(new - old).max(), np.abs(old - ref).max()
     assert diff <= max(band, 1e-12) and diff < 1e-9, (diff, band)
+
+
+@pytest.mark.slow  # three paper-arm generalized-alpha compiles (minutes)
+def test_paper_arm_rollout_with_closed_form_matrix_equals_the_forward_mode_one():
+    """Paper arm, paper trajectory, first 0.2 s (100 steps): as the 2 x 2 test."""
+    from sccm_jax.config.scenario import load_scenario
+
+    arm = sj.load_arm("configs/paper.toml")
+    scenario = load_scenario("configs/scenarios/paper_trajectory.toml")
+    arm = scenario.arm_for(arm)
+    plan = dy.plan_scenario(arm, scenario)
+    s = dy.Settings("generalized_alpha", 2e-3, 5, 25, friction_law="stick_slip")
+    tight = dy.Settings(
+        "generalized_alpha",
+        2e-3,
+        5,
+        25,
+        friction_law="stick_slip",
+        newton_tol=1e-11,
+        newton_max_iter=60,
+    )
+    fail_new, new = _rollout(arm, plan, s, 20, autodiff=False)
+    fail_old, old = _rollout(arm, plan, s, 20, autodiff=True)
+    fail_ref, ref = _rollout(arm, plan, tight, 20, autodiff=True)
+    assert fail_new == fail_old == fail_ref == 0
+    diff, band = np.abs(new - old).max(), np.abs(old - ref).max()
+    assert diff <= max(band, 1e-12) and diff < 1e-9, (diff, band)
