@@ -101,7 +101,8 @@ def speed(end="20", before="1"):
         dev = np.abs(theta - np.asarray(plan.joint_angles[1 : theta.shape[0] + 1])).max()
         print(
             f"{name:46s}: compile {c:6.1f} s, wall {w:7.2f} s ({w / steps * 1e3:.3f} ms/step), "
-            f"failure {dy.FAILURES[int(carry.failure)]}, max|theta - plan| {dev:.3e} rad, "
+            f"failure {dy.FAILURES[int(carry.failure)]} (t = {float(carry.failure_time):g} s), "
+            f"max|theta - plan| {dev:.3e} rad, "
             f"load {os.getloadavg()[0]:.1f}",
             flush=True,
         )
