@@ -21,14 +21,15 @@ committed with the step.
 
 The unknown q_dd' is found by Newton iterations on the residual r above with the iteration
 matrix ``A = M + gamma' h D + beta' h^2 K`` (``gamma' = gamma (1 - alpha_f) / (1 - alpha_m)``,
-likewise beta'; K = -df/dtheta, D = -df/dtheta_dot by forward-mode autodiff at the predictor),
-LU-factored once and reused over the iterations and over `Settings.jacobian_every` steps
-(modified Newton). The iterations stop when the angle correction ``beta' h^2 |A^-1 r|`` is below
-`Settings.newton_tol` [rad]; a step that needs more than `Settings.newton_max_iter` is a failure
-(code 4, "Newton did not converge"), as are the checks of `rollout.advance` (non-finite
-state, angle limit, kinetic-energy limit). Reverse-mode derivatives: the iterations run on
-stop-gradient values and one last Newton step from the converged point carries the
-derivatives (exact when A is the Jacobian at that point, e.g. ``jacobian_every = 1``).
+likewise beta'; K = -df/dtheta, D = -df/dtheta_dot at the predictor: `ForceModel.jacobians`,
+closed form for the sticking law, else forward-mode autodiff), LU-factored once and reused over
+the iterations and over `Settings.jacobian_every` steps (modified Newton). The iterations stop
+when the angle correction ``beta' h^2 |A^-1 r|`` is below `Settings.newton_tol` [rad]; a step
+that needs more than `Settings.newton_max_iter` is a failure (code 4, "Newton did not
+converge"), as are the checks of `rollout.advance` (non-finite state, angle limit,
+kinetic-energy limit). Reverse-mode derivatives: the iterations run on stop-gradient values and
+one last Newton step from the converged point carries the derivatives (exact when A is the
+Jacobian at that point, e.g. ``jacobian_every = 1``).
 """
 
 from __future__ import annotations
