@@ -34,6 +34,10 @@ Integrators (one step of size h from (theta, v) = (theta_n, theta_dot_n); ``g = 
   `Settings.newton_tol` with one LU of ``M + gamma' h D + beta' h^2 K`` reused over them (and
   over `jacobian_every` steps); the only integrator of the sticking friction law
   (`Settings.friction_law = "stick_slip"`, `model.stick_slip`), whose hole state it carries.
+* ``"energy_midpoint"`` (`sim.energy_midpoint`): Gonzalez's discrete-gradient midpoint rule in
+  (theta, p = M theta_dot): conserves H = kinetic + cable + gravity energy to the Newton
+  tolerance for the nonlinear chain and cables; damping and friction (regularized law) are
+  evaluated at the midpoint, so the energy falls exactly by their work.
 
 Divergence is detected, not hidden: after every step the state must be finite, every joint
 angle within `Settings.angle_limit` and the kinetic energy ``0.5 v'^T M v'`` within
@@ -66,6 +70,7 @@ INTEGRATORS: dict[str, float | None] = {
     "linear_implicit_euler": 1.0,
     "linear_implicit_midpoint": 0.5,
     "generalized_alpha": None,  # sim.integrators (dispatched before gamma is used)
+    "energy_midpoint": None,  # sim.energy_midpoint (dispatched before gamma is used)
 }
 DEFAULT_INTEGRATOR = "linear_implicit_euler"  # measured choice, docs/dynamics.md
 FRICTION_LAWS = ("stick_slip", "regularized")  # model.stick_slip / cables.cable_forces
@@ -99,7 +104,8 @@ class Settings:
     slip states, generalized_alpha only) or "regularized" (kappa = tanh(v / v_s)); None: the
     former for generalized_alpha, the latter for the other integrators; rho_inf:
     generalized-alpha spectral radius at infinite frequency in [0, 1] (1: no numerical
-    dissipation); newton_tol: generalized-alpha Newton tolerance on the angle correction [rad];
+    dissipation); newton_tol: generalized-alpha and energy_midpoint Newton tolerance on the
+    (scaled) angle correction [rad];
     newton_max_iter: iterations after which a step counts as failed.
     """
 
@@ -252,6 +258,10 @@ def advance(
     if settings.integrator == "generalized_alpha":
         carry, (theta, theta_dot, _) = _alpha_advance(arm, force_fn, carry, n_samples, settings, t0)
         return carry, (theta, theta_dot)
+    if settings.integrator == "energy_midpoint":
+        from sccm_jax.sim import energy_midpoint
+
+        return energy_midpoint.advance(arm, force_fn, carry, n_samples, settings, t0)
     h = settings.time_step
     implicit = INTEGRATORS[settings.integrator] is not None
 
@@ -360,7 +370,12 @@ def _alpha_advance(arm, force_fn, carry, n_samples, settings, t0):
 
 def cable_force_model(arm: Arm, plan_time: jax.Array, motor: jax.Array, settings: Settings):
     """The cable network as the integrator takes it: `cable_force_fn` for the older
-    integrators, an `integrators.ForceModel` of `Settings.friction_law` for generalized_alpha."""
+    integrators, an `integrators.ForceModel` of `Settings.friction_law` for generalized_alpha,
+    an `energy_midpoint.ConservativeSplit` (force and cable energy) for energy_midpoint."""
+    if settings.integrator == "energy_midpoint":
+        from sccm_jax.sim import energy_midpoint
+
+        return energy_midpoint.cable_split(arm, plan_time, motor)
     if settings.integrator != "generalized_alpha":
         return cable_force_fn(arm, plan_time, motor)
     from sccm_jax.sim import integrators
