@@ -136,26 +136,27 @@ def step(arm: Arm, split: ConservativeSplit, theta, theta_dot, t, settings):
     start = _Step(theta, mass @ theta_dot / scale, scale, jnp.asarray(t))
     frozen = jax.tree.map(sg, start)
 
-    def solve_at(s: _Step, z):
-        r = _residual(arm, split, settings, s, z)
-        jac = jax.jacfwd(lambda zz: _residual(arm, split, settings, frozen, zz))(z)
-        return r, linalg.lu_factor(jac)
+    def residual(s: _Step, z):
+        return _residual(arm, split, settings, s, z)
 
     def cond(c):
         return (c[1] > settings.newton_tol) & (c[2] < settings.newton_max_iter)
 
     def body(c):
-        z, _, its = c
-        r, lu = solve_at(frozen, z)
+        z, _, its, _ = c
+        r_and_r = lambda zz: (residual(frozen, zz),) * 2  # noqa: E731
+        jac, r = jax.jacfwd(r_and_r, has_aux=True)(z)
+        lu = linalg.lu_factor(jac)
         dz = linalg.lu_solve(lu, r)
-        return z - dz, jnp.max(jnp.abs(dz)), its + 1
+        return z - dz, jnp.max(jnp.abs(dz)), its + 1, lu
 
     guess = jnp.concatenate([frozen.theta + h * sg(theta_dot), frozen.q])
-    z, change, its = jax.lax.while_loop(cond, body, (guess, jnp.asarray(jnp.inf), jnp.asarray(0)))
+    start_loop = (guess, jnp.asarray(jnp.inf), jnp.asarray(0), linalg.lu_factor(jnp.eye(2 * n)))
+    z, change, its, lu = jax.lax.while_loop(cond, body, start_loop)
     converged = change <= settings.newton_tol
-    # one differentiable Newton step from the converged point (implicit-function derivative)
-    r, lu = solve_at(start, sg(z))
-    z = sg(z) - linalg.lu_solve(lu, r)
+    # one differentiable Newton step from the converged point with the last iterate's matrix
+    # (implicit-function derivative, to the order of the last correction)
+    z = sg(z) - linalg.lu_solve(lu, residual(start, sg(z)))
     theta_new, p_new = z[:n], z[n:] * scale
     mass_new = mass_matrix(arm, theta_new, **chain)
     theta_dot_new = linalg.solve(mass_new, p_new)
