@@ -1,0 +1,135 @@
+"""Discrete-gradient midpoint integrator (sccm_jax.sim.energy_midpoint): energy conserved through
+slack linkage cables (issue 14 "Energy"), energy falling by the damping work, agreement with
+generalized-alpha rho_inf = 1 as h -> 0, failure reporting."""
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from conftest import small_dict
+from test_integrators import energies, frictionless, released, rollout, slack_share
+
+import sccm_jax as sj
+from sccm_jax.model import cables
+from sccm_jax.sim import energy_midpoint as em
+from sccm_jax.sim import rollout as dy
+
+H_MS = 1e-3
+FAST = dy.Settings("energy_midpoint", H_MS, 1)  # every step sampled: per-step energy balance
+FAST_STEPS = 200  # 0.2 s: the linkage cables go slack and taut again within it
+
+
+@pytest.fixture(scope="module")
+def arm2():
+    return sj.arm_from_dict(small_dict(2, 2), source="small")
+
+
+@pytest.fixture(scope="module")
+def arm1():
+    """One segment of two joints: the default-run arm (compiles in half the time of arm2)."""
+    return sj.arm_from_dict(small_dict(1, 2), source="small")
+
+
+@functools.partial(jax.jit, static_argnames=("n", "settings"))
+def em_rollout(arm, theta0, motor, n, settings):
+    """Rollout with the arm traced (one compile for the undamped and the damped arm)."""
+    force_fn = dy.cable_force_model(arm, jnp.array([0.0, 1.0]), jnp.stack([motor, motor]), settings)
+    carry = dy.start_carry(arm, force_fn, theta0, None, settings)
+    carry, (theta, theta_dot) = dy.advance(arm, force_fn, carry, n, settings)
+    rest = jnp.zeros_like(theta0)[None]
+    return carry, jnp.concatenate([theta0[None], theta]), jnp.concatenate([rest, theta_dot])
+
+
+def release(arm, kick_deg=3.0, seed=12345):
+    """Motors holding a random bend, released at rest from a `kick_deg` segment kick:
+    (theta0, motor, vibration energy above the static equilibrium [J])."""
+    theta0, motor, e_min = released(arm, np.random.default_rng(seed), kick_deg, 0.0)
+    e0 = float(cables.cable_energy(arm, jnp.asarray(theta0), motor))
+    return jnp.asarray(theta0), motor, e0 - e_min
+
+
+def test_energy_is_conserved_through_slack_linkage_cables(arm1):
+    """One-segment arm, frictionless, undamped, 3 deg kick, 0.2 s at 1 ms with linkage cables
+    going slack and taut again: the energy stays within 1e-8 of the vibration energy (the
+    issue's target is 5e-3; generalized-alpha rho_inf = 1 drifts 0.81 % in 1 s on the 2 x 2
+    arm: docs/dynamics.md)."""
+    arm = frictionless(arm1)
+    theta0, motor, vibration = release(arm)
+    carry, theta, theta_dot = em_rollout(arm, theta0, motor, FAST_STEPS, FAST)
+    assert int(carry.failure) == 0
+    assert float(slack_share(arm, theta)) > 0.005  # slack occurs
+    energy = np.asarray(energies(arm, theta, theta_dot, motor))
+    assert np.abs(energy - energy[0]).max() < 1e-8 * vibration
+
+
+@jax.jit
+def step_work(arm, theta, theta_dot, motor):
+    """Per step: the energy change H(x') - H(x) and the work of the non-conservative force
+    ``(f + grad V)(theta_m, (theta' - theta) / h) . (theta' - theta)`` [J] (module doc)."""
+    split = em.cable_split(arm, jnp.array([0.0, 1.0]), jnp.stack([motor, motor]))
+    energy = energies(arm, theta, theta_dot, motor)
+
+    def work(a, b):
+        mid, d = 0.5 * (a + b), b - a
+        f_nc = split.force(mid, d / H_MS, 0.0) + jax.grad(split.potential)(mid, 0.0)
+        return f_nc @ d
+
+    return jnp.diff(energy), jax.vmap(work)(theta[:-1], theta[1:])
+
+
+def test_energy_falls_by_the_damping_work(arm1):
+    """Linkage damping on (0.02 N m s/rad, the paper arm's), friction off, same release: the
+    energy falls at every step, by the damping work of that step to 1e-6 of it (and the
+    steps together lose a visible share of the vibration energy)."""
+    arm = arm1.replace(hole_mu=jnp.zeros(()))
+    assert float(arm.linkage_damping) > 0
+    theta0, motor, vibration = release(arm)
+    carry, theta, theta_dot = em_rollout(arm, theta0, motor, FAST_STEPS, FAST)
+    assert int(carry.failure) == 0
+    change, work = (np.asarray(x) for x in step_work(arm, theta, theta_dot, motor))
+    assert np.all(work < 0) and np.all(change < 0)
+    np.testing.assert_allclose(change, work, rtol=1e-6, atol=1e-12 * vibration)
+    assert -change.sum() > 0.02 * vibration  # measured 4.8 %
+
+
+@pytest.mark.slow  # 20 000 steps, ~3-4 min on the loaded 2-core CPU
+def test_energy_is_conserved_through_slack_over_20_s(arm2):
+    """The issue's target as stated: frictionless, undamped, 3 deg kick, 20 s (1 ms): within
+    0.5 % of the vibration energy; asserted 1e-6 (generalized-alpha rho_inf = 1: 28 % at
+    0.25 ms, growing)."""
+    arm = frictionless(arm2)
+    theta0, motor, vibration = release(arm)
+    s = dy.Settings("energy_midpoint", H_MS, 10)
+    carry, theta, theta_dot = em_rollout(arm, theta0, motor, 2000, s)
+    assert int(carry.failure) == 0
+    assert float(slack_share(arm, theta)) > 0.01
+    energy = np.asarray(energies(arm, theta, theta_dot, motor))
+    assert np.abs(energy - energy[0]).max() < 1e-6 * vibration
+
+
+@pytest.mark.slow  # 6 compiles
+def test_agrees_with_generalized_alpha_as_the_step_shrinks(arm2):
+    """Both second order: over 0.1 s of the slack release, max |theta_em - theta_alpha(rho 1)|
+    falls about 4x per halving of h (at least 3x), as both converge to the same solution."""
+    arm = frictionless(arm2)
+    theta0, motor, _ = release(arm)
+    diffs = []
+    for h in (1e-3, 5e-4, 2.5e-4):
+        every = int(round(0.01 / h))
+        s_em = dy.Settings("energy_midpoint", h, every, newton_tol=1e-12)
+        s_ga = dy.Settings("generalized_alpha", h, every, rho_inf=1.0, newton_tol=1e-12)
+        _, th_em, _ = em_rollout(arm, theta0, motor, 10, s_em)
+        _, th_ga, _ = rollout(arm, theta0, motor, s_ga, 10)
+        diffs.append(np.abs(np.asarray(th_em)[1:] - th_ga).max())
+    assert diffs[0] > diffs[1] * 3 and diffs[1] > diffs[2] * 3, diffs
+
+
+@pytest.mark.slow  # its own compile (~1 min loaded)
+def test_newton_failure_is_reported_with_its_time(arm2):
+    theta0, motor, _ = release(arm2, 0.3)
+    s = dy.Settings("energy_midpoint", 2e-3, 5, newton_max_iter=1, newton_tol=1e-15)
+    carry, _, _ = em_rollout(arm2.replace(hole_mu=jnp.zeros(())), theta0, motor, 4, s)
+    assert dy.FAILURES[int(carry.failure)] == "Newton did not converge"
+    assert float(carry.failure_time) == pytest.approx(2e-3)
