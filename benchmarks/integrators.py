@@ -6,6 +6,7 @@ energy and numerical dissipation (printed; docs/dynamics.md, "Generalized-alpha:
     python benchmarks/integrators.py paper         # paper trajectory, regularized law, 4 steps
     python benchmarks/integrators.py slit          # quick slit crossing, regularized law
     python benchmarks/integrators.py energy        # drift through slack cables, 20 s
+    python benchmarks/integrators.py energy 1 20 3 energy_midpoint   # the same, discrete gradient
     python benchmarks/integrators.py dissipation   # energy lost in 1 s against rho_inf (+ plot)
     python benchmarks/integrators.py default       # implicit Euler vs gen-alpha: loss, ms/step
 
@@ -228,15 +229,17 @@ def energy_run(kick_deg, settings, seconds):
     return err, wall / steps * 1e3, dy.FAILURES[int(carry.failure)]
 
 
-def energy(h_ms="0.25", seconds="20", kick="3.0"):
-    """Energy drift of generalized-alpha rho_inf = 1, frictionless undamped small arm, released
-    from a 3 deg segment kick (linkage cables go slack): max |E - E0| / E_vibration."""
+def energy(h_ms="0.25", seconds="20", kick="3.0", integrator="generalized_alpha"):
+    """Energy drift of generalized-alpha rho_inf = 1 (or `integrator`, e.g. energy_midpoint),
+    frictionless undamped small arm, released from a 3 deg segment kick (linkage cables go
+    slack): max |E - E0| / E_vibration, ms/step of the compiled run."""
     h = float(h_ms) * 1e-3
-    s = dy.Settings("generalized_alpha", h, int(round(0.01 / h)), rho_inf=1.0)
+    s = dy.Settings(integrator, h, int(round(0.01 / h)), rho_inf=1.0)
     err, ms, fail = energy_run(float(kick), s, float(seconds))
     print(
-        f"rho_inf 1, h {h_ms} ms, {seconds} s, kick {kick} deg: max |E - E0| "
-        f"{100 * np.abs(err).max():.3f} %, final {100 * err[-1]:+.3f} %, failure {fail}"
+        f"{integrator} (rho_inf 1), h {h_ms} ms, {seconds} s, kick {kick} deg: max |E - E0| "
+        f"{100 * np.abs(err).max():.3g} %, final {100 * err[-1]:+.3g} %, {ms:.2f} ms/step, "
+        f"failure {fail}"
     )
     k = max(1, len(err) // 20)
     print("  (E - E0)/E_vib [%] every", k * 10, "ms:", np.round(100 * err[k - 1 :: k], 3))
