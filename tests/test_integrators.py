@@ -91,29 +91,12 @@ def test_energy_is_conserved_without_slack(arm2, rng):
     assert drift < 5e-4
 
 
-_NOT_MET = (
-    "issue 14 energy target not met: the trapezoidal rule (rho_inf = 1) is not energy-consistent "
-    "for the nonlinear cable/chain forces at 3 deg; 0.81 % in 1 s at 1 ms, 28 % in 20 s at "
-    "0.25 ms; the same without any slack cable (docs/dynamics.md)"
-)
-
-
-@pytest.mark.xfail(strict=True, reason=_NOT_MET)
-def test_energy_is_conserved_through_slack_linkage_cables(arm2, rng):
-    """The issue's target on the default-run horizon: rho_inf = 1, 1 s at 1 ms, linkage cables
-    going slack and taut again: within 0.5 % of the vibration energy. Measured 0.81 %."""
-    drift, _, theta = energy_drift(arm2, rng, 1.0, 1e-3)
-    assert float(slack_share(frictionless(arm2), jnp.asarray(theta))) > 0.01  # slack occurs
-    assert drift < 5e-3
-
-
-@pytest.mark.slow  # 20 s at 0.25 ms: 80 000 steps
-@pytest.mark.xfail(strict=True, reason=_NOT_MET)
-def test_energy_is_conserved_through_slack_over_20_s(arm2, rng):
-    """The issue's target as stated: 20 s, within 0.5 %, at a step (0.25 ms, omega_max h = 1)
-    that resolves every mode. Measured 28 % (energy grows: benchmarks/integrators.py energy)."""
-    drift, _, _ = energy_drift(arm2, rng, 20.0, 2.5e-4)
-    assert drift < 5e-3
+# The issue 14 energy target (rho_inf = 1 arm, 3 deg kick, linkage cables going slack: drift
+# <= 0.5 % over 20 s) is not met by generalized-alpha rho_inf = 1 (the trapezoidal rule is not
+# energy-consistent for the nonlinear cable/chain forces: 0.81 % in 1 s at 1 ms, 28 % in 20 s at
+# 0.25 ms, `python benchmarks/integrators.py energy`, docs/dynamics.md). The energy-conserving
+# integrator that meets it is tested in tests/test_energy_midpoint.py (the former strict-xfail
+# tests here, now passing with integrator "energy_midpoint").
 
 
 def test_numerical_dissipation_grows_as_rho_inf_falls(arm2, rng):
