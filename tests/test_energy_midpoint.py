@@ -133,3 +133,21 @@ def test_newton_failure_is_reported_with_its_time(arm2):
     carry, _, _ = em_rollout(arm2.replace(hole_mu=jnp.zeros(())), theta0, motor, 4, s)
     assert dy.FAILURES[int(carry.failure)] == "Newton did not converge"
     assert float(carry.failure_time) == pytest.approx(2e-3)
+
+
+@pytest.mark.slow  # compile of the reverse-mode rollout (~4 min loaded)
+def test_gradients_match_finite_differences(arm1):
+    """d |theta(50 ms)|^2 / d motor through the Newton solve (one differentiable Newton step from
+    the converged point) against central differences (measured agreement 3e-8 relative)."""
+    arm = arm1.replace(hole_mu=jnp.zeros(()))
+    theta0, motor, _ = release(arm)
+    s = dy.Settings("energy_midpoint", H_MS, 10)
+
+    def loss(m):
+        return jnp.sum(em_rollout(arm, theta0, m, 5, s)[1][-1] ** 2)
+
+    grad = np.asarray(jax.jit(jax.grad(loss))(motor))
+    value = jax.jit(loss)
+    for d in (np.eye(motor.shape[0])[0], np.random.default_rng(0).normal(size=motor.shape)):
+        fd = (value(motor + 1e-7 * d) - value(motor - 1e-7 * d)) / 2e-7
+        assert float(grad @ d) == pytest.approx(float(fd), rel=1e-6)
