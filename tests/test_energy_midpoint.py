@@ -9,7 +9,14 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from conftest import small_dict
-from test_integrators import energies, frictionless, released, rollout, slack_share
+from test_integrators import (
+    energies,
+    frictionless,
+    low_mode_release,
+    released,
+    rollout,
+    slack_share,
+)
 
 import sccm_jax as sj
 from sccm_jax.model import cables
@@ -109,15 +116,19 @@ def test_energy_is_conserved_through_slack_over_20_s(arm2):
     assert np.abs(energy - energy[0]).max() < 1e-6 * vibration
 
 
-@pytest.mark.slow  # 6 compiles
+@pytest.mark.slow  # 6 compiles (~10 min loaded)
 def test_agrees_with_generalized_alpha_as_the_step_shrinks(arm2):
-    """Both second order: over 0.1 s of the slack release, max |theta_em - theta_alpha(rho 1)|
-    falls about 4x per halving of h (at least 3x), as both converge to the same solution."""
+    """Both second order: released along the two lowest modes (1 deg, every excited mode
+    resolved: omega h <= 0.2 at 4 ms), max |theta_em - theta_alpha(rho 1)| over 0.2 s falls
+    at least 3x per halving of h (4x for two second-order methods), as both converge to the
+    same solution. (From the 3 deg segment kick, whose 670 Hz content neither resolves at
+    1 ms, the two differ by 0.5-1.7 mrad at h = 1, 0.5, 0.25 ms without converging.)"""
     arm = frictionless(arm2)
-    theta0, motor, _ = release(arm)
+    theta0, motor, _ = low_mode_release(arm, np.random.default_rng(3), 1.0)
+    theta0 = jnp.asarray(theta0)
     diffs = []
-    for h in (1e-3, 5e-4, 2.5e-4):
-        every = int(round(0.01 / h))
+    for h in (4e-3, 2e-3, 1e-3):
+        every = int(round(0.02 / h))
         s_em = dy.Settings("energy_midpoint", h, every, newton_tol=1e-12)
         s_ga = dy.Settings("generalized_alpha", h, every, rho_inf=1.0, newton_tol=1e-12)
         _, th_em, _ = em_rollout(arm, theta0, motor, 10, s_em)
