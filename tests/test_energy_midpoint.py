@@ -98,7 +98,7 @@ def test_energy_falls_by_the_damping_work(arm1):
     change, work = (np.asarray(x) for x in step_work(arm, theta, theta_dot, motor))
     assert np.all(work < 0) and np.all(change < 0)
     np.testing.assert_allclose(change, work, rtol=1e-6, atol=1e-12 * vibration)
-    assert -change.sum() > 0.02 * vibration  # measured 4.8 %
+    assert -change.sum() > 0.02 * vibration  # 4.8 % on the 2 x 2 arm
 
 
 @pytest.mark.slow  # 20 000 steps, ~3-4 min on the loaded 2-core CPU
