@@ -129,10 +129,11 @@ def test_agrees_with_generalized_alpha_as_the_step_shrinks(arm2):
     diffs = []
     for h in (4e-3, 2e-3, 1e-3):
         every = int(round(0.02 / h))
-        s_em = dy.Settings("energy_midpoint", h, every, newton_tol=1e-12)
-        s_ga = dy.Settings("generalized_alpha", h, every, rho_inf=1.0, newton_tol=1e-12)
-        _, th_em, _ = em_rollout(arm, theta0, motor, 10, s_em)
-        _, th_ga, _ = rollout(arm, theta0, motor, s_ga, 10)
+        s_em = dy.Settings("energy_midpoint", h, every, newton_tol=1e-11)
+        s_ga = dy.Settings("generalized_alpha", h, every, rho_inf=1.0, newton_tol=1e-11)
+        c_em, th_em, _ = em_rollout(arm, theta0, motor, 10, s_em)
+        c_ga, th_ga, _ = rollout(arm, theta0, motor, s_ga, 10)
+        assert int(c_em.failure) == 0 and int(c_ga.failure) == 0
         diffs.append(np.abs(np.asarray(th_em)[1:] - th_ga).max())
     assert diffs[0] > diffs[1] * 3 and diffs[1] > diffs[2] * 3, diffs
 
