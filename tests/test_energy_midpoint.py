@@ -120,9 +120,8 @@ def test_energy_is_conserved_through_slack_over_20_s(arm2):
 @pytest.mark.xfail(
     strict=True,
     reason="open: max |theta_em - theta_alpha| = 1.50, 1.49, 2.49 mrad at h = 4, 2, 1 ms (no "
-    "convergence; at h = 1e-6 s the midpoint-rule acceleration differs from M^-1 (f - bias) by "
-    "up to 0.4 rad/s^2 in the velocity terms on the 2 x 2 arm, while bias_forces matches "
-    "Lagrange's equations of M(theta)): a bug in energy_midpoint's velocity terms, not found yet",
+    "convergence to each other); cause not found (the kinetic-energy gradient through "
+    "linalg.solve matches -grad(v^T M v / 2) and bias_forces matches Lagrange's equations)",
 )
 def test_agrees_with_generalized_alpha_as_the_step_shrinks(arm2):
     """Both second order: released along the two lowest modes (1 deg, every excited mode
