@@ -23,7 +23,13 @@ Update from the committed state (q_n, crossing lengths l_n, motor-end tension T0
   piece compliances ``c_p = L_p / (E A)`` (`pieces`): the presliding stiffness is the cable's
   own elasticity (for the paper arm a hole traverses its whole band within about 0.1 um of
   slide), not a regularization;
-* return mapping ``q = clip(q_trial, -mu eta(theta), +mu eta(theta))``.
+* Dahl's law ``dq/dw = (mu eta / s)(1 - q sign(w) / (mu eta))`` integrated exactly over the
+  slide, ``q = q* + (q_n - q*) exp(-|w| / s)`` (q* = +-mu eta in the direction of w), then
+  ``q = clip(q, -mu eta(theta), +mu eta(theta))``; the presliding length ``s = sigma + mu eta /
+  lambda`` [m] is the band of slide over which a hole goes from sticking to sliding: the
+  cable-elastic ``mu eta / lambda`` (sigma = 0, the default) plus an optional sigma
+  (`Settings.presliding_length`; it smooths the law for Newton but moves the results and lets
+  the arm vibrate in the presliding spring, docs/dynamics.md).
 
 Tensions: motor end ``T0 = c(k dl)`` (Eq. 31-32, one elastic cable as in `cables`), then hole
 by hole ``T_(h+1) = T_h e^(-q_h)`` (Eq. 30 with kappa mu eta = q): `cables.cable_forces` with
@@ -34,8 +40,7 @@ result depends on the time step only through the states it is evaluated at.
 
 Approximation: each hole takes its slide with its own two pieces (neighbouring holes are not
 solved together, and ``w`` is the frictionless motion of the material); the presliding range
-is ~1e-7 m against cable motions of mm, which makes the law effectively rigid-plastic
-(its sensitivity to lambda is not measured yet, docs/dynamics.md).
+is ~1e-7 m against cable motions of mm, which makes the law effectively rigid-plastic.
 """
 
 from __future__ import annotations
@@ -122,22 +127,28 @@ def presliding_stiffness(arm: Arm, state: FrictionState, p: Pieces | None = None
 
 
 def update(
-    arm: Arm, theta: jax.Array, motor: jax.Array, state: FrictionState, presliding: float = 1.0
+    arm: Arm,
+    theta: jax.Array,
+    motor: jax.Array,
+    state: FrictionState,
+    presliding_length: float = 0.0,
 ) -> FrictionState:
-    """Elastic predictor and return mapping from the committed `state` to (theta, l_m);
-    `presliding` scales lambda (1: the cable's elasticity; other values for sensitivity
-    studies only)."""
+    """Dahl's law integrated exactly over the slide from the committed `state` to
+    (theta, l_m) (module docstring): ``q = q* + (q_n - q*) exp(-|w| / s_h)``, q* = +-mu eta in
+    the direction of the slide w, with the presliding length ``s_h = sigma + mu eta_h /
+    lambda_h`` [m]: `presliding_length` sigma [m] in series with the cable's own elasticity
+    (sigma = 0: the cable-elastic law alone)."""
     p = pieces(arm)
     crossing = crossing_lengths(arm, theta)
     t0 = smooth_tension(arm, driving_cable_stiffness(arm) * driving_elongation(arm, theta, motor))
     slide = hole_shortening(arm, crossing - state.crossing)
     slide = slide + _beyond_compliance(arm, p) * (t0 - state.motor_tension)[:, None, None]
-    lam = jax.lax.stop_gradient(presliding_stiffness(arm, state, p)) * presliding
+    lam = presliding_stiffness(arm, state, p)
     bound = arm.hole_mu * hole_wrap_angles(arm, theta)
-    safe = jnp.maximum(bound, 1e-12)
-    # Dahl's law dq/dw = lambda (1 - q sign(w) / bound), integrated exactly over the slide
+    length = jnp.maximum(presliding_length + bound / lam, 1e-30)
+    # Dahl's law dq/dw = (mu eta / s)(1 - q sign(w) / (mu eta)), integrated exactly over w
     target = jnp.where(slide >= 0, bound, -bound)
-    q = target + (state.q - target) * jnp.exp(-lam * jnp.abs(slide) / safe)
+    q = target + (state.q - target) * jnp.exp(-jnp.abs(slide) / length)
     q = jnp.clip(q, -bound, bound)
     return FrictionState(jnp.where(hole_mask(arm), q, 0.0), crossing, t0)
 
@@ -155,11 +166,11 @@ def stick_slip_forces(
     theta_dot: jax.Array,
     motor: jax.Array,
     state: FrictionState,
-    presliding: float = 1.0,
+    presliding_length: float = 0.0,
 ) -> tuple[jax.Array, FrictionState]:
     """(2N,) generalized cable force [N m] (driving cables with sticking capstan friction,
     linkage cables with damping, Eq. 18, 29-32) and the updated `FrictionState`."""
-    new = update(arm, theta, motor, state, presliding)
+    new = update(arm, theta, motor, state, presliding_length)
     tau = cable_forces(arm, theta, theta_dot, motor, sliding=kappa_of(arm, theta, new.q))
     return tau, new
 

@@ -71,7 +71,7 @@ def cable_split(arm: Arm, plan_time, motor) -> ConservativeSplit:
     at the motor take-up of the plan (knots `motor` (K, W) [m] at `plan_time` (K,) [s])."""
     from sccm_jax.model.cables import cable_energy
     from sccm_jax.sim.planning import motor_at
-    from sccm_jax.sim.rollout import cable_force_fn  # rollout imports this module lazily
+    from sccm_jax.sim.linear_implicit import cable_force_fn  # it imports this module lazily
 
     def potential(theta, t):
         return cable_energy(arm, theta, motor_at(plan_time, motor, t))
@@ -175,7 +175,7 @@ def advance(arm: Arm, force_fn, carry, n_samples: int, settings, t0=0.0):
     theta_dot) after every `output_every` steps. `force_fn`: a `ConservativeSplit` or a plain
     force (V = 0). A failed step (module doc, `rollout.FAILURES`) freezes the state and is
     recorded with its time."""
-    from sccm_jax.sim.rollout import Carry
+    from sccm_jax.sim.linear_implicit import Carry
 
     split = as_split(force_fn)
     h = settings.time_step
