@@ -7,6 +7,7 @@ energy and numerical dissipation (printed; docs/dynamics.md, "Generalized-alpha:
     python benchmarks/integrators.py slit          # quick slit crossing, regularized law
     python benchmarks/integrators.py energy        # drift through slack cables, 20 s
     python benchmarks/integrators.py energy 1 20 3 energy_midpoint   # the same, discrete gradient
+    python benchmarks/integrators.py energy 1 1 3 generalized_alpha,energy_midpoint  # cost ratio
     python benchmarks/integrators.py dissipation   # energy lost in 1 s against rho_inf (+ plot)
     python benchmarks/integrators.py default       # implicit Euler vs gen-alpha: loss, ms/step
 
@@ -219,19 +220,24 @@ def energy_run(kick_deg, settings, seconds):
 
 
 def energy(h_ms="0.25", seconds="20", kick="3.0", integrator="generalized_alpha"):
-    """Energy drift of generalized-alpha rho_inf = 1 (or `integrator`, e.g. energy_midpoint),
-    frictionless undamped small arm, released from a 3 deg segment kick (linkage cables go
-    slack): max |E - E0| / E_vibration, ms/step of the compiled run."""
+    """Energy drift of generalized-alpha rho_inf = 1 (or `integrator`, e.g. energy_midpoint;
+    a comma-separated list runs each in this process and prints its cost per step against the
+    first), frictionless undamped small arm, released from a 3 deg segment kick (linkage
+    cables go slack): max |E - E0| / E_vibration, ms/step of the compiled run."""
     h = float(h_ms) * 1e-3
-    s = dy.Settings(integrator, h, int(round(0.01 / h)), rho_inf=1.0)
-    err, ms, fail = energy_run(float(kick), s, float(seconds))
-    print(
-        f"{integrator} (rho_inf 1), h {h_ms} ms, {seconds} s, kick {kick} deg: max |E - E0| "
-        f"{100 * np.abs(err).max():.3g} %, final {100 * err[-1]:+.3g} %, {ms:.2f} ms/step, "
-        f"failure {fail}"
-    )
-    k = max(1, len(err) // 20)
-    print("  (E - E0)/E_vib [%] every", k * 10, "ms:", np.round(100 * err[k - 1 :: k], 3))
+    base = None
+    for name in integrator.split(","):
+        s = dy.Settings(name, h, int(round(0.01 / h)), rho_inf=1.0)
+        err, ms, fail = energy_run(float(kick), s, float(seconds))
+        base = ms if base is None else base
+        print(
+            f"{name} (rho_inf 1), h {h_ms} ms, {seconds} s, kick {kick} deg: max |E - E0| "
+            f"{100 * np.abs(err).max():.3g} %, final {100 * err[-1]:+.3g} %, {ms:.2f} ms/step "
+            f"({ms / base:.2f}x the first), failure {fail}",
+            flush=True,
+        )
+        k = max(1, len(err) // 20)
+        print("  (E - E0)/E_vib [%] every", k * 10, "ms:", np.round(100 * err[k - 1 :: k], 3))
 
 
 def dissipation(

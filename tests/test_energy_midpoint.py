@@ -1,6 +1,6 @@
 """Discrete-gradient midpoint integrator (sccm_jax.sim.energy_midpoint): energy conserved through
-slack linkage cables (issue 14 "Energy"), energy falling by the damping work, agreement with
-generalized-alpha rho_inf = 1 as h -> 0, failure reporting."""
+slack linkage cables (issue 14 "Energy"), energy falling by the damping work, second order and
+agreement with generalized-alpha rho_inf = 1 as h -> 0, failure reporting, gradients."""
 
 import functools
 
@@ -116,32 +116,36 @@ def test_energy_is_conserved_through_slack_over_20_s(arm2):
     assert np.abs(energy - energy[0]).max() < 1e-6 * vibration
 
 
-@pytest.mark.slow  # 6 compiles (~4 min loaded)
-@pytest.mark.xfail(
-    strict=True,
-    reason="open: max |theta_em - theta_alpha| = 1.50, 1.49, 2.49 mrad at h = 4, 2, 1 ms (no "
-    "convergence to each other); cause not found (the kinetic-energy gradient through "
-    "linalg.solve matches -grad(v^T M v / 2) and bias_forces matches Lagrange's equations)",
-)
-def test_agrees_with_generalized_alpha_as_the_step_shrinks(arm2):
-    """Both second order: released along the two lowest modes (1 deg, every excited mode
-    resolved: omega h <= 0.2 at 4 ms), max |theta_em - theta_alpha(rho 1)| over 0.2 s falls
-    at least 3x per halving of h (4x for two second-order methods), as both converge to the
-    same solution. (From the 3 deg segment kick, whose 670 Hz content neither resolves at
-    1 ms, the two differ by 0.5-1.7 mrad at h = 1, 0.5, 0.25 ms without converging.)"""
+@pytest.mark.slow  # 6 compiles (~6-10 min on the loaded 2-core CPU)
+def test_second_order_and_agrees_with_generalized_alpha(arm2):
+    """Released along the two lowest modes (0.1 deg: every cable taut, the modes above 47 rad/s
+    hold 1e-9 of the energy, so every excited mode is resolved, omega h <= 0.2 at 4 ms), 0.2 s
+    at h = 4, 2, 1 ms: energy_midpoint's successive differences fall 4x per halving (measured
+    orders 1.98, 2.01) and its distance to generalized-alpha rho_inf = 1 falls as h^2 (measured
+    6.6e-9, 1.5e-9, 4.5e-10 rad: orders 2.10, 1.79). At 1 deg the linkage cables go slack and
+    12 % of the energy moves into the 263-272 rad/s modes: neither method is then resolved at
+    these steps and both have the same 17 / 4.3 mrad successive differences (docs/dynamics.md)."""
     arm = frictionless(arm2)
-    theta0, motor, _ = low_mode_release(arm, np.random.default_rng(3), 1.0)
+    theta0, motor, _ = low_mode_release(arm, np.random.default_rng(3), 0.1)
     theta0 = jnp.asarray(theta0)
-    diffs = []
+    runs_em, diffs = [], []
     for h in (4e-3, 2e-3, 1e-3):
         every = int(round(0.02 / h))
-        s_em = dy.Settings("energy_midpoint", h, every, newton_tol=1e-11)
-        s_ga = dy.Settings("generalized_alpha", h, every, rho_inf=1.0, newton_tol=1e-11)
+        s_em = dy.Settings("energy_midpoint", h, every, newton_tol=1e-12)
+        s_ga = dy.Settings("generalized_alpha", h, every, rho_inf=1.0, newton_tol=1e-12)
         c_em, th_em, _ = em_rollout(arm, theta0, motor, 10, s_em)
         c_ga, th_ga, _ = rollout(arm, theta0, motor, s_ga, 10)
         assert int(c_em.failure) == 0 and int(c_ga.failure) == 0
-        diffs.append(np.abs(np.asarray(th_em)[1:] - th_ga).max())
-    assert diffs[0] > diffs[1] * 3 and diffs[1] > diffs[2] * 3, diffs
+        th_em = np.asarray(th_em)[1:]
+        runs_em.append(th_em)
+        diffs.append(np.abs(th_em - th_ga).max())
+    assert float(slack_share(arm, jnp.asarray(runs_em[-1]))) == 0.0  # every cable taut
+    self_diffs = [np.abs(a - b).max() for a, b in zip(runs_em, runs_em[1:], strict=False)]
+    orders = np.log2(self_diffs[0] / self_diffs[1])
+    assert 1.7 < orders < 2.3, self_diffs
+    agreement = np.log2(np.array(diffs[:-1]) / np.array(diffs[1:]))
+    assert np.all(agreement > 1.5) and abs(agreement.mean() - 2.0) < 0.3, diffs
+    assert diffs[-1] < 1e-2 * self_diffs[-1]  # the two differ far less than either errs
 
 
 @pytest.mark.slow  # its own compile (~1 min loaded)

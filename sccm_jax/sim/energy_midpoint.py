@@ -28,7 +28,7 @@ diagonal of M(theta) at the step start [kg m^2], so the angle and momentum parts
 Newton iterations on the 2 x 2N residual, Jacobian by `jax.jacfwd`, factored by
 `linalg.lu_factor` at every iterate, stop when the largest scaled correction is below
 `Settings.newton_tol` [rad]; more than `Settings.newton_max_iter` is failure 4 ("Newton did not
-converge"), with the other checks of `rollout.advance` (non-finite state 1, angle limit 2,
+converge"), with the other checks of `linear_implicit.advance` (non-finite state 1, angle limit 2,
 kinetic energy limit 3). Reverse-mode derivatives: the iterations run on stop-gradient values and
 one last Newton step from the converged point carries the derivatives (implicit function).
 Only the regularized friction law (stateless force) is supported.
@@ -67,11 +67,12 @@ def as_split(force_fn) -> ConservativeSplit:
 
 
 def cable_split(arm: Arm, plan_time, motor) -> ConservativeSplit:
-    """The cable network (`rollout.cable_force_fn`) with its elastic energy `cables.cable_energy`
-    at the motor take-up of the plan (knots `motor` (K, W) [m] at `plan_time` (K,) [s])."""
+    """The cable network (`linear_implicit.cable_force_fn`) with its elastic energy
+    `cables.cable_energy` at the motor take-up of the plan (knots `motor` (K, W) [m] at
+    `plan_time` (K,) [s])."""
     from sccm_jax.model.cables import cable_energy
-    from sccm_jax.sim.planning import motor_at
     from sccm_jax.sim.linear_implicit import cable_force_fn  # it imports this module lazily
+    from sccm_jax.sim.planning import motor_at
 
     def potential(theta, t):
         return cable_energy(arm, theta, motor_at(plan_time, motor, t))
@@ -171,9 +172,9 @@ def step_energy(arm: Arm, split: ConservativeSplit, theta, theta_dot, t, setting
 
 
 def advance(arm: Arm, force_fn, carry, n_samples: int, settings, t0=0.0):
-    """``n_samples * output_every`` steps from the `rollout.Carry` `carry`; samples (theta,
+    """``n_samples * output_every`` steps from the `linear_implicit.Carry` `carry`; samples (theta,
     theta_dot) after every `output_every` steps. `force_fn`: a `ConservativeSplit` or a plain
-    force (V = 0). A failed step (module doc, `rollout.FAILURES`) freezes the state and is
+    force (V = 0). A failed step (module doc, `settings.FAILURES`) freezes the state and is
     recorded with its time."""
     from sccm_jax.sim.linear_implicit import Carry
 
