@@ -8,6 +8,7 @@ energy and numerical dissipation (printed; docs/dynamics.md, "Generalized-alpha:
     python benchmarks/integrators.py energy        # drift through slack cables, 20 s
     python benchmarks/integrators.py energy 1 20 3 energy_midpoint   # the same, discrete gradient
     python benchmarks/integrators.py energy 1 1 3 generalized_alpha,energy_midpoint  # cost ratio
+    python benchmarks/integrators.py agreement -0.1   # energy_midpoint vs gen-alpha vs RK4
     python benchmarks/integrators.py dissipation   # energy lost in 1 s against rho_inf (+ plot)
     python benchmarks/integrators.py default       # implicit Euler vs gen-alpha: loss, ms/step
 
@@ -325,6 +326,72 @@ def order(rho="0.8", kick="-0.3", seconds="0.2"):
         print(f"  h = {h_ms:g} ms: failure {dy.FAILURES[int(carry.failure)]}", flush=True)
     print(f"rho_inf {rho}, kick {kick}, {seconds} s:")
     order_table(runs, "rad")
+
+
+def _rk4_reference(arm, theta0, motor, seconds, dt=1e-5, every=0.02):
+    """Classical RK4 of ``M theta_dd + bias = f`` (frictionless arm, motors fixed) at `dt` [s]
+    from rest: theta every `every` s, the reference of `agreement` (omega_max dt = 0.04)."""
+    from sccm_jax.model import chain
+
+    force = dy.cable_force_fn(arm, jnp.array([0.0, 1.0]), jnp.stack([motor, motor]))
+
+    def acc(th, v):
+        mass = chain.mass_matrix(arm, th, tool=True)
+        return linalg.solve(mass, force(th, v, 0.0) - chain.bias_forces(arm, th, v, tool=True))
+
+    def rk4(x, _):
+        th, v = x
+        k1 = (v, acc(th, v))
+        k2 = (v + 0.5 * dt * k1[1], acc(th + 0.5 * dt * k1[0], v + 0.5 * dt * k1[1]))
+        k3 = (v + 0.5 * dt * k2[1], acc(th + 0.5 * dt * k2[0], v + 0.5 * dt * k2[1]))
+        k4 = (v + dt * k3[1], acc(th + dt * k3[0], v + dt * k3[1]))
+        return tuple(
+            a + dt / 6 * (b + 2 * c + 2 * d + e)
+            for a, b, c, d, e in zip(x, k1, k2, k3, k4, strict=True)
+        ), None
+
+    def sample(x, _):
+        x, _ = jax.lax.scan(rk4, x, None, length=int(round(every / dt)))
+        return x, x[0]
+
+    run = jax.jit(
+        lambda th: jax.lax.scan(
+            sample, (th, jnp.zeros_like(th)), None, length=int(round(seconds / every))
+        )[1]
+    )
+    return np.asarray(run(theta0))
+
+
+def agreement(kick="-0.1", seconds="0.2"):
+    """energy_midpoint against generalized-alpha rho_inf = 1 and an RK4 reference (10 us), the
+    frictionless small arm released along its two lowest modes (kick < 0, |offset| <= -kick deg)
+    or from a segment kick: max |dtheta| over `seconds` (20 ms grid) at h = 4, 2, 1, 0.5 ms."""
+    sys.path.insert(0, "tests")
+    from test_integrators import rollout, slack_share
+
+    arm, theta0, motor, _, _ = _small_release(float(kick), seed=3)
+    n = int(round(float(seconds) / 0.02))
+    ref = _rk4_reference(arm, theta0, motor, float(seconds))
+    slack = float(slack_share(arm, jnp.asarray(ref)))
+    print(f"kick {kick} deg, {seconds} s; a linkage tension < 1 N in {slack:.1%} of the samples")
+    runs = {}
+    for h_ms in STEPS_MS:
+        h = h_ms * 1e-3
+        for name in ("energy_midpoint", "generalized_alpha"):
+            s = dy.Settings(name, h, int(round(0.02 / h)), rho_inf=1.0, newton_tol=1e-12)
+            carry, theta, _ = rollout(arm, theta0, motor, s, n)
+            assert int(carry.failure) == 0, dy.FAILURES[int(carry.failure)]
+            runs[name, h_ms] = theta
+    print("| h [ms] | em - RK4 | gen-alpha - RK4 | em - gen-alpha | em(h) - em(h/2) |")
+    print("| --- | --- | --- | --- | --- |")
+    for k, h_ms in enumerate(STEPS_MS):
+        em, ga = runs["energy_midpoint", h_ms], runs["generalized_alpha", h_ms]
+        nxt = runs.get(("energy_midpoint", STEPS_MS[k + 1])) if k + 1 < len(STEPS_MS) else None
+        self_diff = f"{np.abs(em - nxt).max():.3e}" if nxt is not None else "-"
+        print(
+            f"| {h_ms:g} | {np.abs(em - ref).max():.3e} | {np.abs(ga - ref).max():.3e} | "
+            f"{np.abs(em - ga).max():.3e} | {self_diff} |"
+        )
 
 
 if __name__ == "__main__":
