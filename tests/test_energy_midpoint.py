@@ -19,6 +19,7 @@ from test_integrators import (
 )
 
 import sccm_jax as sj
+from sccm_jax.errors import InputError
 from sccm_jax.model import cables
 from sccm_jax.sim import energy_midpoint as em
 from sccm_jax.sim import rollout as dy
@@ -146,6 +147,12 @@ def test_second_order_and_agrees_with_generalized_alpha(arm2):
     agreement = np.log2(np.array(diffs[:-1]) / np.array(diffs[1:]))
     assert np.all(agreement > 1.5) and abs(agreement.mean() - 2.0) < 0.3, diffs
     assert diffs[-1] < 1e-2 * self_diffs[-1]  # the two differ far less than either errs
+
+
+def test_sticking_friction_law_is_refused():
+    with pytest.raises(InputError, match="friction_law"):
+        dy.Settings("energy_midpoint", friction_law="stick_slip")
+    assert dy.Settings("energy_midpoint").friction_law == "regularized"
 
 
 @pytest.mark.slow  # its own compile (~1 min loaded)

@@ -115,8 +115,10 @@ def test_numerical_dissipation_grows_as_rho_inf_falls(arm2, rng):
 
 def low_mode_release(arm, rng, amplitude_deg):
     """Released at rest from the bent equilibrium displaced along its two lowest modes only
-    (largest joint offset `amplitude_deg`): every excited mode is resolved by the steps below
-    (omega h <= 0.2 at 4 ms), which a segment kick is not (it excites the 670 Hz mode)."""
+    (largest joint offset `amplitude_deg`): at small amplitude (0.1-0.3 deg, cables taut) every
+    excited mode is resolved by the steps below (omega h <= 0.2 at 4 ms), which a segment kick
+    is not (it excites the 670 Hz mode). At 1 deg the linkage cables go slack and 12 % of the
+    energy moves to the 263-272 rad/s modes: not resolved (docs/dynamics.md)."""
     theta0, motor, _ = released(arm, rng, 0.0, 0.0)
     force = lambda th: cables.cable_forces(arm, th, jnp.zeros_like(th), motor)  # noqa: E731
     stiffness = -jax.jacfwd(force)(theta0)

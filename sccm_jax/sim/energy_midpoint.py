@@ -21,7 +21,10 @@ the cable potential). By construction ``dH . dx = H(x') - H(x)``, so per step::
 
 exactly (to the Newton tolerance): energy is conserved without damping and friction, for the
 nonlinear M(theta) and cable geometry, and falls by the damping work with them (monotone when
-``f_nc . v <= 0``). The rule is second order, implicit and free of numerical dissipation.
+``f_nc . v <= 0``). The rule is second order, implicit and free of numerical dissipation: on
+a resolved release it converges at h^2 and agrees with generalized-alpha rho_inf = 1 to O(h^2)
+(docs/dynamics.md, "The energy-consistent step"); like it, it does not damp the cable modes
+that a step leaves unresolved (omega h > 1), whose content it keeps (with its energy).
 
 The norm of dx is taken in the scaled unknowns (theta, q) [rad], ``q = p h / m``, m the mean
 diagonal of M(theta) at the step start [kg m^2], so the angle and momentum parts weigh alike.
