@@ -95,11 +95,21 @@ def test_energy_is_conserved_without_slack(arm2, rng):
 
 
 # The issue 14 energy target (rho_inf = 1 arm, 3 deg kick, linkage cables going slack: drift
-# <= 0.5 % over 20 s) is not met by generalized-alpha rho_inf = 1 (the trapezoidal rule is not
-# energy-consistent for the nonlinear cable/chain forces: 0.81 % in 1 s at 1 ms, 28 % in 20 s at
-# 0.25 ms, `python benchmarks/integrators.py energy`, docs/dynamics.md). The energy-conserving
-# integrator that meets it is tested in tests/test_energy_midpoint.py (the former strict-xfail
-# tests here, now passing with integrator "energy_midpoint").
+# <= 0.5 % over 20 s) is met by integrator "energy_midpoint" (tests/test_energy_midpoint.py), not
+# by generalized-alpha rho_inf = 1: the record of that method is the strict xfail below.
+@pytest.mark.slow  # generalized-alpha compile + 1000 steps
+@pytest.mark.xfail(
+    strict=True,
+    reason="generalized-alpha rho_inf = 1 misses the issue 14 energy target: the trapezoidal rule "
+    "is not energy-consistent for the nonlinear cable/chain forces; 0.81 % in 1 s at 1 ms, 28 % in "
+    "20 s at 0.25 ms (docs/dynamics.md); energy_midpoint meets it",
+)
+def test_generalized_alpha_conserves_energy_through_slack_linkage_cables(arm2, rng):
+    """rho_inf = 1, 1 s at 1 ms, linkage cables going slack and taut again: within 0.5 % of the
+    vibration energy. Measured 0.81 %."""
+    drift, _, theta = energy_drift(arm2, rng, 1.0, 1e-3)
+    assert float(slack_share(frictionless(arm2), jnp.asarray(theta))) > 0.01  # slack occurs
+    assert drift < 5e-3
 
 
 def test_numerical_dissipation_grows_as_rho_inf_falls(arm2, rng):
