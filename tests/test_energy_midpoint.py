@@ -58,6 +58,9 @@ def release(arm, kick_deg=3.0, seed=12345):
     return jnp.asarray(theta0), motor, e0 - e_min
 
 
+# The one-segment rollouts below compile the Newton step (forward over reverse mode): 107 s and
+# 10 s on the loaded dev CPU, 38 s of CPU for both, over the 5 s default-run budget: slow.
+@pytest.mark.slow
 def test_energy_is_conserved_through_slack_linkage_cables(arm1):
     """One-segment arm, frictionless, undamped, 3 deg kick, 0.2 s at 1 ms with linkage cables
     going slack and taut again: the energy stays within 1e-8 of the vibration energy (the
@@ -87,6 +90,7 @@ def step_work(arm, theta, theta_dot, motor):
     return jnp.diff(energy), jax.vmap(work)(theta[:-1], theta[1:])
 
 
+@pytest.mark.slow  # shares the compile above
 def test_energy_falls_by_the_damping_work(arm1):
     """Linkage damping on (0.02 N m s/rad, the paper arm's), friction off, same release: the
     energy falls at every step, by the damping work of that step to 1e-6 of it (and the
@@ -147,6 +151,43 @@ def test_second_order_and_agrees_with_generalized_alpha(arm2):
     agreement = np.log2(np.array(diffs[:-1]) / np.array(diffs[1:]))
     assert np.all(agreement > 1.5) and abs(agreement.mean() - 2.0) < 0.3, diffs
     assert diffs[-1] < 1e-2 * self_diffs[-1]  # the two differ far less than either errs
+
+
+_A = jnp.array([[2.0, 0.3, 0.0], [0.3, 1.0, -0.2], [0.0, -0.2, 0.5]])
+_X = jnp.array([0.3, -0.2, 0.5])
+_DIRECTION = jnp.array([0.4, 0.1, -0.3])
+
+
+def _quartic(x):
+    return 0.5 * x @ _A @ x + 0.25 * jnp.sum(x**4) + jnp.cos(x[0] * x[1])
+
+
+def _quadratic(x):
+    return 0.5 * x @ _A @ x + jnp.array([1.0, -2.0, 0.5]) @ x
+
+
+@functools.partial(jax.jit, static_argnames="energy")
+def _dg_check(energy, scale):
+    """(dH . dx, H(x') - H(x), |dH - grad H(x_m)|) along `_DIRECTION` at step `scale`."""
+    x_new = _X + scale * _DIRECTION
+    mid = jax.grad(energy)(0.5 * (_X + x_new))
+    dg = em.discrete_gradient(energy, _X, x_new, mid)
+    return dg @ (x_new - _X), energy(x_new) - energy(_X), jnp.abs(dg - mid).max()
+
+
+def test_discrete_gradient_is_exact_and_consistent():
+    """Default-run check of the step's kernel: for a non-quadratic energy the discrete gradient
+    satisfies dH . dx = H(x') - H(x) to roundoff and differs from the midpoint gradient by
+    O(|dx|^2) (4x less per halving of dx); for a quadratic energy it is the midpoint gradient;
+    at dx = 0 there is no correction."""
+    gaps = []
+    for scale in (1e-1, 5e-2, 2.5e-2):
+        work, change, gap = _dg_check(_quartic, scale)
+        assert float(work) == pytest.approx(float(change), rel=1e-12)
+        gaps.append(float(gap))
+    assert 3.5 < gaps[0] / gaps[1] < 4.5 and 3.5 < gaps[1] / gaps[2] < 4.5, gaps
+    assert float(_dg_check(_quadratic, 0.3)[2]) < 1e-13
+    assert float(_dg_check(_quartic, 0.0)[2]) == 0.0
 
 
 def test_sticking_friction_law_is_refused():
