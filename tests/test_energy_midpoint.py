@@ -106,7 +106,7 @@ def test_energy_falls_by_the_damping_work(arm1):
     assert -change.sum() > 0.02 * vibration  # 4.8 % on the 2 x 2 arm
 
 
-@pytest.mark.slow  # 20 000 steps, ~3-4 min on the loaded 2-core CPU
+@pytest.mark.slow  # 20 000 steps: 275 s wall (load ~25), 112 s of CPU
 def test_energy_is_conserved_through_slack_over_20_s(arm2):
     """The issue's target as stated: frictionless, undamped, 3 deg kick, 20 s (1 ms): within
     0.5 % of the vibration energy; asserted 1e-6 (generalized-alpha rho_inf = 1: 28 % at
@@ -121,7 +121,7 @@ def test_energy_is_conserved_through_slack_over_20_s(arm2):
     assert np.abs(energy - energy[0]).max() < 1e-6 * vibration
 
 
-@pytest.mark.slow  # 6 compiles (~6-10 min on the loaded 2-core CPU)
+@pytest.mark.slow  # 6 compiles: 604 s wall on the loaded 2-core CPU (load ~25), 167 s of CPU
 def test_second_order_and_agrees_with_generalized_alpha(arm2):
     """Released along the two lowest modes (0.1 deg: every cable taut, the modes above 47 rad/s
     hold 1e-9 of the energy, so every excited mode is resolved, omega h <= 0.2 at 4 ms), 0.2 s
