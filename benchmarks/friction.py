@@ -168,19 +168,26 @@ def slit(law="stick_slip", integrator="generalized_alpha", steps="4,2,1,0.5"):
         )
 
 
-def hysteresis(periods="4,8,16,32", mus="0.309,0", figure="docs/img/hysteresis_rate.png"):
+def hysteresis(
+    periods="4,8,16,32",
+    mus="0.309,0",
+    figure="docs/img/hysteresis_rate.png",
+    sigma="0",
+    h_ms="2",
+):
     """Dynamic bend-and-return cycles of segment 0 (the first segment of the paper arm alone,
     `leading_segments(arm, 1)`: 6 joints, its 3 cables; joint legs with minimum-jerk timing,
     motors on l(theta_plan) - l(0)), 20 deg and back in `period` seconds, generalized-alpha
-    2 ms with the stick_slip law, for each mu of `mus`. Printed per period: the loop area of
-    the bending angle against the pulling cable's take-up and the loop width (bend of the
-    return stroke minus the bend of the up stroke at half the largest take-up), against the
-    quasi-static cycle of `studies.hysteresis.bend_cycle` (equilibria, sliding direction
-    tracked: the rate -> 0 reference); the pulling cable's motor/anchor ratio as a fraction
-    of the capstan bound, ``ln(T_m / T_a) / (mu sum eta)`` (+-1: on the bound), at mid-stroke
-    and its extremes over the run, and the fraction of the strokes spent on the bound. One
-    horizon (the longest period + 1 s) for every period: one compiled program. `figure`:
-    loops and ratio fractions ("" to skip)."""
+    at `h_ms` with the stick_slip law (presliding length `sigma` [m]), for each mu of `mus`.
+
+    Printed per period: the loop area of the bending angle against the pulling cable's
+    take-up; the loop width (bend of the return stroke minus that of the up stroke at half
+    the largest take-up), against the quasi-static cycle of `studies.hysteresis.bend_cycle`
+    (equilibria, sliding direction tracked: the rate -> 0 reference); the pulling cable's
+    motor/anchor ratio as a fraction of the capstan bound, ``ln(T_m / T_a) / (mu sum eta)``
+    (+-1: on the bound), at mid-stroke and its extremes over the run, and the share of the
+    cycle spent on the bound. One horizon (the longest period + 1 s) for every period: one
+    compiled program. `figure`: loops and ratio fractions ("" to skip)."""
     import os
 
     from sccm_jax.model import friction
@@ -192,7 +199,16 @@ def hysteresis(periods="4,8,16,32", mus="0.309,0", figure="docs/img/hysteresis_r
     top = np.array([[amp, 0.0]])
     periods = [float(x) for x in periods.split(",")]
     horizon = max(periods) + 1.0
-    settings = dy.Settings("generalized_alpha", 2e-3, 5, 5, friction_law="stick_slip")
+    h = float(h_ms) * 1e-3
+    every = int(round(0.01 / h))
+    settings = dy.Settings(
+        "generalized_alpha",
+        h,
+        every,
+        every,
+        friction_law="stick_slip",
+        presliding_length=float(sigma),
+    )
     bend_of = jax.jit(jax.vmap(lambda th: sj.segment_angles(arm0, th)[0, 0]))
     wrap_of = jax.jit(jax.vmap(lambda th: friction.hole_wrap_angles(arm0, th)))
 
@@ -205,8 +221,9 @@ def hysteresis(periods="4,8,16,32", mus="0.309,0", figure="docs/img/hysteresis_r
         return float(np.interp(half, down_take, down_bend) - up)
 
     print(
-        f"hysteresis, {arm0.name}, 20 deg bend and back, {settings.integrator} 2 ms, "
-        f"stick_slip, horizon {horizon:g} s, load average {os.getloadavg()[0]:.1f}"
+        f"hysteresis, {arm0.name}, 20 deg bend and back, {settings.integrator} {h_ms} ms, "
+        f"stick_slip (sigma {float(sigma):g} m), horizon {horizon:g} s, "
+        f"load average {os.getloadavg()[0]:.1f}"
     )
     rows, curves = [], {}
     for mu in (float(m) for m in mus.split(",")):
@@ -236,6 +253,13 @@ def hysteresis(periods="4,8,16,32", mus="0.309,0", figure="docs/img/hysteresis_r
             t0 = time.perf_counter()
             sim = dy.simulate_plan(arm, plan, settings, end_time=horizon, raise_on_failure=False)
             wall = time.perf_counter() - t0
+            if sim.time[-1] < period:
+                print(
+                    f"| {mu:g} | {period:g} | failure {sim.failure} at t = "
+                    f"{sim.failure_time:.3f} s | wall {wall:.0f} s |",
+                    flush=True,
+                )
+                continue
             take = -1e3 * np.asarray(sim.motor)[:, y]
             bend = np.degrees(np.asarray(bend_of(sim.theta)))
             keep = sim.time <= period + 1e-9
