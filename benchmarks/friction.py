@@ -371,6 +371,7 @@ def vs(
     integrators="linear_implicit_euler,generalized_alpha",
     quick="1",
     h_ms="",
+    jacobian_every="",
 ):
     """Convergence in the regularization width v_s [m/s] of the regularized law
     (kappa = tanh(v / v_s), `arm.sliding_velocity_scale`): the slit crossing (quick horizon
@@ -378,7 +379,8 @@ def vs(
     "": the scenario's), first contact, smallest clearance, largest tool deviation, amplitude.
     v_s is an Arm leaf, so one compiled program per (integrator, h) serves every value; the
     plan and the start equilibrium (kappa = 0 at rest) do not depend on it. The output grid
-    stays the scenario's (20 ms), the Jacobian refresh every 20 ms."""
+    stays the scenario's (20 ms), the Jacobian refresh every 20 ms unless `jacobian_every`
+    (steps) is given."""
     import dataclasses
 
     from sccm_jax.studies import slit as sl
@@ -393,14 +395,16 @@ def vs(
         f"config v_s = {float(arm.sliding_velocity_scale):g} m/s"
     )
     print(
+        f"Jacobian every {jacobian_every or '20 ms'}\n"
         "| integrator | h [ms] | v_s [m/s] | first contact [s] | smallest clearance [mm] "
         "| max deviation [mm] | amplitude [mm] | failure | (compile +) wall [s] |"
     )
     for name in integrators.split(","):
         for h in steps:
             every = int(round(base.output_dt / h))
+            jac = int(jacobian_every) if jacobian_every else every
             s = dataclasses.replace(
-                base, integrator=name, time_step=h, output_every=every, jacobian_every=every
+                base, integrator=name, time_step=h, output_every=every, jacobian_every=jac
             )
             f = jax.jit(sl.crossing_sample, static_argnames="settings")
             for v in values.split(","):
