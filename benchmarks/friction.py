@@ -231,7 +231,8 @@ def hysteresis(
         qs = bend_cycle(arm, 0, amp, 80)
         y = qs["pulling_cable"]
         qs_take, qs_bend = 1e3 * qs["take_up_m"][:, y], np.degrees(qs["bend_rad"])
-        curves[(mu, "quasi-static")] = (qs_take, qs_bend, None, None)
+        qs_lag = qs_bend - np.degrees(qs["planned_bend_rad"])
+        curves[(mu, "quasi-static")] = (qs_take, qs_lag, None, None)
         print(
             f"| mu {mu:g} | quasi-static (80 steps a stroke) | loop area "
             f"{loop_area(qs_take, qs_bend):.4f} mm deg | width "
@@ -271,7 +272,8 @@ def hysteresis(
             up, down = np.searchsorted(sim.time, [period / 4, 3 * period / 4])
             on = float(np.mean(np.abs(use[keep]) > 0.999)) if mu > 0 else float("nan")
             rows.append((mu, period, area, w, use[up], use[down], use.max(), use.min(), on))
-            curves[(mu, period)] = (take[keep], bend[keep], sim.time / period, use)
+            lag = bend - np.degrees(np.asarray(bend_of(sim.theta_plan)))
+            curves[(mu, period)] = (take[keep], lag[keep], sim.time / period, use)
             print(
                 f"| {mu:g} | {period:g} | {area:.4f} | {w:.5f} | {use[up]:+.6f} | "
                 f"{use[down]:+.6f} | {use.max():+.6f} | {use.min():+.6f} | {100 * on:.1f} | "
@@ -301,14 +303,14 @@ def _hysteresis_figure(curves, path):
     fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(13, 4.8))
     for (mu, period), (take, bend, tau, use) in curves.items():
         if period == "quasi-static":
-            ax0.plot(take, bend, "k--", lw=1, label=f"mu = {mu:g}, quasi-static")
+            ax0.plot(take, bend, "k--", lw=1.5, label=f"mu = {mu:g}, quasi-static")
             continue
         ax0.plot(take, bend, lw=1, label=f"mu = {mu:g}, period {period:g} s")
         if mu > 0:
             ax1.plot(tau, use, lw=1, label=f"period {period:g} s")
     ax0.set_xlabel("take-up of the pulling cable [mm]")
-    ax0.set_ylabel("bend of segment 0 [deg]")
-    ax0.set_title("bend against take-up (20 deg and back)")
+    ax0.set_ylabel("bend of segment 0 minus planned bend [deg]")
+    ax0.set_title("bend lag against take-up, 20 deg and back (loop area = bend loop area)")
     ax0.legend(fontsize=7)
     for b in (1, -1):
         ax1.axhline(b, color="r", lw=0.8, ls=":")
