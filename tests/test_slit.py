@@ -135,3 +135,38 @@ def test_planned_crossing_is_aligned_and_clear(small_crossing):
     assert np.asarray(rot[:, 2]) == pytest.approx([1.0, 0.0, 0.0], abs=1e-6)
     clear = np.asarray(_clearances(arm, cr.slit, cr.theta_plan))
     assert clear.min() > 0
+
+
+@pytest.mark.slow  # two generalized-alpha compiles and a stick_slip crossing: minutes
+def test_regularized_crossing_converges_in_v_s_to_the_sticking_law():
+    """v_s convergence of kappa = tanh(v / v_s) (issue 14; docs/dynamics.md, "Convergence in v_s
+    of the regularized law"): on the paper arm's quick crossing, the regularized law at
+    v_s = 1e-5 m/s (generalized-alpha, 5 ms: converged in h to 1 um) gives the smallest
+    clearance and the largest deviation of the stick_slip law (sigma = 0, no regularization
+    knob, 2 ms) to 0.1 mm, and the same first contact. (The default v_s = 1e-4 m/s is 1.3 mm
+    away: not asserted here, documented.)"""
+    import dataclasses
+
+    arm = sj.load_arm("configs/paper.toml")
+    scenario = S.load_scenario("configs/scenarios/slit_crossing.toml", quick=True)
+    crossing = S.prepare_crossing(arm, scenario)
+    run = jax.jit(S.crossing_sample, static_argnames="settings")
+    regularized = dataclasses.replace(
+        scenario.settings, integrator="generalized_alpha", friction_law="regularized"
+    )
+    m_reg = run(arm.replace(sliding_velocity_scale=jnp.asarray(1e-5)), crossing, regularized)
+    sticking = dataclasses.replace(
+        scenario.settings,
+        integrator="generalized_alpha",
+        friction_law="stick_slip",
+        time_step=2e-3,
+        output_every=10,
+        jacobian_every=50,
+        presliding_length=0.0,
+    )
+    m_stick = run(arm, crossing, sticking)
+    assert int(m_reg.failure) == 0 and int(m_stick.failure) == 0
+    assert bool(m_reg.contact) and bool(m_stick.contact)
+    assert float(m_reg.first_contact_time) == pytest.approx(float(m_stick.first_contact_time))
+    assert abs(float(m_reg.min_clearance - m_stick.min_clearance)) < 1e-4
+    assert abs(float(m_reg.max_deviation - m_stick.max_deviation)) < 1e-4
