@@ -20,6 +20,7 @@ INTEGRATORS: dict[str, float | None] = {
     "linear_implicit_euler": 1.0,
     "linear_implicit_midpoint": 0.5,
     "generalized_alpha": None,  # sim.integrators (dispatched before gamma is used)
+    "energy_midpoint": None,  # sim.energy_midpoint (dispatched before gamma is used)
 }
 DEFAULT_INTEGRATOR = "linear_implicit_euler"  # measured choice, docs/dynamics.md
 FRICTION_LAWS = ("stick_slip", "regularized")  # model.stick_slip / cables.cable_forces
@@ -51,7 +52,8 @@ class Settings:
     slip states, generalized_alpha only) or "regularized" (kappa = tanh(v / v_s)); None: the
     former for generalized_alpha, the latter for the other integrators; rho_inf:
     generalized-alpha spectral radius at infinite frequency in [0, 1] (1: no numerical
-    dissipation); newton_tol: generalized-alpha Newton tolerance on the angle correction [rad];
+    dissipation); newton_tol: generalized-alpha and energy_midpoint Newton tolerance on the
+    (scaled) angle correction [rad];
     newton_max_iter: iterations after which a step counts as failed; presliding_length: Dahl
     presliding length sigma [m] of the stick_slip law in series with the cable's elasticity
     (`stick_slip.update`; 0: the cable-elastic law; larger values are cheaper but move the
