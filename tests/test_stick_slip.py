@@ -231,16 +231,12 @@ def test_tension_ratio_on_the_bound_while_sliding_inside_while_holding(arm2, hel
 
 
 @pytest.mark.slow  # reverse mode through the Newton loop: a long compile (12 min, load 20)
-@pytest.mark.xfail(
-    reason="session 4: AD -0.1943, -34.87 against central differences -0.2116, -36.84 (8 %), "
-    "with or without stop-gradient on the presliding stiffness; cause not isolated (the "
-    "derivative step's iteration matrix is the predictor's, or the differences cross a "
-    "stick/slip switch)",
-    strict=True,
-)
 def test_gradient_of_a_short_stick_slip_rollout_matches_finite_differences(arm2):
     """d(tracking loss)/d(pretension, mu) through 20 ms of the stick_slip law while sliding
-    (Newton to 1e-12, matrix refreshed every step: the derivative step is exact)."""
+    (Newton to 1e-12). The loss is smooth here (central, forward and backward differences agree
+    to 1e-5 from steps of 1e-2 to 1e-8 relative, docs/dynamics.md); the implicit derivative
+    takes the exact residual Jacobian at each step's root (the stale iteration matrix gave
+    -0.1943, -34.87 against -0.2116, -36.84)."""
     bent = np.deg2rad([[8.0, 5.0], [-6.0, 4.0]])
     plan = plan_trajectory(arm2, [Waypoint(0.0, bent), Waypoint(0.3, 1.5 * bent, leg="joint")])
     settings = dy.Settings(

@@ -26,9 +26,13 @@ LU-factored once and reused over the iterations and over `Settings.jacobian_ever
 (modified Newton). The iterations stop when the angle correction ``beta' h^2 |A^-1 r|`` is below
 `Settings.newton_tol` [rad]; a step that needs more than `Settings.newton_max_iter` is a failure
 (code 4, "Newton did not converge"), as are the checks of `rollout.advance` (non-finite
-state, angle limit, kinetic-energy limit). Reverse-mode derivatives: the iterations run on
-stop-gradient values and one last Newton step from the converged point carries the
-derivatives (exact when A is the Jacobian at that point, e.g. ``jacobian_every = 1``).
+state, angle limit, kinetic-energy limit). Derivatives (forward and reverse mode): the
+iterations run on stop-gradient values; `jax.lax.custom_root` differentiates the converged
+``r(q_dd') = 0`` by the implicit function theorem, ``dq_dd' = -(dr/dq_dd')^-1 dr``, with the
+exact Jacobian of the whole residual at the root (M(theta'), bias and the friction update's
+consistent tangent included; 2N linearized residual calls, only when differentiating). The
+iteration matrix A is not used there: it is the predictor's or an earlier iterate's, stale where
+a hole switched between sticking and sliding within the step (8 % gradient error, docs/dynamics.md).
 """
 
 from __future__ import annotations
@@ -217,11 +221,17 @@ def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refres
 
     q0 = frozen.acceleration
     start = (q0, jnp.zeros_like(q0), jnp.asarray(jnp.inf), lu, jnp.asarray(0), jnp.asarray(0))
-    qdd, _, change, lu, _, evaluations = jax.lax.while_loop(cond, body, start)
+    qdd, dq, change, lu, _, evaluations = jax.lax.while_loop(cond, body, start)
+    root = qdd - dq  # the pending correction applied
+
+    def tangent_solve(linear, b):  # the exact Jacobian dr/dq_dd at the root (2N linear calls)
+        return jnp.linalg.solve(jax.jacfwd(linear)(b), b)
+
+    # implicit-function derivative of r(carry, q_dd) = 0 in the carry and in what the residual
+    # closes over (arm, motor), with the exact Jacobian at the root (the iterations' matrix is
+    # the predictor's or an iterate's, stale where a hole switched between stick and slip)
+    qdd = jax.lax.custom_root(lambda q: residual(carry, q)[0], root, lambda _, x: x, tangent_solve)
     converged = change <= settings.newton_tol
-    # one differentiable Newton step from the converged point (implicit-function derivative)
-    r, _ = residual(carry, sg(qdd))
-    qdd = sg(qdd) - linalg.lu_solve(lu, r)
     _, (theta, v, state, mass) = residual(carry, qdd)
     _, _, a_new = _kinematics(carry, qdd, h, coef)
     energy = 0.5 * v @ mass @ v
