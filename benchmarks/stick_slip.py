@@ -1,0 +1,186 @@
+"""Issue 14, sticking friction under generalized-alpha: holding drift and gradient checks (printed).
+
+    python benchmarks/stick_slip.py hold [h_ms] [newton_tol] [rho_inf] [seconds]
+    python benchmarks/stick_slip.py gradient [law]
+
+hold: the set-up of `tests/test_stick_slip.py::hold` (2 x 2 arm, segment 0 bent by 12 deg in
+0.5 s, then the motors stop; mu = 0.309, stick_slip, cable-elastic law), Jacobian refresh every
+50 ms, samples every 10 ms. Prints the drift ``max |theta(t) - theta(end)|`` over t >= 1.5 s,
+its history, the rms joint rate per window (residual vibration) and how far the hole states
+q_h move and how close they come to their bounds mu eta_h.
+
+gradient: the rollout of `tests/test_stick_slip.py::test_gradient_of_a_short_stick_slip_rollout_
+matches_finite_differences` (2 x 2 arm, 20 ms, Newton to 1e-12): the loss's forward-mode
+derivative in (pretension, mu) against central / forward / backward differences of relative
+steps 1e-2 .. 1e-8; then, step by step over 10 steps, d(q_dd')/d(mu) of one step by central
+differences against ``-X^-1 dr/dmu`` for X = the exact residual Jacobian at the root (what
+`integrators.step` uses), the iteration matrix Newton ended with, the iteration matrix
+(force Jacobians only) refreshed at the root, and the one at the predictor.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import sccm_jax as sj
+from sccm_jax.model import friction, linalg
+from sccm_jax.model.chain import bias_forces, mass_matrix
+from sccm_jax.sim import integrators as gi
+from sccm_jax.sim import rollout as dy
+from sccm_jax.sim.planning import Waypoint, motor_at, plan_trajectory
+
+jax.config.update("jax_enable_x64", True)
+
+
+def small_arm():
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+    from conftest import small_dict
+
+    return sj.arm_from_dict(small_dict(2, 2), source="small")
+
+
+def hold(h_ms="2", newton_tol="1e-9", rho_inf="0.8", seconds="11"):
+    arm = small_arm()
+    h, bend_s = float(h_ms) * 1e-3, 0.5
+    bent = np.deg2rad([[12.0, 0.0], [0.0, 0.0]])
+    plan = plan_trajectory(
+        arm, [Waypoint(0.0, np.zeros((2, 2))), Waypoint(bend_s, bent, leg="joint")]
+    )
+    every, jac = round(10e-3 / h), round(50e-3 / h)
+    s = dy.Settings(
+        "generalized_alpha",
+        h,
+        every,
+        jac,
+        friction_law="stick_slip",
+        newton_tol=float(newton_tol),
+        rho_inf=float(rho_inf),
+    )
+    pt, motor = jnp.asarray(plan.time), jnp.asarray(plan.motor)
+    carry = dy._start_jit(arm, pt, motor, jnp.asarray(plan.joint_angles[0]), s)
+    n = int(np.ceil((bend_s + float(seconds)) / s.output_dt - 1e-9))
+    t0 = time.perf_counter()
+    carry, (th, td, state) = dy._chunk(arm, pt, motor, carry, n_samples=n, settings=s)
+    th, td, q = np.asarray(th), np.asarray(td), np.asarray(state.q)
+    wall = time.perf_counter() - t0
+    bound = np.asarray(
+        jax.jit(jax.vmap(lambda x: arm.hole_mu * friction.hole_wrap_angles(arm, x)))(th)
+    )
+    t = np.arange(1, n + 1) * s.output_dt
+    failure = dy.FAILURES[int(carry.failure)]
+    print(f"h = {h_ms} ms, newton_tol = {newton_tol}, rho_inf = {rho_inf}: {failure}", end="")
+    if failure != "none":
+        print(f" at t = {float(carry.failure_time):.3f} s")
+        return
+    k = np.searchsorted(t, 1.5)
+    dev = np.abs(th - th[-1]).max(axis=1)
+    use = np.abs(q) / np.where(bound > 0, bound, np.inf)
+    print(f", drift over 1.5 s - end {dev[k:].max():.3e} rad (compile + run {wall:.0f} s)")
+    print("  window [s] | max|theta - theta(end)| | rms theta_dot | max |q_h change|")
+    for a, b in [(1.5, 2.5), (2.5, 4), (4, 6), (6, 8), (8, 10), (10, t[-1] + 1)]:
+        w = (t >= a) & (t < b)
+        rms = np.sqrt((td[w] ** 2).mean())
+        print(
+            f"  {a:g}-{min(b, t[-1]):g} | {dev[w].max():.2e} | {rms:.2e} | "
+            f"{np.abs(q[w] - q[w][0]).max():.2e}"
+        )
+    print(f"  largest |q_h| / (mu eta_h) after 1.5 s: {use[k:].max():.3f} (1: sliding)")
+
+
+def gradient(law="stick_slip"):
+    arm2 = small_arm()
+    bent = np.deg2rad([[8.0, 5.0], [-6.0, 4.0]])
+    plan = plan_trajectory(arm2, [Waypoint(0.0, bent), Waypoint(0.3, 1.5 * bent, leg="joint")])
+    s = dy.Settings("generalized_alpha", 2e-3, 5, 1, friction_law=law, newton_tol=1e-12)
+    n = 2
+    times = s.output_dt * jnp.arange(1, n + 1)
+    target = jax.vmap(lambda t: motor_at(plan.time, plan.joint_angles, t))(times)
+    theta0 = jnp.asarray(plan.joint_angles[0] + 1e-3)
+
+    def loss(params):
+        pretension, mu = params
+        arm = arm2.replace(cable_pretension=jnp.full(arm2.n_cables, pretension), hole_mu=mu)
+        _, (theta, _) = dy.motor_rollout(arm, plan.time, plan.motor, theta0, None, n, s)
+        return jnp.sum((theta - target) ** 2) * 1e6
+
+    x = jnp.array([30.0, 0.309])
+    f = jax.jit(loss)
+    jvp = jax.jit(lambda x, d: jax.jvp(loss, (x,), (d,))[1])
+    f0 = float(f(x))
+    for i, name in enumerate(["pretension", "mu"]):
+        print(f"{name}: forward mode {float(jvp(x, jnp.zeros(2).at[i].set(1.0))):.6f}")
+        for rel in [1e-2, 1e-4, 1e-6, 1e-8]:
+            e = rel * float(x[i])
+            d = np.zeros(2)
+            d[i] = e
+            fp, fm = float(f(x + d)), float(f(x - d))
+            print(
+                f"  step {e:.1e}: central {(fp - fm) / (2 * e):.6f}, forward {(fp - f0) / e:.6f}"
+                f", backward {(f0 - fm) / e:.6f}"
+            )
+    step_check(arm2, plan, s, theta0, law)
+
+
+def step_check(arm2, plan, s, theta0, law, steps=10, eps=1e-7):
+    h, coef = s.time_step, gi.coefficients(s.rho_inf)
+
+    def setup(mu):
+        arm = arm2.replace(hole_mu=mu)
+        return arm, gi.cable_force_model(arm, jnp.asarray(plan.time), jnp.asarray(plan.motor), law)
+
+    def residual(mu, carry, qdd, t):
+        arm, model = setup(mu)
+        theta, v, _ = gi._kinematics(carry, qdd, h, coef)
+        force = model.force(theta, v, t + h, carry.friction)[0]
+        m = mass_matrix(arm, theta, tool=s.tool)
+        return m @ qdd + bias_forces(arm, theta, v, tool=s.tool) - force
+
+    one = jax.jit(lambda mu, c, t: gi.step(*setup(mu), c, t, s, c.lu, True))
+    start = jax.jit(lambda mu: gi.initial_carry(*setup(mu), theta0, None, s))
+
+    @jax.jit
+    def derivatives(mu, carry, t, root, lu_loop):
+        arm, model = setup(mu)
+        dr = jax.jacfwd(residual, 0)(mu, carry, root, t)
+        exact = jax.jacfwd(residual, 2)(mu, carry, root, t)
+        at_root = gi.iteration_matrix(arm, model, carry, t, s, root)
+        predictor = gi.iteration_matrix(arm, model, carry, t, s)
+        return [-jnp.linalg.solve(exact, dr)] + [
+            -linalg.lu_solve(lu, dr) for lu in (lu_loop, at_root, predictor)
+        ]
+
+    mu0 = jnp.asarray(0.309)
+    carry = start(mu0)
+    print(
+        "step | Newton evaluations | relative error of d(q_dd')/d(mu) against central "
+        "differences: exact Jacobian, Newton's last matrix, matrix at the root, at the predictor"
+    )
+    for k in range(steps):
+        t = jnp.asarray(k * h)
+        out = one(mu0, carry, t)
+        fd = (one(mu0 + eps, carry, t)[2] - one(mu0 - eps, carry, t)[2]) / (2 * eps)
+        errs = [
+            float(jnp.abs(d - fd).max() / jnp.abs(fd).max())
+            for d in derivatives(mu0, carry, t, out[2], out[8])
+        ]
+        print(f"{k} | {int(out[5])} | " + " | ".join(f"{e:.1e}" for e in errs), flush=True)
+        carry = carry._replace(
+            theta=out[0],
+            theta_dot=out[1],
+            acceleration=out[2],
+            auxiliary=out[3],
+            friction=out[4],
+            step=carry.step + 1,
+            lu=out[8],
+        )
+
+
+if __name__ == "__main__":
+    what = sys.argv[1] if len(sys.argv) > 1 else "hold"
+    {"hold": hold, "gradient": gradient}[what](*sys.argv[2:])
