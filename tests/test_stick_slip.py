@@ -146,19 +146,21 @@ def arm2():
     return sj.arm_from_dict(small_dict(2, 2), source="small")
 
 
-def hold(arm, seconds, bend_s=0.5, presliding_length=0.0):
+def hold(arm, seconds, bend_s=0.5, presliding_length=0.0, h=2e-3, newton_tol=1e-9):
     """Bend segment 0 by 12 deg in `bend_s` (the motors follow the plan), then the motors stop;
-    simulated for `seconds` after the stop (stick_slip, generalized-alpha, 2 ms)."""
+    simulated for `seconds` after the stop (stick_slip, generalized-alpha, step h [s], samples
+    every 10 ms, Jacobian refresh every 50 ms)."""
     bent = np.deg2rad([[12.0, 0.0], [0.0, 0.0]])
     wps = [Waypoint(0.0, np.zeros((2, 2))), Waypoint(bend_s, bent, leg="joint")]
     plan = plan_trajectory(arm, wps)
     s = dy.Settings(
         "generalized_alpha",
-        2e-3,
-        5,
-        25,
+        h,
+        round(1e-2 / h),
+        round(5e-2 / h),
         friction_law="stick_slip",
         presliding_length=presliding_length,
+        newton_tol=newton_tol,
     )
     return dy.simulate_plan(arm, plan, s, end_time=bend_s + seconds)
 
@@ -185,16 +187,41 @@ def test_friction_holds_the_pose_after_the_motors_stop(held_and_free):
     assert np.abs(held.theta[-1] - free.theta[-1]).max() > 1e-5
 
 
-@pytest.mark.slow  # 10 s of holding (docs/dynamics.md, friction)
-@pytest.mark.xfail(
-    reason="session 4: drift over 1.5-11.5 s measured 1.34e-6 rad (cable-elastic law)",
-    strict=True,
+@pytest.mark.slow  # 10 s of holding, one rollout each (1-3 min on the loaded 2 cores)
+@pytest.mark.parametrize(
+    "h",
+    [
+        2e-3,
+        1e-3,
+        pytest.param(
+            5e-4,
+            marks=pytest.mark.xfail(
+                reason="session 5: 1.46e-6 rad at h = 0.5 ms (a 1.1e-6 rad slip at 9.3 s)",
+                strict=True,
+            ),
+        ),
+    ],
 )
-def test_friction_holds_the_pose_for_10_s(arm2):
-    """The issue's criterion: joint drift over 10 s after the stop transient (1 s) < 1e-6 rad."""
-    held = hold(arm2, 11.0)
+def test_friction_holds_the_pose_for_10_s(arm2, h):
+    """The issue's criterion: joint drift over 10 s after the stop transient (1 s) < 1e-6 rad,
+    Newton to 1e-12 rad (at the default 1e-9 the unconverged corrections keep the arm
+    vibrating: 1.35e-6 rad at 2 ms, 4.8e-6 rad at 1 ms). Measured 9.1e-7 (2 ms), 4.9e-7 (1 ms),
+    1.46e-6 rad (0.5 ms): the drift is a creep of the hole states under the residual vibration
+    (Dahl's law), its size not converged in h (docs/dynamics.md, session 5)."""
+    held = hold(arm2, 11.0, h=h, newton_tol=1e-12)
     assert held.failure == "none"
     assert drift_after(held, 1.5) < 1e-6
+
+
+@pytest.mark.slow  # three 10 s rollouts
+def test_holding_drift_converges_in_the_newton_tolerance(arm2):
+    """2 ms: the drift over 1.5-11.5 s moves by < 1e-8 rad from newton_tol 1e-11 to 1e-12
+    (measured 9.118e-7, 9.133e-7 rad) and is larger at the default 1e-9 (1.35e-6 rad)."""
+    drift = {
+        tol: drift_after(hold(arm2, 11.0, newton_tol=tol), 1.5) for tol in (1e-9, 1e-11, 1e-12)
+    }
+    assert abs(drift[1e-11] - drift[1e-12]) < 1e-8
+    assert drift[1e-9] > drift[1e-12] + 1e-7
 
 
 @pytest.mark.slow  # two generalized-alpha compiles
