@@ -1,13 +1,14 @@
 """Issue 14, sticking friction under generalized-alpha: holding drift and gradient checks (printed).
 
-    python benchmarks/stick_slip.py hold [h_ms] [newton_tol] [rho_inf] [seconds]
+    python benchmarks/stick_slip.py hold [h_ms] [newton_tol] [rho_inf] [seconds] [every_step]
     python benchmarks/stick_slip.py gradient [law]
 
 hold: the set-up of `tests/test_stick_slip.py::hold` (2 x 2 arm, segment 0 bent by 12 deg in
 0.5 s, then the motors stop; mu = 0.309, stick_slip, cable-elastic law), Jacobian refresh every
 50 ms, samples every 10 ms. Prints the drift ``max |theta(t) - theta(end)|`` over t >= 1.5 s,
 its history, the rms joint rate per window (residual vibration) and how far the hole states
-q_h move and how close they come to their bounds mu eta_h.
+q_h move and how close they come to their bounds mu eta_h, and the peaks of the joint-rate
+power spectrum (samples every step with every_step = 1, else every 10 ms: aliased above 50 Hz).
 
 gradient: the rollout of `tests/test_stick_slip.py::test_gradient_of_a_short_stick_slip_rollout_
 matches_finite_differences` (2 x 2 arm, 20 ms, Newton to 1e-12): the loss's forward-mode
@@ -45,14 +46,14 @@ def small_arm():
     return sj.arm_from_dict(small_dict(2, 2), source="small")
 
 
-def hold(h_ms="2", newton_tol="1e-9", rho_inf="0.8", seconds="11"):
+def hold(h_ms="2", newton_tol="1e-9", rho_inf="0.8", seconds="11", every_step="0"):
     arm = small_arm()
     h, bend_s = float(h_ms) * 1e-3, 0.5
     bent = np.deg2rad([[12.0, 0.0], [0.0, 0.0]])
     plan = plan_trajectory(
         arm, [Waypoint(0.0, np.zeros((2, 2))), Waypoint(bend_s, bent, leg="joint")]
     )
-    every, jac = round(10e-3 / h), round(50e-3 / h)
+    every, jac = (1 if every_step == "1" else round(10e-3 / h)), round(50e-3 / h)
     s = dy.Settings(
         "generalized_alpha",
         h,
@@ -91,6 +92,16 @@ def hold(h_ms="2", newton_tol="1e-9", rho_inf="0.8", seconds="11"):
             f"{np.abs(q[w] - q[w][0]).max():.2e}"
         )
     print(f"  largest |q_h| / (mu eta_h) after 1.5 s: {use[k:].max():.3f} (1: sliding)")
+    for a, b in [(1.5, 3.5), (t[-1] - 2, t[-1])]:  # rate spectrum (every_step = 1: every step)
+        x = td[(t >= a) & (t < b)]
+        power = (np.abs(np.fft.rfft(x - x.mean(0), axis=0)) ** 2).sum(1)
+        freq = np.fft.rfftfreq(x.shape[0], s.output_dt)
+        top = np.argsort(power)[-4:][::-1]
+        peaks = ", ".join(f"{freq[j]:.1f} Hz {power[j] / power.sum():.2f}" for j in top)
+        print(
+            f"  rate power {a:g}-{b:g} s: {peaks}; above 50 Hz "
+            f"{power[freq > 50].sum() / power.sum():.2f}"
+        )
 
 
 def gradient(law="stick_slip"):
