@@ -51,7 +51,9 @@ class Settings:
     slip states, generalized_alpha only) or "regularized" (kappa = tanh(v / v_s)); None: the
     former for generalized_alpha, the latter for the other integrators; rho_inf:
     generalized-alpha spectral radius at infinite frequency in [0, 1] (1: no numerical
-    dissipation); newton_tol: generalized-alpha Newton tolerance on the angle correction [rad];
+    dissipation); newton_tol: generalized-alpha Newton tolerance on the angle correction [rad]
+    (the default 1e-9 keeps a stopped stick_slip arm vibrating and creeping by ~1e-6 rad over
+    10 s; holding studies need <= 1e-11, docs/dynamics.md);
     newton_max_iter: iterations after which a step counts as failed; presliding_length: Dahl
     presliding length sigma [m] of the stick_slip law in series with the cable's elasticity
     (`stick_slip.update`; 0: the cable-elastic law; larger values are cheaper but move the
