@@ -196,7 +196,7 @@ def test_friction_holds_the_pose_after_the_motors_stop(held_and_free):
         pytest.param(
             5e-4,
             marks=pytest.mark.xfail(
-                reason="session 5: 1.46e-6 rad at h = 0.5 ms (a 1.1e-6 rad slip at 9.3 s)",
+                reason="session 5: 1.46e-6 rad at h = 0.5 ms (a 1.1e-6 rad slip at 9.1-9.35 s)",
                 strict=True,
             ),
         ),
