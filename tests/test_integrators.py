@@ -181,7 +181,7 @@ def test_newton_failure_is_reported_with_its_time(arm2, rng):
     assert np.isfinite(float(carry.failure_time))
 
 
-@pytest.mark.slow  # long on 2 cores; not yet run to completion (docs/dynamics.md)
+@pytest.mark.slow  # reverse mode through 40 steps: 616 s at load 18 (session 5)
 def test_gradients_through_a_stick_slip_rollout_match_finite_differences(arm2):
     """d(tracking loss)/d(pretension, mu, motor knot) through 40 ms of the stick-slip law."""
     bent = np.deg2rad([[8.0, 5.0], [-6.0, 4.0]])
