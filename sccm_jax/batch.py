@@ -67,13 +67,18 @@ def _to_host(tree):
 
 
 @functools.lru_cache(maxsize=16)
-def sharded_batch(fn: Callable, static, mesh: Mesh, batch: int) -> Callable:
+def sharded_batch(fn: Callable, static, mesh: Mesh, batch: int, batched: bool = False) -> Callable:
     """Compiled ``fn(static, data, i)`` over a 1-D index array: split over the mesh's devices
     (`shard_map`, `data` replicated), each device `vmap`-ing `batch` samples at a time in a
-    `lax.map` loop over its share. Cached on (fn, static, mesh, batch): a rerun with other data
-    of the same shapes (another seed, other spreads) reuses the compiled program."""
+    `lax.map` loop over its share. batched: `fn` takes the (batch,) indices of one such group
+    and returns the group's results (it vmaps itself, and may compute what the group shares:
+    `studies.montecarlo_run`). Cached on (fn, static, mesh, batch, batched): a rerun with other
+    data of the same shapes (another seed, other spreads) reuses the compiled program."""
 
     def per_device(data, indices):
+        if batched:
+            groups = jax.lax.map(lambda g: fn(static, data, g), indices.reshape(-1, batch))
+            return jax.tree.map(lambda x: x.reshape(-1, *x.shape[2:]), groups)
         return jax.lax.map(lambda i: fn(static, data, i), indices, batch_size=batch)
 
     # check_vma=False: per-sample loops start from replicated data and become per-device values;
@@ -93,6 +98,7 @@ def map_samples(
     mesh: Mesh | None = None,
     progress: Callable[[int, int], None] | None = None,
     batch: int = 1,
+    batched: bool = False,
 ):
     """``fn(static, data, i)`` for i = 0 .. n - 1, stacked along a leading axis (NumPy arrays).
 
@@ -102,13 +108,14 @@ def map_samples(
     chunk: samples per compiled call (rounded up to a multiple of batch x devices; the last
     chunk is padded with extra indices whose results are dropped). Every sample is computed by a
     vmap of width `batch` whatever the chunk and the device count (module docstring). mesh:
-    default every device. progress(done, n) after each chunk.
+    default every device. progress(done, n) after each chunk. batched: `fn` takes the (batch,)
+    indices of a group (`sharded_batch`).
     """
     if n < 1:
         raise InputError("samples", f"must be a positive number, got {n}")
     mesh = sample_mesh() if mesh is None else mesh
     size = chunk_size(min(chunk, n), batch, mesh.devices.size)
-    run = sharded_batch(fn, static, mesh, batch)
+    run = sharded_batch(fn, static, mesh, batch, batched)
     parts = []
     for start in range(0, n, size):
         parts.append(_to_host(run(data, _indices(mesh, start, size))))

@@ -17,6 +17,7 @@ from sccm_jax.model import linalg
 from sccm_jax.model.arm import Arm
 from sccm_jax.model.clearance import (
     Slit,
+    body_clearances,
     make_slit,
     slit_coordinates,
     tool_centre,
@@ -196,19 +197,26 @@ def shaped_motor(crossing: Crossing, fraction, delay) -> jax.Array:
 
 
 def crossing_rollout(
-    arm: Arm, crossing: Crossing, settings: Settings, motor: jax.Array | None = None
+    arm: Arm,
+    crossing: Crossing,
+    settings: Settings,
+    motor: jax.Array | None = None,
+    active=None,
 ):
     """Simulate the crossing from rest at the static equilibrium of the first motor knots
     (`start_equilibrium`; zero gravity assumed there, as `statics.equilibrium` has none).
 
     Returns theta (K, 2N) on `crossing.time` [rad], the final `dynamics.Carry` (failure code and
-    time) and the equilibrium residual [N m]. motor: (K, W) take-up (default the plan's).
-    Pure; jit with `settings` static.
+    time) and the equilibrium residual [N m]. motor: (K, W) take-up (default the plan's);
+    active: simulate only up to ``theta[active]``, holding the state after
+    (`linear_implicit.advance`). Pure; jit with `settings` static.
     """
     motor = crossing.motor if motor is None else motor
     theta0, res = start_equilibrium(arm, crossing.theta_plan[0], motor[0])
     n = crossing.time.shape[0] - 1
-    carry, (theta, _) = motor_rollout(arm, crossing.time, motor, theta0, None, n, settings)
+    carry, (theta, _) = motor_rollout(
+        arm, crossing.time, motor, theta0, None, n, settings, active=active
+    )
     return jnp.concatenate([theta0[None], theta]), carry, res
 
 
@@ -255,6 +263,21 @@ def crossing_metrics(arm: Arm, crossing: Crossing, theta: jax.Array, carry, resi
         failure_time=carry.failure_time,
         equilibrium_residual=residual,
     )
+
+
+def clearance_at(
+    arm: Arm, crossing: Crossing, settings: Settings, k, body, active=None
+) -> jax.Array:
+    """Clearance [m] of body `body` (the nearer plate) at ``crossing.time[k]`` of the crossing,
+    simulated only up to sample `active` >= k (`crossing_rollout`).
+
+    With (k, body) the place of a sample's smallest clearance (`CrossingMetrics`), this is its
+    ``min_clearance`` and has the same derivative (that of a minimum is the derivative at the
+    minimizing place), at the cost of the rollout up to `active` only: what the Monte-Carlo
+    sensitivities differentiate (`studies.montecarlo_run`).
+    """
+    theta, _, _ = crossing_rollout(arm, crossing, settings, active=active)
+    return jnp.min(body_clearances(arm, crossing.slit, theta[k])[body])
 
 
 def crossing_sample(

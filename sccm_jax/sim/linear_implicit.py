@@ -130,7 +130,13 @@ def step(
 
 
 def advance(
-    arm: Arm, force_fn: ForceFn, carry: Carry, n_samples: int, settings: Settings, t0=0.0
+    arm: Arm,
+    force_fn: ForceFn,
+    carry: Carry,
+    n_samples: int,
+    settings: Settings,
+    t0=0.0,
+    active=None,
 ) -> tuple[Carry, tuple[jax.Array, jax.Array]]:
     """Integrate ``n_samples * settings.output_every`` steps with `lax.scan` from `carry`.
 
@@ -142,6 +148,14 @@ def advance(
     `failure` (module docstring); later steps keep it. generalized_alpha: `force_fn` may be an
     `integrators.ForceModel` (with a state) and `carry` an `integrators.AlphaCarry`
     (`start_carry`); a plain `Carry` is converted.
+
+    active: simulate only the first `active` iterations of the outer loop (samples, or Jacobian
+    windows of ``jacobian_every / output_every`` samples; a traced int): the later ones hold the
+    state and repeat it as their samples, skipped by `lax.cond` in the rollout and in its
+    reverse-mode derivative (a derivative that needs only the first samples costs only them;
+    `studies.montecarlo_run`). The predicate must not be batched (keep `active` outside any
+    vmap), or vmap turns the cond into a select that runs both branches. None: all;
+    generalized_alpha ignores it (runs all).
     """
     if settings.integrator == "generalized_alpha":
         carry, (theta, theta_dot, _) = _alpha_advance(arm, force_fn, carry, n_samples, settings, t0)
@@ -196,7 +210,8 @@ def advance(
             carry, _ = jax.lax.scan(window, carry, None, length=every // reuse)
             return carry, (carry.theta, carry.theta_dot)
 
-        return jax.lax.scan(sample, carry, None, length=n_samples)
+        held = lambda c: (c, (c.theta, c.theta_dot))  # noqa: E731
+        return _gated_scan(sample, held, carry, n_samples, active)
 
     per_window = reuse // every  # Jacobian windows of (reuse / every) samples
     if n_samples % per_window:
@@ -216,11 +231,28 @@ def advance(
 
     if settings.checkpoint:
         long_window = jax.checkpoint(long_window)
-    carry, (theta, theta_dot) = jax.lax.scan(
-        long_window, carry, None, length=n_samples // per_window
+
+    def held_window(c: Carry):
+        rows = lambda x: jnp.broadcast_to(x, (per_window, *x.shape))  # noqa: E731
+        return c, (rows(c.theta), rows(c.theta_dot))
+
+    carry, (theta, theta_dot) = _gated_scan(
+        long_window, held_window, carry, n_samples // per_window, active
     )
     n2 = theta.shape[-1]
     return carry, (theta.reshape(n_samples, n2), theta_dot.reshape(n_samples, n2))
+
+
+def _gated_scan(body, held, carry, length: int, active):
+    """``lax.scan(body, carry, None, length)``; with `active`, iteration j runs `body` only
+    while ``j < active`` and `held(carry)` (the state kept, its samples repeated) after."""
+    if active is None:
+        return jax.lax.scan(body, carry, None, length=length)
+
+    def gated(c, j):
+        return jax.lax.cond(j < active, lambda c: body(c, None), held, c)
+
+    return jax.lax.scan(gated, carry, jnp.arange(length))
 
 
 # ------------------------------------------------------------------------------------------
@@ -289,12 +321,14 @@ def motor_rollout(
     theta_dot0: jax.Array | None,
     n_samples: int,
     settings: Settings,
+    active=None,
 ) -> tuple[Carry, tuple[jax.Array, jax.Array]]:
-    """Rollout of Eq. 28 under the cable network and a motor profile, from t = 0 (`advance`).
+    """Rollout of Eq. 28 under the cable network and a motor profile, from t = 0 (`advance`;
+    active: only its first iterations, `advance`).
 
     Differentiable in every arm leaf (pretension, friction, ...), the motor knots `motor`
     (K, W) and the initial state; jit with `n_samples` and `settings` static.
     """
     force_fn = cable_force_model(arm, plan_time, motor, settings)
     carry = start_carry(arm, force_fn, theta0, theta_dot0, settings)
-    return advance(arm, force_fn, carry, n_samples, settings)
+    return advance(arm, force_fn, carry, n_samples, settings, active=active)

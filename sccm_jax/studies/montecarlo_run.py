@@ -3,8 +3,8 @@ loop, a friction-aware plan made once for the nominal arm, or the take-ups of a 
 per-sample models and the sharded, chunked runs of the samples and of their sensitivities
 (`batch.map_samples`).
 
-Sensitivities: ``d min_clearance / d p`` by reverse-mode autodiff through the whole rollout
-(`studies.montecarlo` module docstring).
+Sensitivities: ``d min_clearance / d p`` by reverse-mode autodiff through the rollout up to the
+smallest clearance (`_sensitivities`; `studies.montecarlo` module docstring).
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ import numpy as np
 from sccm_jax.batch import chunk_size, map_samples
 from sccm_jax.errors import ConfigError
 from sccm_jax.model.arm import Arm
+from sccm_jax.sim.crossing import clearance_at
 from sccm_jax.sim.settings import Settings
 from sccm_jax.studies.montecarlo_sampling import distributions, draw, perturbed_arm
 from sccm_jax.studies.montecarlo_study import MonteCarloStudy
@@ -49,18 +50,33 @@ def _sample(settings: Settings, data, index):
     return d.values, crossing_sample(perturbed_arm(arm, d.values, d), crossing, settings)
 
 
-def _sensitivity(settings: Settings, data, index):
-    """(Draw.values, CrossingMetrics, ``d min_clearance / d p`` (8,)) of sample i: one
-    reverse-mode pass through the rollout, whose forward half gives the metrics too."""
+def _sensitivities(settings: Settings, data, indices):
+    """(Draw.values, CrossingMetrics, ``d min_clearance / d p`` (B, 8)) of a group of samples
+    (B,) (`batch.map_samples` with batched=True).
+
+    The group's rollouts give the metrics (as `_sample`), hence where each sample's smallest
+    clearance lies: sample k_i, body b_i. The derivative is then that of the clearance at
+    (k_i, b_i) (`crossing.clearance_at`, the derivative of the minimum), by reverse mode through
+    the rollouts simulated only up to the group's latest k_i: nothing after it can change a
+    clearance before it, so the rollout's rest and its (costlier) reverse pass are skipped. The
+    stop is one number for the group, outside the vmap, so it stays a real `lax.cond`.
+    """
     dist, arm, crossing = data
-    d = draw(dist, arm, index)
+    values, metrics = jax.vmap(lambda i: _sample(settings, data, i))(indices)
+    k = jnp.argmax(crossing.time[None, :] == metrics.min_clearance_time[:, None], axis=1)
+    active = jnp.max(k)
 
-    def clearance(values):
-        metrics = crossing_sample(perturbed_arm(arm, values, d), crossing, settings)
-        return metrics.min_clearance, metrics
+    def gradient(index, k, body):
+        d = draw(dist, arm, index)
 
-    grads, metrics = jax.grad(clearance, has_aux=True)(d.values)
-    return d.values, metrics, grads
+        def clearance(values):
+            a = perturbed_arm(arm, values, d)
+            return clearance_at(a, crossing, settings, k, body, active)
+
+        return jax.grad(clearance)(d.values)
+
+    grads = jax.vmap(gradient)(indices, k, metrics.min_clearance_body)
+    return values, metrics, grads
 
 
 def prepare(study: MonteCarloStudy, arm: Arm, scenario=None) -> Setup:
@@ -152,7 +168,7 @@ def run_sensitivities(
     """
     data = (distributions(study), setup.arm, setup.crossing)
     values, metrics, grads = map_samples(
-        _sensitivity, n, chunk, data, setup.settings, mesh, progress, study.batch
+        _sensitivities, n, chunk, data, setup.settings, mesh, progress, study.batch, batched=True
     )
     return {"values": values, **metrics._asdict()}, grads
 
