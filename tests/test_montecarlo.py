@@ -75,6 +75,23 @@ def test_sample_sizes_cost_what_was_asked():
     assert MC.sample_sizes(1000, 256, 64, 1)["samples_computed"] == 1024
 
 
+def _group_sum(static, data, indices):
+    """A batch-level study: each sample's value and what its group shares (the group's sum)."""
+    x = data * indices.astype(float)
+    return x, jnp.broadcast_to(jnp.sum(x), x.shape)
+
+
+def test_map_samples_batched_hands_fn_whole_groups():
+    """batched=True: fn gets the (batch,) indices of one group (the Monte-Carlo sensitivities
+    compute the group's stop from them); results in sample order, the padded tail dropped."""
+    from sccm_jax.batch import map_samples
+
+    values, group = map_samples(_group_sum, 5, 4, jnp.asarray(2.0), batch=2, batched=True)
+    np.testing.assert_array_equal(values, 2.0 * np.arange(5))
+    # groups {0, 1}, {2, 3}, {4, 5 (padding)}
+    np.testing.assert_array_equal(group, [2.0, 2.0, 10.0, 10.0, 18.0])
+
+
 def test_wilson_interval_known_values():
     assert MC.wilson_interval(0, 10) == pytest.approx((0.0, 0.27753), abs=1e-5)
     assert MC.wilson_interval(5, 10) == pytest.approx((0.23659, 0.76341), abs=1e-5)

@@ -24,9 +24,10 @@ depend on (seed, i) only, not on the chunk size, the device count or the number 
 first 100 samples of a 1000-sample run are those of the 100-sample run); results agree to
 round-off across chunkings, devices and processes (`batch.map_samples`).
 
-Sensitivities: ``d min_clearance / d p`` by reverse-mode autodiff through the whole rollout
-for the first `sensitivity_samples` samples (when every sample gets one, the same pass gives
-the metrics and the value-only rollouts are skipped), per parameter p of the scalar vector
+Sensitivities: ``d min_clearance / d p`` by reverse-mode autodiff through the rollout up to the
+time of the smallest clearance (`montecarlo_run._sensitivities`: nothing later changes it) for
+the first `sensitivity_samples` samples (when every sample gets one, the same program gives the
+metrics and the value-only rollouts are skipped), per parameter p of the scalar vector
 below (for the two error fields, p scales the sample's error pattern, so the derivative is
 the linearized effect of that sample's errors). Reported as the mean gradient and the
 "one-sigma effect": mean gradient x standard deviation for scalar parameters, RMS of the
