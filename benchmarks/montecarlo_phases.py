@@ -104,7 +104,8 @@ def main(argv: list[str] | None = None) -> int:
     t_end, cpu_end = time.perf_counter(), _cpu()
     seconds = {}
     if out is not None and (out / "summary.json").exists():
-        seconds = json.loads((out / "summary.json").read_text())["numbers"].get("seconds", {})
+        summary = json.loads((out / "summary.json").read_text())
+        seconds = summary.get("results", {}).get("seconds", {})
 
     per_kind = {k: _union([(s, e) for kk, _, s, e in spans if kk == k]) for k in EVENTS.values()}
     per_fun = defaultdict(float)

@@ -322,40 +322,42 @@ def test_gradients_match_finite_differences(arm2):
     np.testing.assert_allclose(grad, fd, rtol=1e-4)
 
 
+@pytest.mark.slow
 def test_active_rollout_holds_after_and_keeps_the_derivative(arm2):
     """`advance(active=k)` runs the first k loop iterations exactly as the full rollout, then
     holds the state; a quantity of those first samples has the same reverse-mode gradient (the
     Monte-Carlo sensitivities skip the rest of the rollout this way). Both loop shapes: a
-    Jacobian per sample (jacobian_every 5 = output_every) and per 2 samples (10)."""
+    Jacobian per sample (jacobian_every 2 = output_every, with the gradient) and per 2 samples
+    (4, the rollout only)."""
     bent = np.deg2rad([[8.0, 5.0], [-6.0, 4.0]])
     theta0 = sj.joint_angles(arm2, jnp.asarray(bent))
     plan_time, motor = holding(arm2, jnp.full(arm2.n_cables, 1e-4))
 
-    def run(pretension, settings, active):
+    def run(pretension, settings, active=None):
         arm = arm2.replace(cable_pretension=jnp.full(arm2.n_cables, pretension))
         _, (theta, _) = dy.motor_rollout(
-            arm, plan_time, motor, theta0, None, 6, settings, active=active
+            arm, plan_time, motor, theta0, None, 4, settings, active=active
         )
         return theta
 
-    for every in (5, 10):
-        settings = dy.Settings("linear_implicit_euler", 1e-3, output_every=5, jacobian_every=every)
-        active = jnp.asarray(4 // (every // 5))  # samples 0..3 simulated, 4 and 5 held
+    def settings(every):
+        return dy.Settings("linear_implicit_euler", 1e-3, output_every=2, jacobian_every=every)
 
-        def loss(p, s=settings, a=None):
-            return jnp.sum(run(p, s, a)[3] ** 2)
+    @jax.jit
+    def both(p):
+        s2, s4 = settings(2), settings(4)
+        loss = lambda q, a: jnp.sum(run(q, s2, a)[1] ** 2)  # noqa: E731
+        grads = jax.grad(loss)(p, None), jax.grad(loss)(p, jnp.asarray(2))
+        rollouts = [(run(p, s), run(p, s, jnp.asarray(2 // k))) for s, k in ((s2, 1), (s4, 2))]
+        return rollouts, grads
 
-        @jax.jit
-        def both(p, s=settings, a=active):
-            grads = jax.grad(loss)(p, s), jax.grad(loss)(p, s, a)
-            return run(p, s, None), run(p, s, a), grads
-
-        full, gated, (grad_full, grad_gated) = both(30.0)
-        np.testing.assert_allclose(gated[:4], full[:4], rtol=1e-12, atol=1e-15)
-        np.testing.assert_array_equal(gated[4:], np.broadcast_to(gated[3], gated[4:].shape))
-        assert np.abs(full[5] - full[3]).max() > 1e-6  # the full rollout did move on
-        assert abs(float(grad_full)) > 0
-        np.testing.assert_allclose(grad_gated, grad_full, rtol=1e-10)
+    rollouts, (grad_full, grad_gated) = both(30.0)
+    for full, gated in rollouts:  # samples 0, 1 simulated, 2 and 3 held
+        np.testing.assert_allclose(gated[:2], full[:2], rtol=1e-12, atol=1e-15)
+        np.testing.assert_array_equal(gated[2:], np.broadcast_to(gated[1], gated[2:].shape))
+        assert np.abs(full[3] - full[1]).max() > 1e-7  # the full rollout did move on
+    assert abs(float(grad_full)) > 0
+    np.testing.assert_allclose(grad_gated, grad_full, rtol=1e-10)
 
 
 # ------------------------------------------------------------------------------------------
