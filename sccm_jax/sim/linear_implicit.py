@@ -159,7 +159,7 @@ def advance(
     reverse-mode derivative (a derivative that needs only the first samples costs only them;
     `studies.montecarlo_run`). The predicate must not be batched (keep `active` outside any
     vmap), or vmap turns the cond into a select that runs both branches. None: all;
-    generalized_alpha ignores it (runs all).
+    generalized_alpha and energy_midpoint ignore it (run all).
     """
     if settings.integrator == "generalized_alpha":
         carry, (theta, theta_dot, _) = _alpha_advance(arm, force_fn, carry, n_samples, settings, t0)
