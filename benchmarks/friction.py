@@ -3,6 +3,8 @@
     python benchmarks/friction.py speed          # new law vs old, same process
     python benchmarks/friction.py convergence    # h = 4, 2, 1, 0.5 ms; tool deviation, order
     python benchmarks/friction.py sigma          # Dahl presliding length: quick slit crossing
+    python benchmarks/friction.py vs             # v_s of tanh(v / v_s): quick slit crossing
+    python benchmarks/friction.py hysteresis     # loop against the rate (benchmarks/hysteresis.py)
 
 Speed: compile and wall time of the compiled 20 s rollout (`dynamics.motor_rollout`, one
 `lax.scan`), the stick-slip law with generalized-alpha against the regularized law (tanh(v / v_s))
@@ -167,55 +169,6 @@ def slit(law="stick_slip", integrator="generalized_alpha", steps="4,2,1,0.5"):
         )
 
 
-def hysteresis(periods="4,8,16"):
-    """Dynamic bend-and-return cycles of segment 0 (first segment of the paper arm, its three
-    cables; joint legs with minimum-jerk timing, motors on l(theta_plan) - l(0)) at several
-    periods: loop area of the bending angle against the pulling cable's take-up, and the
-    pulling cable's motor/anchor tension ratio against the capstan bounds
-    ``exp(+-mu sum eta)`` (sliding: on the bound; after the reversal: inside)."""
-    from sccm_jax.planning import Waypoint, plan_trajectory
-
-    from sccm_jax.model import friction
-    from sccm_jax.studies.hysteresis import leading_segments, loop_area
-
-    arm = leading_segments(sj.load_arm("configs/paper.toml"), 1)
-    amp = np.deg2rad(20.0)
-    top = np.array([[amp, 0.0]])
-    horizon = 2 * max(float(x) for x in periods.split(",")) + 2.0
-    settings = dy.Settings("generalized_alpha", 2e-3, 5, 5)
-    print(f"hysteresis, {arm.name}, 20 deg bend and back, {settings.integrator} 2 ms")
-    print(
-        "| period [s] | loop area [mm deg] | ratio/bound mid-up | ratio/bound mid-down |"
-        " max ratio/bound | min ratio/bound | failure |"
-    )
-    for period in (float(x) for x in periods.split(",")):
-        wps = [
-            Waypoint(0.0, np.zeros((1, 2))),
-            Waypoint(period / 2, top, leg="joint"),
-            Waypoint(period, np.zeros((1, 2)), leg="joint"),
-            Waypoint(horizon, np.zeros((1, 2)), leg="joint"),
-        ]
-        plan = plan_trajectory(arm, wps)
-        sim = dy.simulate_plan(arm, plan, settings, end_time=horizon, raise_on_failure=False)
-        take = -np.asarray(sim.motor)
-        y = int(np.argmax(take[np.searchsorted(sim.time, period / 2)]))
-        bend = np.degrees(
-            np.asarray(jax.vmap(lambda th: sj.segment_angles(arm, th)[0, 0])(sim.theta))
-        )
-        keep = sim.time <= period
-        area = loop_area(1e3 * take[keep, y], bend[keep])
-        wrap = np.asarray(jax.vmap(lambda th: friction.hole_wrap_angles(arm, th))(sim.theta))
-        total = float(arm.hole_mu) * wrap[:, y].sum(axis=(1, 2))
-        ratio = sim.motor_tension[:, y] / sim.anchor_tension[:, y]
-        use = np.log(ratio) / np.where(total > 0, total, np.inf)  # +1 / -1: on the bound
-        up, down = np.searchsorted(sim.time, [period / 4, 3 * period / 4])
-        print(
-            f"| {period:g} | {area:.4f} | {use[up]:+.6f} | {use[down]:+.6f} | "
-            f"{use[keep].max():+.6f} | {use[keep].min():+.6f} | {sim.failure} |",
-            flush=True,
-        )
-
-
 def sigma(values="1e-4,3e-5,1e-5,3e-6,1e-6", quick="1", h_ms=""):
     """Convergence in the Dahl presliding length sigma of the stick_slip law: the slit crossing
     (quick horizon unless quick = 0) under generalized-alpha, first contact, smallest clearance,
@@ -261,6 +214,67 @@ def sigma(values="1e-4,3e-5,1e-5,3e-6,1e-6", quick="1", h_ms=""):
         )
 
 
+def vs(
+    values="1e-3,3e-4,1e-4,3e-5,1e-5",
+    integrators="linear_implicit_euler,generalized_alpha",
+    quick="1",
+    h_ms="",
+    jacobian_every="",
+):
+    """Convergence in the regularization width v_s [m/s] of the regularized law
+    (kappa = tanh(v / v_s), `arm.sliding_velocity_scale`): the slit crossing (quick horizon
+    unless quick = 0) under each integrator and each time step of `h_ms` (comma list [ms];
+    "": the scenario's), first contact, smallest clearance, largest tool deviation, amplitude.
+    v_s is an Arm leaf, so one compiled program per (integrator, h) serves every value; the
+    plan and the start equilibrium (kappa = 0 at rest) do not depend on it. The output grid
+    stays the scenario's (20 ms), the Jacobian refresh every 20 ms unless `jacobian_every`
+    (steps) is given."""
+    import dataclasses
+
+    from sccm_jax.studies import slit as sl
+
+    arm = sj.load_arm("configs/paper.toml")
+    scenario = sl.load_scenario("configs/scenarios/slit_crossing.toml", quick=quick == "1")
+    crossing = sl.prepare_crossing(arm, scenario)
+    base = dataclasses.replace(scenario.settings, friction_law="regularized")
+    steps = [float(x) * 1e-3 for x in h_ms.split(",")] if h_ms else [base.time_step]
+    print(
+        f"slit crossing ({'quick' if quick == '1' else 'full'}), regularized law, "
+        f"config v_s = {float(arm.sliding_velocity_scale):g} m/s"
+    )
+    print(
+        f"Jacobian every {jacobian_every or '20 ms'}\n"
+        "| integrator | h [ms] | v_s [m/s] | first contact [s] | smallest clearance [mm] "
+        "| max deviation [mm] | amplitude [mm] | failure | (compile +) wall [s] |"
+    )
+    for name in integrators.split(","):
+        for h in steps:
+            every = int(round(base.output_dt / h))
+            jac = int(jacobian_every) if jacobian_every else every
+            s = dataclasses.replace(
+                base, integrator=name, time_step=h, output_every=every, jacobian_every=jac
+            )
+            f = jax.jit(sl.crossing_sample, static_argnames="settings")
+            for v in values.split(","):
+                t0 = time.perf_counter()
+                a = arm.replace(sliding_velocity_scale=jnp.asarray(float(v)))
+                m = jax.tree.map(np.asarray, f(a, crossing, settings=s))
+                w = time.perf_counter() - t0
+                print(
+                    f"| {name} | {1e3 * h:g} | {v} | {float(m.first_contact_time):.3f} | "
+                    f"{1e3 * float(m.min_clearance):.4f} | {1e3 * float(m.max_deviation):.4f} | "
+                    f"{1e3 * float(m.amplitude):.4f} | {dy.FAILURES[int(m.failure)]} | {w:.0f} |",
+                    flush=True,
+                )
+
+
+def hysteresis(*args):
+    """The hysteresis-rate study: `benchmarks/hysteresis.py` (its docstring)."""
+    from benchmarks.hysteresis import hysteresis as study
+
+    study(*args)
+
+
 if __name__ == "__main__":
     what = sys.argv[1] if len(sys.argv) > 1 else "speed"
     {
@@ -269,4 +283,5 @@ if __name__ == "__main__":
         "slit": slit,
         "hysteresis": hysteresis,
         "sigma": sigma,
+        "vs": vs,
     }[what](*sys.argv[2:])

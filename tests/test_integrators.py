@@ -94,28 +94,21 @@ def test_energy_is_conserved_without_slack(arm2, rng):
     assert drift < 5e-4
 
 
-_NOT_MET = (
-    "issue 14 energy target not met: the trapezoidal rule (rho_inf = 1) is not energy-consistent "
-    "for the nonlinear cable/chain forces at 3 deg; 0.81 % in 1 s at 1 ms, 28 % in 20 s at "
-    "0.25 ms; the same without any slack cable (docs/dynamics.md)"
+# The issue 14 energy target (rho_inf = 1 arm, 3 deg kick, linkage cables going slack: drift
+# <= 0.5 % over 20 s) is met by integrator "energy_midpoint" (tests/test_energy_midpoint.py), not
+# by generalized-alpha rho_inf = 1: the record of that method is the strict xfail below.
+@pytest.mark.slow  # generalized-alpha compile + 1000 steps
+@pytest.mark.xfail(
+    strict=True,
+    reason="generalized-alpha rho_inf = 1 misses the issue 14 energy target: the trapezoidal rule "
+    "is not energy-consistent for the nonlinear cable/chain forces; 0.81 % in 1 s at 1 ms, 28 % in "
+    "20 s at 0.25 ms (docs/dynamics.md); energy_midpoint meets it",
 )
-
-
-@pytest.mark.xfail(strict=True, reason=_NOT_MET)
-def test_energy_is_conserved_through_slack_linkage_cables(arm2, rng):
-    """The issue's target on the default-run horizon: rho_inf = 1, 1 s at 1 ms, linkage cables
-    going slack and taut again: within 0.5 % of the vibration energy. Measured 0.81 %."""
+def test_generalized_alpha_conserves_energy_through_slack_linkage_cables(arm2, rng):
+    """rho_inf = 1, 1 s at 1 ms, linkage cables going slack and taut again: within 0.5 % of the
+    vibration energy. Measured 0.81 %."""
     drift, _, theta = energy_drift(arm2, rng, 1.0, 1e-3)
     assert float(slack_share(frictionless(arm2), jnp.asarray(theta))) > 0.01  # slack occurs
-    assert drift < 5e-3
-
-
-@pytest.mark.slow  # 20 s at 0.25 ms: 80 000 steps
-@pytest.mark.xfail(strict=True, reason=_NOT_MET)
-def test_energy_is_conserved_through_slack_over_20_s(arm2, rng):
-    """The issue's target as stated: 20 s, within 0.5 %, at a step (0.25 ms, omega_max h = 1)
-    that resolves every mode. Measured 28 % (energy grows: benchmarks/integrators.py energy)."""
-    drift, _, _ = energy_drift(arm2, rng, 20.0, 2.5e-4)
     assert drift < 5e-3
 
 
@@ -132,8 +125,10 @@ def test_numerical_dissipation_grows_as_rho_inf_falls(arm2, rng):
 
 def low_mode_release(arm, rng, amplitude_deg):
     """Released at rest from the bent equilibrium displaced along its two lowest modes only
-    (largest joint offset `amplitude_deg`): every excited mode is resolved by the steps below
-    (omega h <= 0.2 at 4 ms), which a segment kick is not (it excites the 670 Hz mode)."""
+    (largest joint offset `amplitude_deg`): at small amplitude (0.1-0.3 deg, cables taut) every
+    excited mode is resolved by the steps below (omega h <= 0.2 at 4 ms), which a segment kick
+    is not (it excites the 670 Hz mode). At 1 deg the linkage cables go slack and 12 % of the
+    energy moves to the 263-272 rad/s modes: not resolved (docs/dynamics.md)."""
     theta0, motor, _ = released(arm, rng, 0.0, 0.0)
     force = lambda th: cables.cable_forces(arm, th, jnp.zeros_like(th), motor)  # noqa: E731
     stiffness = -jax.jacfwd(force)(theta0)
