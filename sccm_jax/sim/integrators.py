@@ -240,7 +240,7 @@ def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refres
     root = qdd - dq  # the pending correction applied
 
     def tangent_solve(linear, b):  # the exact Jacobian dr/dq_dd at the root (2N linear calls)
-        return jnp.linalg.solve(jax.jacfwd(linear)(b), b)
+        return linalg.solve(jax.jacfwd(linear)(b), b)
 
     # implicit-function derivative of r(carry, q_dd) = 0 in the carry and in what the residual
     # closes over (arm, motor), with the exact Jacobian at the root (the iterations' matrix is
