@@ -182,8 +182,8 @@ def hysteresis(periods="4,8,16"):
     amp = np.deg2rad(20.0)
     top = np.array([[amp, 0.0]])
     horizon = 2 * max(float(x) for x in periods.split(",")) + 2.0
-    settings = dy.Settings("generalized_alpha", 2e-3, 5, 5)
-    print(f"hysteresis, {arm.name}, 20 deg bend and back, {settings.integrator} 2 ms")
+    settings = dy.Settings("generalized_alpha", 2e-3, 5, 5, friction_law="stick_slip")
+    print(f"hysteresis, {arm.name}, 20 deg bend and back, {settings.integrator} 2 ms, stick_slip")
     print(
         "| period [s] | loop area [mm deg] | ratio/bound mid-up | ratio/bound mid-down |"
         " max ratio/bound | min ratio/bound | failure |"

@@ -363,8 +363,10 @@ def test_settings_validation():
         dy.Settings("linear_implicit_euler", friction_law="stick_slip")
     with pytest.raises(InputError, match="rho_inf"):
         dy.Settings(rho_inf=1.5)
-    assert dy.Settings("generalized_alpha").friction_law == "stick_slip"
-    assert dy.Settings().friction_law == "regularized"
+    # the friction-law default does not depend on the integrator
+    for integrator in dy.INTEGRATORS:
+        assert dy.Settings(integrator).friction_law == dy.DEFAULT_FRICTION_LAW == "regularized"
+    assert dy.Settings("generalized_alpha", friction_law="stick_slip").friction_law == "stick_slip"
 
 
 def test_sccm_simulate_writes_series_summary_and_figures(arm2, tmp_path, capsys):

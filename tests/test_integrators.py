@@ -186,7 +186,9 @@ def test_gradients_through_a_stick_slip_rollout_match_finite_differences(arm2):
     """d(tracking loss)/d(pretension, mu, motor knot) through 40 ms of the stick-slip law."""
     bent = np.deg2rad([[8.0, 5.0], [-6.0, 4.0]])
     plan = plan_trajectory(arm2, [Waypoint(0.0, bent), Waypoint(0.3, 1.5 * bent, leg="joint")])
-    settings = dy.Settings("generalized_alpha", 1e-3, 5, newton_tol=1e-12)
+    settings = dy.Settings(
+        "generalized_alpha", 1e-3, 5, friction_law="stick_slip", newton_tol=1e-12
+    )
     n = 8
     bump = jnp.zeros_like(plan.motor).at[2:5, 1].set(1.0)
     times = settings.output_dt * jnp.arange(1, n + 1)
@@ -221,7 +223,7 @@ def test_gradients_through_a_stick_slip_rollout_match_finite_differences(arm2):
 def hold_run(arm, seconds):
     bent = np.deg2rad([[12.0, 0.0], [0.0, 0.0]])
     plan = plan_trajectory(arm, [Waypoint(0.0, np.zeros((2, 2))), Waypoint(1.0, bent, leg="joint")])
-    s = dy.Settings("generalized_alpha", 2e-3, 5, jacobian_every=5)
+    s = dy.Settings("generalized_alpha", 2e-3, 5, jacobian_every=5, friction_law="stick_slip")
     sim = dy.simulate_plan(arm, plan, s, end_time=1.0 + seconds)
     return sim
 

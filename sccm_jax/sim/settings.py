@@ -23,7 +23,9 @@ INTEGRATORS: dict[str, float | None] = {
 }
 DEFAULT_INTEGRATOR = "linear_implicit_euler"  # measured choice, docs/dynamics.md
 FRICTION_LAWS = ("stick_slip", "regularized")  # model.stick_slip / cables.cable_forces
-DEFAULT_FRICTION_LAW = "stick_slip"  # the law of generalized_alpha (docs/dynamics.md)
+# the friction law when none is named, for every integrator (stick_slip: ~40x slower per step,
+# docs/dynamics.md "Defaults")
+DEFAULT_FRICTION_LAW = "regularized"
 
 # failure codes of `Carry.failure`
 FAILURES = {
@@ -48,8 +50,8 @@ class Settings:
     O(windows x state) instead of every intermediate of every step); unroll: steps per loop
     iteration of the innermost `lax.scan` (same arithmetic, longer compile; measured no faster
     on the CPU or an H100, docs/performance.md, hence 1). friction_law: "stick_slip" (hole
-    slip states, generalized_alpha only) or "regularized" (kappa = tanh(v / v_s)); None: the
-    former for generalized_alpha, the latter for the other integrators; rho_inf:
+    slip states, generalized_alpha only) or "regularized" (kappa = tanh(v / v_s)); None:
+    `DEFAULT_FRICTION_LAW` whatever the integrator; rho_inf:
     generalized-alpha spectral radius at infinite frequency in [0, 1] (1: no numerical
     dissipation); newton_tol: generalized-alpha Newton tolerance on the angle correction [rad];
     newton_max_iter: iterations after which a step counts as failed; presliding_length: Dahl
@@ -79,9 +81,8 @@ class Settings:
             raise InputError(
                 "integrator", f"must be one of {list(INTEGRATORS)}, got {self.integrator!r}"
             )
-        if self.friction_law is None:  # the law each integrator supports best
-            law = DEFAULT_FRICTION_LAW if self.integrator == "generalized_alpha" else "regularized"
-            object.__setattr__(self, "friction_law", law)
+        if self.friction_law is None:  # the default law, independent of the integrator
+            object.__setattr__(self, "friction_law", DEFAULT_FRICTION_LAW)
         if self.friction_law not in FRICTION_LAWS:
             raise InputError(
                 "friction_law", f"must be one of {list(FRICTION_LAWS)}, got {self.friction_law!r}"
