@@ -1,5 +1,6 @@
 """The default integrator, measured (issue 14, "the default is the measured best choice").
 
+    python benchmarks/defaults.py speed [repeats]             # 20 s paper trajectory, 2 ms
     python benchmarks/defaults.py paper [steps_ms] [hold_s]   # paper trajectory, both schemes
     python benchmarks/defaults.py slit [steps_ms] [quick]     # slit crossing, both schemes
 
@@ -8,13 +9,16 @@ friction law in both, in one process (ratios count, absolute times hang on the s
 load, printed at the start and the end), against a fine-step reference (generalized-alpha,
 h = 0.5 ms).
 
-paper: the 20 s paper trajectory (configs/scenarios/paper_trajectory.toml; Jacobian refreshed
-every 50 ms, output every 10 ms): compile and wall time of the compiled 20 s rollout at 2 ms
-(`friction.run`), then the rollout to 20 s + `hold_s` (motors hold after the plan's end) at each
-step of `steps_ms`: largest |theta - plan|, largest tool deviation from the planned tool, the
-residual vibration after the stop (half the peak-to-peak of the tool centre's distance from its
-last sample over the hold, largest over x, y, z) and the error against the reference (largest
-|theta - theta_ref| and |tool - tool_ref| over the horizon).
+speed: compile time of each scheme's 20 s rollout at 2 ms, then the compiled rollouts run in
+turn `repeats` times (the load drifts; the smallest wall of each is printed with the others).
+
+paper: the paper trajectory (configs/scenarios/paper_trajectory.toml) rolled out to 20 s +
+`hold_s` (motors hold after the plan's end) at each step of `steps_ms` (output every 20 ms,
+Jacobian every 40 ms: a grid every step fits): largest |theta - plan|, largest tool deviation
+from the planned tool, the residual vibration after the stop (half the peak-to-peak of the
+tool centre's distance from its last sample over the hold, largest over x, y, z), the error
+against the reference (largest |theta - theta_ref| and |tool - tool_ref| over the horizon) and
+the wall time of each rollout (compile excluded).
 
 slit: the slit crossing (`[quick]` variant unless quick = 0; output and Jacobian every 20 ms):
 compile and wall of `crossing_sample`, oscillation amplitude and largest deviation after entry,
@@ -41,6 +45,7 @@ from benchmarks import friction as friction_bench  # noqa: E402
 
 SCHEMES = ("linear_implicit_euler", "generalized_alpha")
 REFERENCE_MS = 0.5
+OUT_S = 0.02  # output grid of the accuracy runs [s] (the Jacobian is refreshed every 2 samples)
 CHOSEN = ("integrator", "time_step", "output_every", "jacobian_every", "friction_law", "rho_inf")
 
 
@@ -56,39 +61,56 @@ def load() -> str:
     return "load average " + " ".join(f"{x:.1f}" for x in os.getloadavg())
 
 
+def speed(repeats="3"):
+    arm, _, plan = friction_bench.setup()
+    args = (arm, plan.motor, plan.joint_angles[0])
+    print(f"paper trajectory 20 s, h = 2 ms, regularized law; {load()}", flush=True)
+    exes, walls = {}, {}
+    for name in SCHEMES:
+        s = settings(name, 2.0)
+        n = int(round(20.0 / s.output_dt))
+
+        def f(arm, motor, theta0, s=s, n=n):
+            return dy.motor_rollout(arm, plan.time, motor, theta0, None, n, s)
+
+        t0 = time.perf_counter()
+        exes[name] = jax.jit(f).lower(*args).compile()
+        print(f"  {name}: compile {time.perf_counter() - t0:.1f} s; {load()}", flush=True)
+    for _ in range(int(repeats)):
+        for name, exe in exes.items():
+            t0 = time.perf_counter()
+            carry, _ = jax.block_until_ready(exe(*args))
+            walls.setdefault(name, []).append(time.perf_counter() - t0)
+            print(
+                f"  {name}: wall {walls[name][-1]:.2f} s, failure "
+                f"{dy.FAILURES[int(carry.failure)]}; {load()}",
+                flush=True,
+            )
+    best = {k: min(v) for k, v in walls.items()}
+    for k, v in walls.items():
+        print(f"| {k} | {' / '.join(f'{w:.2f}' for w in v)} | {best[k]:.2f} | {best[k] / 10:.3f} |")
+    print(f"best-of ratio {best[SCHEMES[1]] / best[SCHEMES[0]]:.2f}")
+
+
 def paper(steps_ms="4,2,1", hold_s="3"):
     arm, _, plan = friction_bench.setup()
     hold = float(hold_s)
-    print(f"paper trajectory, regularized law, rho_inf 0.8; {load()}", flush=True)
-    print("| integrator | compile [s] | wall 20 s [s] | ms/step | failure |")
-    walls = {}
-    for name in SCHEMES:
-        s = settings(name, 2.0)
-        _, carry, c, w, steps = friction_bench.run(arm, plan, s, 20.0)
-        walls[name] = w
-        print(
-            f"| {name} | {c:.1f} | {w:.2f} | {w / steps * 1e3:.3f} | "
-            f"{dy.FAILURES[int(carry.failure)]} |",
-            flush=True,
-        )
-    print(
-        "wall ratio generalized_alpha / linear_implicit_euler "
-        f"{walls[SCHEMES[1]] / walls[SCHEMES[0]]:.2f}"
-    )
-
     end = 20.0 + hold
     runs = {}
     for name, h_ms in [("generalized_alpha", REFERENCE_MS)] + [
         (n, float(h)) for h in steps_ms.split(",") for n in SCHEMES
     ]:
-        theta, carry, c, w, steps = friction_bench.run(arm, plan, settings(name, h_ms), end)
+        s = settings(name, h_ms, OUT_S, 2 * OUT_S)
+        theta, carry, c, w, steps = friction_bench.run(arm, plan, s, end)
         runs[name, h_ms] = (theta, w, steps, dy.FAILURES[int(carry.failure)])
+        print(f"  {name} {h_ms:g} ms: compile {c:.0f} s, wall {w:.1f} s; {load()}", flush=True)
     ref = runs["generalized_alpha", REFERENCE_MS][0]
     n = ref.shape[0]
-    planned = np.asarray(plan.joint_angles)[np.minimum(np.arange(1, n + 1), len(plan.time) - 1)]
+    knots = np.rint(OUT_S * np.arange(1, n + 1) / float(plan.time[1] - plan.time[0])).astype(int)
+    planned = np.asarray(plan.joint_angles)[np.minimum(knots, len(plan.time) - 1)]
     tool_plan = friction_bench.tool_track(arm, planned)
     tool_ref = friction_bench.tool_track(arm, ref)
-    after = np.arange(1, n + 1) * 0.01 > 20.0 + 1e-9
+    after = np.arange(1, n + 1) * OUT_S > 20.0 + 1e-9
     print(
         f"\nrollout to {end:g} s (hold {hold:g} s), reference generalized_alpha "
         f"{REFERENCE_MS:g} ms; {load()}"
@@ -167,4 +189,4 @@ def slit(steps_ms="5,2", quick="1"):
 
 if __name__ == "__main__":
     what = sys.argv[1] if len(sys.argv) > 1 else "paper"
-    {"paper": paper, "slit": slit}[what](*sys.argv[2:])
+    {"speed": speed, "paper": paper, "slit": slit}[what](*sys.argv[2:])

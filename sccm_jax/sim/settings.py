@@ -21,7 +21,10 @@ INTEGRATORS: dict[str, float | None] = {
     "linear_implicit_midpoint": 0.5,
     "generalized_alpha": None,  # sim.integrators (dispatched before gamma is used)
 }
-DEFAULT_INTEGRATOR = "linear_implicit_euler"  # measured choice, docs/dynamics.md
+# measured choice (docs/dynamics.md "Defaults"): second order, keeps the resolved vibrations
+# (rho_inf 0.8 damps only the unresolved cable modes); the implicit Euler removes 98.8 % of a
+# resolved vibration's energy in 1 s at 2 ms
+DEFAULT_INTEGRATOR = "generalized_alpha"
 FRICTION_LAWS = ("stick_slip", "regularized")  # model.stick_slip / cables.cable_forces
 # the friction law when none is named, for every integrator (stick_slip: ~40x slower per step,
 # docs/dynamics.md "Defaults")
