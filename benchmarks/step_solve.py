@@ -23,6 +23,7 @@ processes hits them alike.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import time
 from pathlib import Path
@@ -62,7 +63,8 @@ def main(argv=None) -> int:
 
     scenario = load_scenario("configs/scenarios/paper_trajectory.toml")
     arm = scenario.arm_for(sj.load_arm("configs/paper.toml"))
-    settings = scenario.settings
+    # the linearly implicit step (`dy.step`), not the scenario's generalized_alpha
+    settings = dataclasses.replace(scenario.settings, integrator="linear_implicit_euler")
     h = settings.time_step
     plan_time = jnp.array([0.0, 100.0])
 

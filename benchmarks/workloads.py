@@ -232,7 +232,11 @@ def trajectory(case: dict) -> Iterator[dict]:
     for batch in case["batches"]:
         thetas = jnp.broadcast_to(plan.joint_angles[0], (batch, 2 * arm.n_joints))
         for unroll in case.get("unroll", [1]):
-            settings = dataclasses.replace(scenario.settings, unroll=unroll)
+            # the implicit Euler of the earlier GPU rows (rollout_rows starts from
+            # `initial_carry`; the scenario's generalized_alpha needs `start_carry`)
+            settings = dataclasses.replace(
+                scenario.settings, integrator="linear_implicit_euler", unroll=unroll
+            )
             variant = f"implicit Euler 2 ms, unroll {unroll}"
             pretension = _pretensions(arm, batch)
             yield rollout_rows(
@@ -456,7 +460,8 @@ def profile(case: dict) -> Iterator[dict]:
     theta = jnp.asarray(rng.uniform(-0.05, 0.05, (batch, 2 * arm.n_joints)))
     theta_dot = jnp.asarray(rng.uniform(-0.05, 0.05, (batch, 2 * arm.n_joints)))
     motor = jnp.asarray(rng.uniform(-1e-3, 1e-3, (batch, arm.n_cables)))
-    settings = scenario.settings
+    # the linearly implicit step is what is profiled (`dy.step`), not the scenario's integrator
+    settings = dataclasses.replace(scenario.settings, integrator="linear_implicit_euler")
     plan_time = jnp.array([0.0, 100.0])
 
     def force_fn(th, td, m):
