@@ -215,7 +215,7 @@ def test_energy_never_increases_with_friction_or_damping(arm2, rng, dissipation,
 # slow order test
 @pytest.mark.slow
 def test_halving_the_step_converges(arm2):
-    """Small scenario (friction, damping, tool), default integrator (implicit Euler): the joint
+    """Small scenario (friction, damping, tool), the implicit Euler (the scenario's): the joint
     trajectories at 1 ms and 0.5 ms differ by less than 5e-4 rad (0.6% of the 0.09 rad motion;
     measured 3.5e-4), and by less than 0.7 times the 2 ms - 1 ms difference (measured 6.8e-4:
     first order)."""
