@@ -2,6 +2,7 @@
 check for paper numbers no study filled, and the assumed values of the paper config."""
 
 import base64
+import dataclasses
 import html
 import json
 import re
@@ -17,13 +18,32 @@ from sccm_jax.studies import paper
 from sccm_jax.studies.base import PaperStudy, paper_row
 
 
-def test_quick_report_on_a_reduced_arm(tmp_path):
+def _on_implicit_euler(load):
+    """A scenario loader whose scenarios integrate with the implicit Euler."""
+
+    def loader(path):
+        sc = load(path)
+        return dataclasses.replace(
+            sc, settings=dataclasses.replace(sc.settings, integrator="linear_implicit_euler")
+        )
+
+    return loader
+
+
+def test_quick_report_on_a_reduced_arm(tmp_path, monkeypatch):
     """Every study runs on a reduced arm and fills every paper row, with its figures.
 
     The reduced arm keeps the 5 segments but has 2 joints each (10 instead of 30): a 2-segment
     constant-curvature arm has 4 DOF, fewer than the 5 constraints of the slit approach (end
     point and end axis on the line), so the slit study cannot run on it.
+
+    Not a test of the integrator: the trajectory study runs on the implicit Euler, the cheaper
+    scheme (the shipped scenario names generalized_alpha, whose rollout compiles ~1.8x longer;
+    docs/dynamics.md "Defaults").
     """
+    from sccm_jax.studies import trajectory
+
+    monkeypatch.setattr(trajectory, "load_scenario", _on_implicit_euler(trajectory.load_scenario))
     cfg, out = tmp_path / "small.toml", tmp_path / "out"
     cfg.write_text(tomli_w.dumps(small_dict(5, 2)))
     rc = main(["reproduce", "--quick", "--config", str(cfg), "--out", str(out)])
