@@ -143,16 +143,9 @@ def _rollout(arm, plan, settings, n, autodiff):
     return int(carry.failure), np.asarray(theta)
 
 
-@pytest.mark.slow  # four generalized-alpha compiles (minutes on the loaded 2 cores)
-def test_rollout_with_closed_form_matrix_equals_the_forward_mode_one():
-    """2 x 2 arm, 12 deg bend in 0.5 s then the motors stop (stick/slip switches, holding),
-    1 s: the closed-form iteration matrix gives the rollout of the jacfwd one to the Newton
-    tolerance: their difference is no larger than the jacfwd rollout moves when the
-    tolerance is tightened 100 times (and below 1e-9 rad)."""
-    arm = sj.arm_from_dict(small_dict(2, 2), source="small")
-    bent = np.deg2rad([[12.0, 0.0], [0.0, 0.0]])
-    wps = [Waypoint(0.0, np.zeros((2, 2))), Waypoint(0.5, bent, leg="joint")]
-    plan = plan_trajectory(arm, wps)
+def _assert_closed_form_rollout_matches(arm, plan, n_samples):
+    """The closed-form-matrix rollout against the forward-mode one, within the band that the
+    forward-mode rollout itself moves when the Newton tolerance is tightened (and < 1e-9 rad)."""
     s = dy.Settings("generalized_alpha", 2e-3, 5, 25, friction_law="stick_slip")
     tight = dy.Settings(
         "generalized_alpha",
@@ -163,12 +156,25 @@ def test_rollout_with_closed_form_matrix_equals_the_forward_mode_one():
         newton_tol=1e-11,
         newton_max_iter=60,
     )
-    fail_new, new = _rollout(arm, plan, s, 100, autodiff=False)
-    fail_old, old = _rollout(arm, plan, s, 100, autodiff=True)
-    fail_ref, ref = _rollout(arm, plan, tight, 100, autodiff=True)
+    fail_new, new = _rollout(arm, plan, s, n_samples, autodiff=False)
+    fail_old, old = _rollout(arm, plan, s, n_samples, autodiff=True)
+    fail_ref, ref = _rollout(arm, plan, tight, n_samples, autodiff=True)
     assert fail_new == fail_old == fail_ref == 0
     diff, band = np.abs(new - old).max(), np.abs(old - ref).max()
     assert diff <= max(band, 1e-12) and diff < 1e-9, (diff, band)
+
+
+@pytest.mark.slow  # four generalized-alpha compiles (minutes on the loaded 2 cores)
+def test_rollout_with_closed_form_matrix_equals_the_forward_mode_one():
+    """2 x 2 arm, 12 deg bend in 0.5 s then the motors stop (stick/slip switches, holding),
+    1 s: the closed-form iteration matrix gives the rollout of the jacfwd one to the Newton
+    tolerance: their difference is no larger than the jacfwd rollout moves when the
+    tolerance is tightened 100 times (and below 1e-9 rad)."""
+    arm = sj.arm_from_dict(small_dict(2, 2), source="small")
+    bent = np.deg2rad([[12.0, 0.0], [0.0, 0.0]])
+    wps = [Waypoint(0.0, np.zeros((2, 2))), Waypoint(0.5, bent, leg="joint")]
+    plan = plan_trajectory(arm, wps)
+    _assert_closed_form_rollout_matches(arm, plan, 100)
 
 
 @pytest.mark.slow  # three paper-arm generalized-alpha compiles (minutes)
@@ -180,19 +186,4 @@ def test_paper_arm_rollout_with_closed_form_matrix_equals_the_forward_mode_one()
     scenario = load_scenario("configs/scenarios/paper_trajectory.toml")
     arm = scenario.arm_for(arm)
     plan = dy.plan_scenario(arm, scenario)
-    s = dy.Settings("generalized_alpha", 2e-3, 5, 25, friction_law="stick_slip")
-    tight = dy.Settings(
-        "generalized_alpha",
-        2e-3,
-        5,
-        25,
-        friction_law="stick_slip",
-        newton_tol=1e-11,
-        newton_max_iter=60,
-    )
-    fail_new, new = _rollout(arm, plan, s, 20, autodiff=False)
-    fail_old, old = _rollout(arm, plan, s, 20, autodiff=True)
-    fail_ref, ref = _rollout(arm, plan, tight, 20, autodiff=True)
-    assert fail_new == fail_old == fail_ref == 0
-    diff, band = np.abs(new - old).max(), np.abs(old - ref).max()
-    assert diff <= max(band, 1e-12) and diff < 1e-9, (diff, band)
+    _assert_closed_form_rollout_matches(arm, plan, 20)

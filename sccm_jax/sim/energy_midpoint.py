@@ -48,6 +48,7 @@ import jax.numpy as jnp
 from sccm_jax.model import linalg
 from sccm_jax.model.arm import Arm
 from sccm_jax.model.chain import gravity_potential, mass_matrix
+from sccm_jax.sim.settings import failure_code
 
 # f(theta, theta_dot, t) -> (2N,) [N m];  V(theta, t) -> () [J]
 Force = Callable[[jax.Array, jax.Array, jax.Array], jax.Array]
@@ -187,16 +188,7 @@ def advance(arm: Arm, force_fn, carry, n_samples: int, settings, t0=0.0):
     def one(c: Carry, _):
         t = t0 + c.step * h
         theta, v, energy, ok, _ = step(arm, split, c.theta, c.theta_dot, t, settings)
-        finite = jnp.all(jnp.isfinite(theta)) & jnp.all(jnp.isfinite(v))
-        code = jnp.where(
-            ~finite,
-            1,
-            jnp.where(
-                jnp.max(jnp.abs(theta)) > settings.angle_limit,
-                2,
-                jnp.where(energy > settings.energy_limit, 3, jnp.where(ok, 0, 4)),
-            ),
-        )
+        code = failure_code(theta, v, energy, settings, ok)
         fresh = (c.failure == 0) & (code > 0)
         good = (c.failure == 0) & (code == 0)
         return Carry(

@@ -48,6 +48,7 @@ from sccm_jax.model import linalg
 from sccm_jax.model.arm import Arm
 from sccm_jax.model.chain import bias_forces, mass_matrix
 from sccm_jax.sim.planning import motor_at
+from sccm_jax.sim.settings import failure_code
 
 _HALVINGS = 6  # backtracking halvings of one Newton correction
 
@@ -270,16 +271,7 @@ def advance(
         theta, v, qdd, a, state, its, ok, energy, lu = step(
             arm, model, c, t, settings, c.lu, refresh
         )
-        finite = jnp.all(jnp.isfinite(theta)) & jnp.all(jnp.isfinite(v))
-        code = jnp.where(
-            ~finite,
-            1,
-            jnp.where(
-                jnp.max(jnp.abs(theta)) > settings.angle_limit,
-                2,
-                jnp.where(energy > settings.energy_limit, 3, jnp.where(ok, 0, 4)),
-            ),
-        )
+        code = failure_code(theta, v, energy, settings, ok)
         fresh = (c.failure == 0) & (code > 0)
         good = (c.failure == 0) & (code == 0)
 

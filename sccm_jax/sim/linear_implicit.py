@@ -59,7 +59,7 @@ from sccm_jax.model.arm import Arm
 from sccm_jax.model.cables import cable_forces, rest_lengths
 from sccm_jax.model.chain import bias_forces, mass_matrix
 from sccm_jax.sim.planning import motor_at
-from sccm_jax.sim.settings import INTEGRATORS, Settings
+from sccm_jax.sim.settings import INTEGRATORS, Settings, failure_code
 
 ForceFn = Callable[[jax.Array, jax.Array, jax.Array], jax.Array]
 
@@ -176,16 +176,7 @@ def advance(
         theta, theta_dot, energy = step(
             arm, force_fn, carry.theta, carry.theta_dot, t, settings, jacobians
         )
-        finite = jnp.all(jnp.isfinite(theta)) & jnp.all(jnp.isfinite(theta_dot))
-        code = jnp.where(
-            ~finite,
-            1,
-            jnp.where(
-                jnp.max(jnp.abs(theta)) > settings.angle_limit,
-                2,
-                jnp.where(energy > settings.energy_limit, 3, 0),
-            ),
-        )
+        code = failure_code(theta, theta_dot, energy, settings)
         fresh = (carry.failure == 0) & (code > 0)
         healthy = (carry.failure == 0) & (code == 0)
         return Carry(

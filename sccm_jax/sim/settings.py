@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import jax.numpy as jnp
 import numpy as np
 
 from sccm_jax.errors import InputError
@@ -132,3 +133,19 @@ class Settings:
     @property
     def output_dt(self) -> float:
         return self.time_step * self.output_every
+
+
+def failure_code(theta, theta_dot, energy, settings: Settings, converged=True):
+    """The `FAILURES` code of one step's end state: 1 non-finite (theta, theta_dot), 2 some
+    |theta_i| > `angle_limit` [rad], 3 kinetic `energy` > `energy_limit` [J], 4 Newton not
+    `converged`, else 0 (the first that applies, in that order)."""
+    finite = jnp.all(jnp.isfinite(theta)) & jnp.all(jnp.isfinite(theta_dot))
+    return jnp.where(
+        ~finite,
+        1,
+        jnp.where(
+            jnp.max(jnp.abs(theta)) > settings.angle_limit,
+            2,
+            jnp.where(energy > settings.energy_limit, 3, jnp.where(converged, 0, 4)),
+        ),
+    )
