@@ -36,6 +36,8 @@ GPU_SUITE = [  # in priority order: a run cut short keeps the first rows
     (120, {"workload": "kernel", "kernel": "cartesian_stiffness",
            "batches": [1, 1024, 65536, 1048576], "chunk": 65536}),
     (200, {"workload": "trajectory", "batches": [1, 1024], "seconds": 20.0, "chunk_seconds": 1.0}),
+    (200, {"workload": "trajectory", "batches": [1024], "seconds": 20.0, "chunk_seconds": 1.0,
+           "integrator": "generalized_alpha"}),
     (90, {"workload": "mujoco_c", "batches": [1024],
           "integrators": [["DISCRETE", 2e-3, 2.0], ["IMPLICITFAST", 2e-4, 0.2]]}),
     (120, {"workload": "frictionless", "batches": [1024, 4096], "seconds": 2.0,

@@ -187,7 +187,13 @@ def rollout_rows(workload, variant, arm, force_for, thetas, pretension, case, se
         a = arm if not f0 else arm.replace(cable_pretension=jnp.full(arm.n_cables, f0[0]))
         return dy.advance(a, force_for(a), carry, per_chunk, settings)[0]
 
-    carry = jax.vmap(lambda th: dy.initial_carry(th + 0.0, None))(thetas)  # own buffers
+    def start(*args):
+        *f0, th = args
+        a = arm if not f0 else arm.replace(cable_pretension=jnp.full(arm.n_cables, f0[0]))
+        return dy.start_carry(a, force_for(a), th, None, settings)
+
+    # every leaf its own buffer: the carry is donated, and leaves of equal value may share one
+    carry = jax.tree.map(jnp.copy, jax.vmap(start)(*batched, thetas))
     compile_s, wall, done, failures, note = timed_chunks(
         one, batched, carry, n_chunks, _deadline(case)
     )
@@ -218,8 +224,10 @@ def _deadline(case: dict) -> float:
 def trajectory(case: dict) -> Iterator[dict]:
     """The 20 s paper trajectory with friction (configs/scenarios/paper_trajectory.toml).
 
-    case: batches, seconds, chunk_seconds, unroll (list: one row per value), time_limit_s.
-    Rate = rollouts x simulated seconds per wall second; rollout i has its own pretension.
+    case: batches, seconds, chunk_seconds, unroll (list: one row per value), time_limit_s,
+    integrator (default linear_implicit_euler, the earlier GPU rows; "generalized_alpha" is
+    the package default, issue 14's 1024-rollout target). Rate = rollouts x simulated seconds
+    per wall second; rollout i has its own pretension.
     """
     arm = sj.load_arm(CONFIG)
     scenario = load_scenario(TRAJECTORY)
@@ -232,12 +240,10 @@ def trajectory(case: dict) -> Iterator[dict]:
     for batch in case["batches"]:
         thetas = jnp.broadcast_to(plan.joint_angles[0], (batch, 2 * arm.n_joints))
         for unroll in case.get("unroll", [1]):
-            # the implicit Euler of the earlier GPU rows (rollout_rows starts from
-            # `initial_carry`; the scenario's generalized_alpha needs `start_carry`)
-            settings = dataclasses.replace(
-                scenario.settings, integrator="linear_implicit_euler", unroll=unroll
-            )
-            variant = f"implicit Euler 2 ms, unroll {unroll}"
+            integrator = case.get("integrator", "linear_implicit_euler")
+            settings = dataclasses.replace(scenario.settings, integrator=integrator, unroll=unroll)
+            name = {"linear_implicit_euler": "implicit Euler"}.get(integrator, integrator)
+            variant = f"{name} {1e3 * settings.time_step:g} ms, unroll {unroll}"
             pretension = _pretensions(arm, batch)
             yield rollout_rows(
                 "trajectory, friction", variant, arm, force_for, thetas, pretension, case, settings

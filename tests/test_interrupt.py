@@ -134,3 +134,26 @@ def test_temporary_files_are_registered_only_while_written(tmp_path):
     with interrupt.temporary(tmp_path / "b.tmp") as p:
         assert str(p) in interrupt._pending
     assert not interrupt._pending
+
+
+def test_a_signal_after_the_command_returned_leaves_its_status():
+    """A signal while the interpreter exits (the command has returned, its files are complete)
+    is ignored: the status stays the command's (it used to be -2, killed by SIGINT, when the
+    signal came after CPython had put the default handlers back; CI, session 5)."""
+    script = (
+        "import atexit, os, signal, sys, time\n"
+        # registered before `install`, so it runs after the exit hook that `install` registers
+        "atexit.register(lambda: (os.kill(os.getpid(), signal.SIGINT), time.sleep(0.3),"
+        " os.kill(os.getpid(), signal.SIGTERM), time.sleep(0.3), print('alive')))\n"
+        "from sccm_jax.app import interrupt\n"
+        "assert interrupt.install('test')\n"
+        "sys.exit(3)\n"
+    )
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
+    done = subprocess.run(
+        [sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=60
+    )
+    assert done.returncode == 3, (done.returncode, done.stderr[-2000:])
+    assert "alive" in done.stdout
+    assert "interrupted" not in done.stderr

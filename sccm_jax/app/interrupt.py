@@ -23,10 +23,17 @@ Terminating: remove the temporary files registered by `temporary` (the atomic wr
 and ``os._exit``: no Python unwinding and no interpreter finalization, so nothing half-done
 in JAX or XLA can run or crash afterwards. Exit status: 130 for SIGINT, 143 for SIGTERM
 (128 + signal number, the shell convention). Files already complete stay as they are.
+
+After the command has returned (`atexit`, registered by `install` before JAX is imported, so it
+runs after JAX's own exit hooks), both signals are ignored: the results are complete, and the
+process exits with the command's status. Without this, a signal in the last part of
+interpreter finalization, after CPython has put back the default handlers, kills the process
+with the signal (a status of -2 to a parent) although it had finished.
 """
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import os
 import select
@@ -111,6 +118,15 @@ def _watch(read_fd: int, stop: threading.Event) -> None:
                 _terminate(signum)
 
 
+def _ignore_late_signals() -> None:
+    """At interpreter exit (the command has returned): ignore SIGINT / SIGTERM from now on."""
+    if not _state:  # uninstalled (in-process use): the caller's handlers stay
+        return
+    for s in SIGNALS:
+        with contextlib.suppress(ValueError, OSError):
+            signal.signal(s, signal.SIG_IGN)
+
+
 def installed() -> bool:
     return bool(_state)
 
@@ -142,6 +158,7 @@ def install(label: str = "sccm") -> bool:
         watcher=watcher,
     )
     watcher.start()
+    atexit.register(_ignore_late_signals)
     return True
 
 
@@ -160,6 +177,7 @@ def uninstall() -> None:
         with contextlib.suppress(OSError):
             os.close(fd)
     _state.clear()
+    atexit.unregister(_ignore_late_signals)
 
 
 def launched_as_cli() -> bool:

@@ -206,12 +206,17 @@ def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refres
     sg = jax.lax.stop_gradient
     frozen = jax.tree.map(sg, carry)
 
-    def cond(c):
+    def running(c):
         change, evals = c[2], c[5]
         return (change > settings.newton_tol) & (evals < settings.newton_max_iter)
 
-    def body(c):
-        qdd, dq, change, lu_k, halvings, evals = c
+    # Modified Newton with the matrix `lu_k` held: the inner loop stops when it converges, runs
+    # out of iterations or finds the matrix stale (`renew`, the accepted iterate's residual `r`
+    # kept); the outer loop refactors there and goes on. Two loops, not a `cond` in one: under
+    # vmap a `cond` on a per-rollout predicate runs both branches, that is a force Jacobian and
+    # an LU at every iteration of every rollout; here it runs once per refactoring round.
+    def inner_body(c):
+        qdd, dq, change, lu_k, halvings, evals, _, r_keep = c
         trial = qdd - 0.5**halvings * dq
         r, _ = residual(frozen, trial)
         dq_t = linalg.lu_solve(lu_k, r)
@@ -219,13 +224,6 @@ def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refres
         accept = (change_t < change) | (halvings >= _HALVINGS)
         stale = (change_t > 0.25 * change) | (refresh & (evals == 0))
         renew = accept & stale & (change_t > settings.newton_tol)
-
-        def refactor():
-            lu_new = iteration_matrix(arm, model, frozen, t, settings, trial)
-            dq_new = linalg.lu_solve(lu_new, r)
-            return lu_new, dq_new, angle_scale * jnp.max(jnp.abs(dq_new))
-
-        lu_k, dq_t, change_t = jax.lax.cond(renew, refactor, lambda: (lu_k, dq_t, change_t))
         return (
             jnp.where(accept, trial, qdd),
             jnp.where(accept, dq_t, dq),
@@ -233,11 +231,25 @@ def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refres
             lu_k,
             jnp.where(accept, 0, halvings + 1),
             evals + 1,
+            renew,
+            jnp.where(accept, r, r_keep),
         )
 
+    def inner(c):
+        return jax.lax.while_loop(lambda c: running(c) & ~c[6], inner_body, c)
+
+    def refactor(c):  # at the accepted iterate, whose residual is c[7]
+        qdd, _, _, _, halvings, evals, _, r = c
+        lu_new = iteration_matrix(arm, model, frozen, t, settings, qdd)
+        dq_new = linalg.lu_solve(lu_new, r)
+        change = angle_scale * jnp.max(jnp.abs(dq_new))
+        return inner((qdd, dq_new, change, lu_new, halvings, evals, jnp.asarray(False), r))
+
     q0 = frozen.acceleration
-    start = (q0, jnp.zeros_like(q0), jnp.asarray(jnp.inf), lu, jnp.asarray(0), jnp.asarray(0))
-    qdd, dq, change, lu, _, evaluations = jax.lax.while_loop(cond, body, start)
+    zero, no = jnp.asarray(0), jnp.asarray(False)
+    start = (q0, jnp.zeros_like(q0), jnp.asarray(jnp.inf), lu, zero, zero, no, jnp.zeros_like(q0))
+    c = jax.lax.while_loop(lambda c: c[6], refactor, inner(start))
+    qdd, dq, change, lu, _, evaluations, _, _ = c
     root = qdd - dq  # the pending correction applied
 
     def tangent_solve(linear, b):  # the exact Jacobian dr/dq_dd at the root (2N linear calls)
