@@ -1,11 +1,14 @@
 """Issue 14, sticking friction under generalized-alpha: holding drift and gradient checks (printed).
 
     python benchmarks/stick_slip.py hold [h_ms] [newton_tol] [rho_inf] [seconds] [every_step]
+        [hole_law] [count]
     python benchmarks/stick_slip.py gradient [law]
 
 hold: the set-up of `tests/test_stick_slip.py::hold` (2 x 2 arm, segment 0 bent by 12 deg in
-0.5 s, then the motors stop; mu = 0.309, stick_slip, cable-elastic law), Jacobian refresh every
-50 ms, samples every 10 ms. Prints the drift ``max |theta(t) - theta(end)|`` over t >= 1.5 s,
+0.5 s, then the motors stop; mu = 0.309, stick_slip, cable-elastic law, hole law "dahl" or
+"elastoplastic"), Jacobian refresh every 50 ms, samples every 10 ms; count = 1 (default):
+Newton evaluations and Jacobian refreshes per step counted by host callbacks (their cost is in
+the wall time; 0: none). Prints the drift ``max |theta(t) - theta(end)|`` over t >= 1.5 s,
 its history, the rms joint rate per window (residual vibration) and how far the hole states
 q_h move and how close they come to their bounds mu eta_h, and the peaks of the joint-rate
 power spectrum (samples every step with every_step = 1, else every 10 ms: aliased above 50 Hz).
@@ -46,7 +49,29 @@ def small_arm():
     return sj.arm_from_dict(small_dict(2, 2), source="small")
 
 
-def hold(h_ms="2", newton_tol="1e-9", rho_inf="0.8", seconds="11", every_step="0"):
+def counted(model: gi.ForceModel, counts: list[int]) -> gi.ForceModel:
+    """`model` with host callbacks counting its force (counts[0]) and Jacobian (counts[1]) calls."""
+
+    def tick(i):
+        def bump():
+            counts[i] += 1
+
+        jax.debug.callback(bump)
+
+    def force(*args):
+        tick(0)
+        return model.force(*args)
+
+    def jacobians(*args):
+        tick(1)
+        return model.jacobians(*args)
+
+    return model._replace(force=force, jacobians=jacobians)
+
+
+def hold(
+    h_ms="2", newton_tol="1e-9", rho_inf="0.8", seconds="11", every_step="0", law="dahl", count="1"
+):
     arm = small_arm()
     h, bend_s = float(h_ms) * 1e-3, 0.5
     bent = np.deg2rad([[12.0, 0.0], [0.0, 0.0]])
@@ -62,20 +87,30 @@ def hold(h_ms="2", newton_tol="1e-9", rho_inf="0.8", seconds="11", every_step="0
         friction_law="stick_slip",
         newton_tol=float(newton_tol),
         rho_inf=float(rho_inf),
+        hole_law=law,
     )
     pt, motor = jnp.asarray(plan.time), jnp.asarray(plan.motor)
-    carry = dy._start_jit(arm, pt, motor, jnp.asarray(plan.joint_angles[0]), s)
     n = int(np.ceil((bend_s + float(seconds)) / s.output_dt - 1e-9))
+    counts = [0, 0]
+
+    @jax.jit
+    def rollout(arm, theta0):
+        model = gi.cable_force_model(arm, pt, motor, "stick_slip", 0.0, s.hole_law)
+        model = counted(model, counts) if count == "1" else model
+        return gi.advance(arm, model, gi.initial_carry(arm, model, theta0, None, s), n, s)
+
     t0 = time.perf_counter()
-    carry, (th, td, state) = dy._chunk(arm, pt, motor, carry, n_samples=n, settings=s)
+    carry, (th, td, state) = rollout(arm, jnp.asarray(plan.joint_angles[0]))
     th, td, q = np.asarray(th), np.asarray(td), np.asarray(state.q)
     wall = time.perf_counter() - t0
+    steps = n * every
     bound = np.asarray(
         jax.jit(jax.vmap(lambda x: arm.hole_mu * friction.hole_wrap_angles(arm, x)))(th)
     )
     t = np.arange(1, n + 1) * s.output_dt
     failure = dy.FAILURES[int(carry.failure)]
-    print(f"h = {h_ms} ms, newton_tol = {newton_tol}, rho_inf = {rho_inf}: {failure}", end="")
+    print(f"{law}, h = {h_ms} ms, newton_tol = {newton_tol}, rho_inf = {rho_inf}: ", end="")
+    print(failure, end="")
     if failure != "none":
         print(f" at t = {float(carry.failure_time):.3f} s")
         return
@@ -83,6 +118,11 @@ def hold(h_ms="2", newton_tol="1e-9", rho_inf="0.8", seconds="11", every_step="0
     dev = np.abs(th - th[-1]).max(axis=1)
     use = np.abs(q) / np.where(bound > 0, bound, np.inf)
     print(f", drift over 1.5 s - end {dev[k:].max():.3e} rad (compile + run {wall:.0f} s)")
+    if count == "1":  # every step evaluates the force once more at its root (`integrators.step`)
+        print(
+            f"  per step: {counts[0] / steps - 1:.2f} Newton evaluations, "
+            f"{counts[1] / steps:.3f} Jacobian refreshes ({steps} steps)"
+        )
     print("  window [s] | max|theta - theta(end)| | rms theta_dot | max |q_h change|")
     for a, b in [(1.5, 2.5), (2.5, 4), (4, 6), (6, 8), (8, 10), (10, t[-1] + 1)]:
         w = (t >= a) & (t < b)

@@ -1,5 +1,5 @@
 """Capstan friction that sticks: a per-hole friction state with a rate-independent
-elastic-predictor / return-mapping update (an elastic-plastic "bristle" per hole).
+elastic-predictor / return-mapping update (a "bristle" per hole: Dahl or elasto-plastic).
 
 Eq. 30 bounds the tension ratio across every hole h of a driving cable, between the piece on
 its motor side (T_h) and the one on its anchor side (T_(h+1)), by the wrap angle eta_h:
@@ -23,13 +23,27 @@ Update from the committed state (q_n, crossing lengths l_n, motor-end tension T0
   piece compliances ``c_p = L_p / (E A)`` (`pieces`): the presliding stiffness is the cable's
   own elasticity (for the paper arm a hole traverses its whole band within about 0.1 um of
   slide), not a regularization;
-* Dahl's law ``dq/dw = (mu eta / s)(1 - q sign(w) / (mu eta))`` integrated exactly over the
-  slide, ``q = q* + (q_n - q*) exp(-|w| / s)`` (q* = +-mu eta in the direction of w), then
-  ``q = clip(q, -mu eta(theta), +mu eta(theta))``; the presliding length ``s = sigma + mu eta /
-  lambda`` [m] is the band of slide over which a hole goes from sticking to sliding: the
+* the hole law (`hole_law`, `Settings.hole_law`), with the presliding length ``s = sigma + mu
+  eta / lambda`` [m], the band of slide over which a hole goes from sticking to sliding: the
   cable-elastic ``mu eta / lambda`` (sigma = 0, the default) plus an optional sigma
   (`Settings.presliding_length`; it smooths the law for Newton but moves the results and lets
-  the arm vibrate in the presliding spring, docs/dynamics.md).
+  the arm vibrate in the presliding spring, docs/dynamics.md):
+
+  - "dahl" (the default): Dahl's law ``dq/dw = (mu eta / s)(1 - q sign(w) / (mu eta))``
+    integrated exactly over the slide, ``q = q* + (q_n - q*) exp(-|w| / s)`` (q* = +-mu eta in
+    the direction of w), then ``q = clip(q, -mu eta(theta), +mu eta(theta))``. Its stiffness
+    inside the band depends on the direction of the slide (``lambda (1 - q sign(w) / (mu
+    eta))`` at sigma = 0), so a back-and-forth slide of amplitude a moves q by about ``-2 q a /
+    s``: a residual vibration relaxes a sticking hole (a creep, docs/dynamics.md, session 5);
+  - "elastoplastic": perfect plasticity by the backward-Euler return mapping (Simo & Hughes,
+    Computational Inelasticity, 1998, Ch. 1, the frictional device; the elasto-plastic friction
+    model of Dupont et al., IEEE TAC 47(5), 2002, with the breakaway at the bound): the elastic
+    predictor ``q_trial = q_n + k w`` with the constant stiffness ``k = mu eta / s`` (= lambda
+    at sigma = 0, the initial slope of Dahl's law), then the return onto the bound ``q =
+    clip(q_trial, -mu eta(theta), +mu eta(theta))``. Inside the band the hole is elastic: a
+    slide and its reverse give back q (to the change of lambda with the committed tensions,
+    second order in the slide), so vibration inside the band cannot ratchet the holes; no new
+    parameter.
 
 Tensions: motor end ``T0 = c(k dl)`` (Eq. 31-32, one elastic cable as in `cables`), then hole
 by hole ``T_(h+1) = T_h e^(-q_h)`` (Eq. 30 with kappa mu eta = q): `cables.cable_forces` with
@@ -51,6 +65,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from sccm_jax.errors import InputError
 from sccm_jax.model.arm import Arm, driving_cable_stiffness
 from sccm_jax.model.cables import (
     CableState,
@@ -151,14 +166,25 @@ def constants(arm: Arm) -> Constants:
     return Constants(p, rest_lengths(arm), driving_cable_stiffness(arm), _beyond_compliance(arm, p))
 
 
-def hole_law(q_n, slide, bound, lam, presliding_length):
-    """Elementwise Dahl update (module docstring): ``q = q* + (q_n - q*) exp(-|w| / s)``,
-    q* = +-mu eta in the direction of the slide w [m], s = sigma + mu eta / lambda, then
-    clipped to [-mu eta, mu eta]."""
-    length = jnp.maximum(presliding_length + bound / lam, 1e-30)
-    # Dahl's law dq/dw = (mu eta / s)(1 - q sign(w) / (mu eta)), integrated exactly over w
-    target = jnp.where(slide >= 0, bound, -bound)
-    q = target + (q_n - target) * jnp.exp(-jnp.abs(slide) / length)
+HOLE_LAWS = ("dahl", "elastoplastic")  # `hole_law`, `Settings.hole_law`
+
+
+def hole_law(q_n, slide, bound, lam, presliding_length, law="dahl"):
+    """Elementwise hole update (module docstring) from q_n after the slide w [m], bound mu eta,
+    lambda [1/m], sigma [m]. law "dahl": ``q = q* + (q_n - q*) exp(-|w| / s)``, q* = +-mu eta
+    in the direction of w, s = sigma + mu eta / lambda; "elastoplastic": ``q = q_n + w mu eta /
+    s`` (= q_n + lambda w at sigma = 0). Then clipped to [-mu eta, mu eta] (the return
+    mapping)."""
+    if law == "elastoplastic":
+        safe = jnp.where(bound > 0, bound, 1.0)  # bound = 0: q is clipped to 0 anyway
+        q = q_n + slide * lam / (1.0 + presliding_length * lam / safe)  # mu eta / s, exact lam
+    elif law == "dahl":
+        length = jnp.maximum(presliding_length + bound / lam, 1e-30)
+        # Dahl's law dq/dw = (mu eta / s)(1 - q sign(w) / (mu eta)), integrated exactly over w
+        target = jnp.where(slide >= 0, bound, -bound)
+        q = target + (q_n - target) * jnp.exp(-jnp.abs(slide) / length)
+    else:
+        raise InputError("hole_law", f"must be one of {list(HOLE_LAWS)}, got {law!r}")
     return jnp.clip(q, -bound, bound)
 
 
@@ -194,19 +220,20 @@ def update(
     state: FrictionState,
     presliding_length: float = 0.0,
     consts: Constants | None = None,
+    law: str = "dahl",
 ) -> FrictionState:
-    """Dahl's law integrated exactly over the slide from the committed `state` to
-    (theta, l_m) (module docstring, `hole_law`) with the presliding length ``s_h = sigma +
+    """The hole law `law` (a `HOLE_LAWS` name, `hole_law`) over the slide from the committed
+    `state` to (theta, l_m) (module docstring) with the presliding length ``s_h = sigma +
     mu eta_h / lambda_h`` [m]: `presliding_length` sigma [m] in series with the cable's own
     elasticity (sigma = 0: the cable-elastic law alone). consts: `constants(arm)` (None:
     computed here)."""
-    return _update(arm, theta, motor, state, presliding_length, consts)[0]
+    return _update(arm, theta, motor, state, presliding_length, consts, law)[0]
 
 
-def _update(arm, theta, motor, state, presliding_length, consts):
+def _update(arm, theta, motor, state, presliding_length, consts, law):
     consts = constants(arm) if consts is None else consts
     h = holes(arm, theta, motor, state, consts)
-    q = hole_law(state.q, h.slide, h.bound, h.lam, presliding_length)
+    q = hole_law(state.q, h.slide, h.bound, h.lam, presliding_length, law)
     new = FrictionState(
         jnp.where(hole_mask(arm), q, 0.0), h.crossing, smooth_tension(arm, h.elastic)
     )
@@ -228,11 +255,13 @@ def stick_slip_forces(
     state: FrictionState,
     presliding_length: float = 0.0,
     consts: Constants | None = None,
+    law: str = "dahl",
 ) -> tuple[jax.Array, FrictionState]:
     """(2N,) generalized cable force [N m] (driving cables with sticking capstan friction,
-    linkage cables with damping, Eq. 18, 29-32) and the updated `FrictionState`: the tensions
-    of `cables.cable_forces` with ``sliding = q / (mu eta)``, the geometry computed once."""
-    new, h = _update(arm, theta, motor, state, presliding_length, consts)
+    linkage cables with damping, Eq. 18, 29-32) and the `FrictionState` updated by the hole
+    law `law` (`update`): the tensions of `cables.cable_forces` with ``sliding = q / (mu
+    eta)``, the geometry computed once."""
+    new, h = _update(arm, theta, motor, state, presliding_length, consts, law)
     positive = h.bound > 0
     kappa = jnp.where(positive, new.q / jnp.where(positive, h.bound, 1.0), 0.0)
     tension = new.motor_tension[:, None] * capstan_factors(arm, h.wrap, kappa)

@@ -5,7 +5,8 @@ The driving part of the generalized force is ``tau_j = -sum_y T_yj g_yj`` with g
 d(t1_j, t2_j) (W, N, 2) and the crossing tension ``T_yj = T0_y exp(-Q_yj)``, Q_yj the sum of
 the hole states q_p over the holes p = 0 .. 2j of cable y before crossing j (proximal hole of
 joint i: p = 2i, distal: 2i + 1). With the per-hole partials of `stick_slip.hole_law`,
-``alpha_p = dq_p / dw_p`` [1/m] (cable elasticity while sticking, 0 on the bound) and
+``alpha_p = dq_p / dw_p`` [1/m] (cable elasticity while sticking: lambda_p for the
+"elastoplastic" law, Dahl's direction-dependent slope for "dahl"; 0 on the bound) and
 ``beta_p = dq_p / d(mu eta_p)`` (1 while sliding on the bound), the chain rule through the
 kinematic slide ``w_p = -sum_(2k >= p) dl_yk + C_p dT0_y`` and ``dT0_y = a_y sum_k dl_yk``
 (a_y = k_y c'(k dl), Eq. 31) gives ``K = -d tau / d theta`` in closed form:
@@ -53,21 +54,22 @@ def stick_slip_jacobians(
     state: FrictionState,
     presliding_length: float = 0.0,
     consts: Constants | None = None,
+    law: str = "dahl",
 ) -> tuple[jax.Array, jax.Array]:
     """``K = -d tau / d theta`` [N m/rad] and ``D = -d tau / d theta_dot`` [N m s/rad], (2N, 2N),
     of `stick_slip.stick_slip_forces` at (theta, theta_dot, l_m) from the committed `state`
-    (module docstring)."""
+    under the hole law `law` (`stick_slip.HOLE_LAWS`; module docstring)."""
     consts = constants(arm) if consts is None else consts
     w, n = arm.n_cables, arm.n_joints
     h = holes(arm, theta, motor, state, consts)
     positive = hole_mask(arm) & (h.bound > 0)  # the holes whose q enters the tensions
 
-    def law(slide, bound):
-        return hole_law(state.q, slide, bound, h.lam, presliding_length)
+    def updated(slide, bound):
+        return hole_law(state.q, slide, bound, h.lam, presliding_length, law)
 
     ones = jnp.ones_like(h.slide)
-    q, alpha = jax.jvp(lambda s: law(s, h.bound), (h.slide,), (ones,))
-    beta = jax.jvp(lambda b: law(h.slide, b), (h.bound,), (ones,))[1]
+    q, alpha = jax.jvp(lambda s: updated(s, h.bound), (h.slide,), (ones,))
+    beta = jax.jvp(lambda b: updated(h.slide, b), (h.bound,), (ones,))[1]
     q, alpha, beta = (jnp.where(positive, x, 0.0) for x in (q, alpha, beta))
 
     t0, dt0 = jax.jvp(lambda e: smooth_tension(arm, e), (h.elastic,), (jnp.ones_like(h.elastic),))

@@ -73,14 +73,19 @@ def stateless(force_fn) -> ForceModel:
 
 
 def cable_force_model(
-    arm: Arm, plan_time, motor, law: str, presliding_length: float = 0.0
+    arm: Arm,
+    plan_time,
+    motor,
+    law: str,
+    presliding_length: float = 0.0,
+    hole_law: str = "dahl",
 ) -> ForceModel:
     """The cable network driven by the motor knots `motor` (K, W) at `plan_time` (K,) under
     the friction law: "stick_slip" (`stick_slip.stick_slip_forces`, slip state starting from
-    the frictionless tension distribution, Dahl presliding length `presliding_length` [m];
-    the arm-only constants computed once; closed-form Jacobians,
-    `stick_slip_tangent.stick_slip_jacobians`) or "regularized" (`cables.cable_forces`,
-    kappa = tanh(v / v_s), no state)."""
+    the frictionless tension distribution, hole law `hole_law` of `stick_slip.HOLE_LAWS`,
+    presliding length `presliding_length` [m]; the arm-only constants computed once;
+    closed-form Jacobians, `stick_slip_tangent.stick_slip_jacobians`) or "regularized"
+    (`cables.cable_forces`, kappa = tanh(v / v_s), no state)."""
     from sccm_jax.model.cables import cable_forces
     from sccm_jax.model.stick_slip import constants, relaxed_state, stick_slip_forces
     from sccm_jax.model.stick_slip_tangent import stick_slip_jacobians
@@ -88,14 +93,15 @@ def cable_force_model(
     if law == "regularized":
         return stateless(lambda th, td, t: cable_forces(arm, th, td, motor_at(plan_time, motor, t)))
     consts = constants(arm)
+    extra = (presliding_length, consts, hole_law)
 
     def force(theta, theta_dot, t, state):
         m = motor_at(plan_time, motor, t)
-        return stick_slip_forces(arm, theta, theta_dot, m, state, presliding_length, consts)
+        return stick_slip_forces(arm, theta, theta_dot, m, state, *extra)
 
     def jacobians(theta, theta_dot, t, state):
         m = motor_at(plan_time, motor, t)
-        return stick_slip_jacobians(arm, theta, theta_dot, m, state, presliding_length, consts)
+        return stick_slip_jacobians(arm, theta, theta_dot, m, state, *extra)
 
     def initial(theta0, t0):
         return relaxed_state(arm, theta0, motor_at(plan_time, motor, t0))

@@ -301,7 +301,12 @@ def cable_force_model(arm: Arm, plan_time: jax.Array, motor: jax.Array, settings
     from sccm_jax.sim import integrators
 
     return integrators.cable_force_model(
-        arm, plan_time, motor, settings.friction_law, settings.presliding_length
+        arm,
+        plan_time,
+        motor,
+        settings.friction_law,
+        settings.presliding_length,
+        settings.hole_law,
     )
 
 

@@ -14,6 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from sccm_jax.errors import InputError
+from sccm_jax.model.stick_slip import HOLE_LAWS
 
 # integrator name -> gamma of the linearly implicit scheme (None: explicit)
 INTEGRATORS: dict[str, float | None] = {
@@ -31,6 +32,7 @@ FRICTION_LAWS = ("stick_slip", "regularized")  # model.stick_slip / cables.cable
 # the friction law when none is named, for every integrator (stick_slip: ~40x slower per step,
 # docs/dynamics.md "Defaults")
 DEFAULT_FRICTION_LAW = "regularized"
+DEFAULT_HOLE_LAW = "dahl"  # the stick_slip hole update (docs/dynamics.md, session 6)
 
 # failure codes of `Carry.failure`
 FAILURES = {
@@ -65,7 +67,10 @@ class Settings:
     newton_max_iter: iterations after which a step counts as failed; presliding_length: Dahl
     presliding length sigma [m] of the stick_slip law in series with the cable's elasticity
     (`stick_slip.update`; 0: the cable-elastic law; larger values are cheaper but move the
-    results, docs/dynamics.md).
+    results, docs/dynamics.md); hole_law: the stick_slip law's update of a hole state, a key
+    of `stick_slip.HOLE_LAWS`: "dahl" (Dahl's law, relaxes a sticking hole under vibration)
+    or "elastoplastic" (elastic inside the bound, return mapping onto it; docs/dynamics.md
+    "Elasto-plastic hole law").
     """
 
     integrator: str = DEFAULT_INTEGRATOR
@@ -83,6 +88,7 @@ class Settings:
     newton_tol: float = 1e-9
     newton_max_iter: int = 30
     presliding_length: float = 0.0
+    hole_law: str = DEFAULT_HOLE_LAW
 
     def __post_init__(self):
         if self.integrator not in INTEGRATORS:
@@ -107,6 +113,8 @@ class Settings:
             raise InputError(
                 "presliding_length", f"must be a length >= 0 [m], got {self.presliding_length}"
             )
+        if self.hole_law not in HOLE_LAWS:
+            raise InputError("hole_law", f"must be one of {list(HOLE_LAWS)}, got {self.hole_law!r}")
         if not self.newton_tol > 0:
             raise InputError("newton_tol", f"must be positive, got {self.newton_tol}")
         if not (isinstance(self.newton_max_iter, int) and self.newton_max_iter >= 1):
