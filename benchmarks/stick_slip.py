@@ -1,12 +1,12 @@
 """Issue 14, sticking friction under generalized-alpha: holding drift and gradient checks (printed).
 
     python benchmarks/stick_slip.py hold [h_ms] [newton_tol] [rho_inf] [seconds] [every_step]
-        [hole_law] [count]
+        [hole_law] [breakaway] [count]
     python benchmarks/stick_slip.py gradient [law]
 
 hold: the set-up of `tests/test_stick_slip.py::hold` (2 x 2 arm, segment 0 bent by 12 deg in
 0.5 s, then the motors stop; mu = 0.309, stick_slip, cable-elastic law, hole law "dahl" or
-"elastoplastic"), Jacobian refresh every 50 ms, samples every 10 ms; count = 1 (default):
+"elastoplastic" with its breakaway share), Jacobian refresh every 50 ms, samples every 10 ms; count = 1 (default):
 Newton evaluations and Jacobian refreshes per step counted by host callbacks (their cost is in
 the wall time; 0: none). Prints the drift ``max |theta(t) - theta(end)|`` over t >= 1.5 s,
 its history, the rms joint rate per window (residual vibration) and how far the hole states
@@ -70,7 +70,14 @@ def counted(model: gi.ForceModel, counts: list[int]) -> gi.ForceModel:
 
 
 def hold(
-    h_ms="2", newton_tol="1e-9", rho_inf="0.8", seconds="11", every_step="0", law="dahl", count="1"
+    h_ms="2",
+    newton_tol="1e-9",
+    rho_inf="0.8",
+    seconds="11",
+    every_step="0",
+    law="dahl",
+    breakaway="1",
+    count="1",
 ):
     arm = small_arm()
     h, bend_s = float(h_ms) * 1e-3, 0.5
@@ -88,6 +95,7 @@ def hold(
         newton_tol=float(newton_tol),
         rho_inf=float(rho_inf),
         hole_law=law,
+        breakaway=float(breakaway),
     )
     pt, motor = jnp.asarray(plan.time), jnp.asarray(plan.motor)
     n = int(np.ceil((bend_s + float(seconds)) / s.output_dt - 1e-9))
@@ -95,7 +103,7 @@ def hold(
 
     @jax.jit
     def rollout(arm, theta0):
-        model = gi.cable_force_model(arm, pt, motor, "stick_slip", 0.0, s.hole_law)
+        model = gi.cable_force_model(arm, pt, motor, "stick_slip", 0.0, law, s.breakaway)
         model = counted(model, counts) if count == "1" else model
         return gi.advance(arm, model, gi.initial_carry(arm, model, theta0, None, s), n, s)
 
@@ -109,7 +117,7 @@ def hold(
     )
     t = np.arange(1, n + 1) * s.output_dt
     failure = dy.FAILURES[int(carry.failure)]
-    print(f"{law}, h = {h_ms} ms, newton_tol = {newton_tol}, rho_inf = {rho_inf}: ", end="")
+    print(f"{law} (breakaway {breakaway}), h = {h_ms} ms, newton_tol = {newton_tol}, rho_inf = {rho_inf}: ", end="")
     print(failure, end="")
     if failure != "none":
         print(f" at t = {float(carry.failure_time):.3f} s")

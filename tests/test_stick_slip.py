@@ -14,8 +14,8 @@ from sccm_jax.model.kinematics import crossing_lengths
 from sccm_jax.sim import rollout as dy
 from sccm_jax.sim.planning import Waypoint, motor_at, plan_trajectory
 
-forces = jax.jit(ss.stick_slip_forces)
-update = jax.jit(ss.update)
+forces = jax.jit(ss.stick_slip_forces, static_argnames="law")
+update = jax.jit(ss.update, static_argnames="law")
 
 
 @pytest.fixture(scope="module")
@@ -87,8 +87,9 @@ def test_return_mapping_is_rate_independent(small_arm, rng):
     assert inside[holes].mean() > 0.5
 
 
+@pytest.mark.parametrize("law", ss.HOLE_LAWS)
 @pytest.mark.parametrize("move", [1e-9, 1e-2])
-def test_consistent_tangent_matches_finite_differences(small_arm, rng, move):
+def test_consistent_tangent_matches_finite_differences(small_arm, rng, move, law):
     """d tau / d theta through the return mapping, sticking (1 nrad) and sliding (10 mrad)."""
     arm = small_arm
     theta, motor, state = bent_state(arm, rng)
@@ -96,7 +97,7 @@ def test_consistent_tangent_matches_finite_differences(small_arm, rng, move):
     v = jnp.zeros_like(theta)
 
     def tau(th):
-        return ss.stick_slip_forces(arm, th, v, motor, state)[0]
+        return ss.stick_slip_forces(arm, th, v, motor, state, law=law)[0]
 
     jac = jax.jit(jax.jacfwd(tau))(at)
     d = jnp.asarray(rng.normal(size=theta.shape))
@@ -133,6 +134,82 @@ def test_dahl_update_with_a_presliding_length_is_the_closed_form(one_joint_arm):
         np.testing.assert_allclose(q, expect, rtol=1e-10, atol=1e-15)
         uses.append(np.abs(q).sum())
     assert uses[0] > uses[1] > uses[2] > 0
+
+
+def test_elastoplastic_hole_law_is_elastic_inside_and_clipped_at_the_bound():
+    """Elementwise: inside the band q = q_n + lambda w exactly (sigma = 0), the stiffness mu eta /
+    s with a presliding length sigma (Dahl's initial slope); a slide and its reverse give q_n
+    back to rounding (Dahl's law moves it by ~ -2 q a / s per cycle); past the bound the return
+    mapping puts q on +-mu eta, and the slope there is 0 in w, 1 in mu eta (the tangent)."""
+    q_n = jnp.array([0.0, 0.01, -0.015, 0.019])
+    bound, lam = jnp.full(4, 0.02), jnp.array([2e5, 1e5, 3e5, 5e4])
+    a = 1e-8  # slide [m]: lambda a = 0.5e-3 .. 3e-3, inside the band
+    out = ss.hole_law(q_n, jnp.full(4, a), bound, lam, 0.0, "elastoplastic")
+    np.testing.assert_allclose(out, q_n + lam * a, rtol=1e-14, atol=0)
+    sigma = 1e-6
+    stiff = ss.hole_law(q_n, jnp.full(4, a), bound, lam, sigma, "elastoplastic") - q_n
+    np.testing.assert_allclose(stiff / a, bound / (sigma + bound / lam), rtol=1e-9)
+    for law, moved in (("elastoplastic", False), ("dahl", True)):
+        q = q_n
+        for _ in range(10):
+            q = ss.hole_law(q, jnp.full(4, a), bound, lam, 0.0, law)
+            q = ss.hole_law(q, jnp.full(4, -a), bound, lam, 0.0, law)
+        change = np.abs(np.asarray(q - q_n))
+        if moved:  # Dahl: the loaded holes relax towards 0, by > 10 % of one excursion a cycle
+            assert np.all(change[1:] > np.asarray(lam * a)[1:])
+        else:
+            assert change.max() < 1e-16
+    far = jnp.array([1e-5, -1e-5, 1e-5, -1e-5])
+    q, dq_dw = jax.jvp(
+        lambda w: ss.hole_law(q_n, w, bound, lam, 0.0, "elastoplastic"), (far,), (jnp.ones(4),)
+    )
+    np.testing.assert_array_equal(q, jnp.sign(far) * bound)
+    np.testing.assert_array_equal(dq_dw, 0.0)
+    dq_db = jax.jvp(
+        lambda b: ss.hole_law(q_n, far, b, lam, 0.0, "elastoplastic"), (bound,), (jnp.ones(4),)
+    )[1]
+    np.testing.assert_array_equal(dq_db, jnp.sign(far))
+    np.testing.assert_allclose(  # finite differences of the update inside the band
+        (
+            ss.hole_law(q_n, jnp.full(4, a + 1e-12), bound, lam, 0.0, "elastoplastic")
+            - ss.hole_law(q_n, jnp.full(4, a - 1e-12), bound, lam, 0.0, "elastoplastic")
+        )
+        / 2e-12,
+        lam,
+        rtol=1e-6,
+    )
+
+
+def test_vibration_inside_the_band_ratchets_dahl_holes_not_elastoplastic_ones(small_arm, rng):
+    """`update` on the arm: holes loaded inside their band (a 1 mrad slide, then back), then
+    10 cycles of +-10 prad about the pose. Elasto-plastic: every hole back to 1e-3 of one
+    excursion (measured 8e-5: second order, lambda follows the committed tensions); Dahl:
+    the holes move by more than one excursion (first order, measured ~10x)."""
+    arm = small_arm
+    theta, motor, start = bent_state(arm, rng, scale=0.05)
+    d = jnp.asarray(rng.normal(size=theta.shape))
+    bound = np.asarray(arm.hole_mu * friction.hole_wrap_angles(arm, theta))
+    for law in ss.HOLE_LAWS:
+        slid = update(arm, theta + 1e-3 * d, motor, start, law=law)
+        base = update(arm, theta, motor, slid, law=law)
+        inside = np.asarray(friction.hole_mask(arm)) & (np.abs(np.asarray(base.q)) < 0.99 * bound)
+        assert inside.sum() >= 4
+        excursion = np.abs(np.asarray(update(arm, theta + 1e-11 * d, motor, base, law=law).q))
+        excursion = np.abs(excursion - np.abs(np.asarray(base.q)))[inside].max()
+        state = base
+        for _ in range(10):
+            state = update(arm, theta + 1e-11 * d, motor, state, law=law)
+            state = update(arm, theta, motor, state, law=law)
+        change = np.abs(np.asarray(state.q - base.q))[inside].max()
+        if law == "elastoplastic":
+            assert change < 1e-3 * excursion, (change, excursion)
+        else:
+            assert change > excursion, (change, excursion)
+
+
+def test_hole_law_must_be_a_known_name():
+    with pytest.raises(InputError, match="hole_law"):
+        dy.Settings("generalized_alpha", friction_law="stick_slip", hole_law="coulomb")
 
 
 @pytest.mark.parametrize("bad", [-1e-6, float("nan"), float("inf")])

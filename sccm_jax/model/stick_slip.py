@@ -169,15 +169,15 @@ def constants(arm: Arm) -> Constants:
 HOLE_LAWS = ("dahl", "elastoplastic")  # `hole_law`, `Settings.hole_law`
 
 
-def hole_law(q_n, slide, bound, lam, presliding_length, law="dahl"):
+def hole_law(q_n, slide, bound, lam, presliding_length, law="dahl", breakaway=1.0):
     """Elementwise hole update (module docstring) from q_n after the slide w [m], bound mu eta,
     lambda [1/m], sigma [m]. law "dahl": ``q = q* + (q_n - q*) exp(-|w| / s)``, q* = +-mu eta
-    in the direction of w, s = sigma + mu eta / lambda; "elastoplastic": ``q = q_n + w mu eta /
-    s`` (= q_n + lambda w at sigma = 0). Then clipped to [-mu eta, mu eta] (the return
-    mapping)."""
+    in the direction of w, s = sigma + mu eta / lambda; "elastoplastic" (`_elastoplastic`):
+    ``q = q_n + w mu eta / s`` (= q_n + lambda w at sigma = 0) up to the breakaway share
+    `breakaway` of the bound, Dahl's approach beyond it. Then clipped to [-mu eta, mu eta]
+    (the return mapping)."""
     if law == "elastoplastic":
-        safe = jnp.where(bound > 0, bound, 1.0)  # bound = 0: q is clipped to 0 anyway
-        q = q_n + slide * lam / (1.0 + presliding_length * lam / safe)  # mu eta / s, exact lam
+        q = _elastoplastic(q_n, slide, bound, lam, presliding_length, breakaway)
     elif law == "dahl":
         length = jnp.maximum(presliding_length + bound / lam, 1e-30)
         # Dahl's law dq/dw = (mu eta / s)(1 - q sign(w) / (mu eta)), integrated exactly over w
@@ -186,6 +186,27 @@ def hole_law(q_n, slide, bound, lam, presliding_length, law="dahl"):
     else:
         raise InputError("hole_law", f"must be one of {list(HOLE_LAWS)}, got {law!r}")
     return jnp.clip(q, -bound, bound)
+
+
+def _elastoplastic(q_n, slide, bound, lam, presliding_length, breakaway):
+    """Elasto-plastic update with a breakaway share z (Dupont et al. 2002, single-state
+    elasto-plastic model). In the direction sigma = sign(w) of the slide, x = sigma q:
+    ``dx/du = k`` (u = |w|, k = mu eta / s, = lambda at sigma = 0) while x < z mu eta or
+    unloading, ``dx/du = k (mu eta - x) / ((1 - z) mu eta)`` (Dahl's law on the remaining band,
+    slope continuous at z mu eta) beyond, integrated exactly over u. z = 1: the pure return
+    mapping ``clip(q_n + k w)`` (elastic-perfectly plastic); below z mu eta the hole is
+    elastic (a slide and its reverse give q back), beyond it small cycles relax q towards
+    z mu eta (by at most (1 - z) mu eta)."""
+    safe = jnp.where(bound > 0, bound, 1.0)  # bound = 0: q is clipped to 0 anyway
+    k = lam / (1.0 + presliding_length * lam / safe)  # mu eta / s, exactly lambda at sigma = 0
+    sign = jnp.where(slide >= 0, 1.0, -1.0)
+    x, u = sign * q_n, jnp.abs(slide)
+    start = breakaway * bound  # where the Dahl part begins
+    elastic = x + k * u
+    length = jnp.maximum((1.0 - breakaway) * bound / k, 1e-30)  # (1 - z) s [m]
+    rest = jnp.maximum(u - jnp.maximum(start - x, 0.0) / k, 0.0)  # slide beyond z mu eta
+    dahl = bound - (bound - jnp.maximum(x, start)) * jnp.exp(-rest / length)
+    return sign * jnp.where(elastic <= start, elastic, dahl)
 
 
 class Holes(NamedTuple):
@@ -221,19 +242,20 @@ def update(
     presliding_length: float = 0.0,
     consts: Constants | None = None,
     law: str = "dahl",
+    breakaway: float = 1.0,
 ) -> FrictionState:
     """The hole law `law` (a `HOLE_LAWS` name, `hole_law`) over the slide from the committed
     `state` to (theta, l_m) (module docstring) with the presliding length ``s_h = sigma +
     mu eta_h / lambda_h`` [m]: `presliding_length` sigma [m] in series with the cable's own
-    elasticity (sigma = 0: the cable-elastic law alone). consts: `constants(arm)` (None:
-    computed here)."""
-    return _update(arm, theta, motor, state, presliding_length, consts, law)[0]
+    elasticity (sigma = 0: the cable-elastic law alone); `breakaway` the elastic share of the
+    band of the "elastoplastic" law. consts: `constants(arm)` (None: computed here)."""
+    return _update(arm, theta, motor, state, presliding_length, consts, law, breakaway)[0]
 
 
-def _update(arm, theta, motor, state, presliding_length, consts, law):
+def _update(arm, theta, motor, state, presliding_length, consts, law, breakaway):
     consts = constants(arm) if consts is None else consts
     h = holes(arm, theta, motor, state, consts)
-    q = hole_law(state.q, h.slide, h.bound, h.lam, presliding_length, law)
+    q = hole_law(state.q, h.slide, h.bound, h.lam, presliding_length, law, breakaway)
     new = FrictionState(
         jnp.where(hole_mask(arm), q, 0.0), h.crossing, smooth_tension(arm, h.elastic)
     )
@@ -256,12 +278,13 @@ def stick_slip_forces(
     presliding_length: float = 0.0,
     consts: Constants | None = None,
     law: str = "dahl",
+    breakaway: float = 1.0,
 ) -> tuple[jax.Array, FrictionState]:
     """(2N,) generalized cable force [N m] (driving cables with sticking capstan friction,
     linkage cables with damping, Eq. 18, 29-32) and the `FrictionState` updated by the hole
     law `law` (`update`): the tensions of `cables.cable_forces` with ``sliding = q / (mu
     eta)``, the geometry computed once."""
-    new, h = _update(arm, theta, motor, state, presliding_length, consts, law)
+    new, h = _update(arm, theta, motor, state, presliding_length, consts, law, breakaway)
     positive = h.bound > 0
     kappa = jnp.where(positive, new.q / jnp.where(positive, h.bound, 1.0), 0.0)
     tension = new.motor_tension[:, None] * capstan_factors(arm, h.wrap, kappa)

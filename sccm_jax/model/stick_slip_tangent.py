@@ -55,17 +55,19 @@ def stick_slip_jacobians(
     presliding_length: float = 0.0,
     consts: Constants | None = None,
     law: str = "dahl",
+    breakaway: float = 1.0,
 ) -> tuple[jax.Array, jax.Array]:
     """``K = -d tau / d theta`` [N m/rad] and ``D = -d tau / d theta_dot`` [N m s/rad], (2N, 2N),
     of `stick_slip.stick_slip_forces` at (theta, theta_dot, l_m) from the committed `state`
-    under the hole law `law` (`stick_slip.HOLE_LAWS`; module docstring)."""
+    under the hole law `law` (`stick_slip.HOLE_LAWS`, breakaway share `breakaway`; module
+    docstring)."""
     consts = constants(arm) if consts is None else consts
     w, n = arm.n_cables, arm.n_joints
     h = holes(arm, theta, motor, state, consts)
     positive = hole_mask(arm) & (h.bound > 0)  # the holes whose q enters the tensions
 
     def updated(slide, bound):
-        return hole_law(state.q, slide, bound, h.lam, presliding_length, law)
+        return hole_law(state.q, slide, bound, h.lam, presliding_length, law, breakaway)
 
     ones = jnp.ones_like(h.slide)
     q, alpha = jax.jvp(lambda s: updated(s, h.bound), (h.slide,), (ones,))

@@ -79,13 +79,15 @@ def cable_force_model(
     law: str,
     presliding_length: float = 0.0,
     hole_law: str = "dahl",
+    breakaway: float = 1.0,
 ) -> ForceModel:
     """The cable network driven by the motor knots `motor` (K, W) at `plan_time` (K,) under
     the friction law: "stick_slip" (`stick_slip.stick_slip_forces`, slip state starting from
-    the frictionless tension distribution, hole law `hole_law` of `stick_slip.HOLE_LAWS`,
-    presliding length `presliding_length` [m]; the arm-only constants computed once;
-    closed-form Jacobians, `stick_slip_tangent.stick_slip_jacobians`) or "regularized"
-    (`cables.cable_forces`, kappa = tanh(v / v_s), no state)."""
+    the frictionless tension distribution, hole law `hole_law` of `stick_slip.HOLE_LAWS` with
+    the breakaway share `breakaway` of "elastoplastic", presliding length `presliding_length`
+    [m]; the arm-only constants computed once; closed-form Jacobians,
+    `stick_slip_tangent.stick_slip_jacobians`) or "regularized" (`cables.cable_forces`,
+    kappa = tanh(v / v_s), no state)."""
     from sccm_jax.model.cables import cable_forces
     from sccm_jax.model.stick_slip import constants, relaxed_state, stick_slip_forces
     from sccm_jax.model.stick_slip_tangent import stick_slip_jacobians
@@ -93,7 +95,7 @@ def cable_force_model(
     if law == "regularized":
         return stateless(lambda th, td, t: cable_forces(arm, th, td, motor_at(plan_time, motor, t)))
     consts = constants(arm)
-    extra = (presliding_length, consts, hole_law)
+    extra = (presliding_length, consts, hole_law, breakaway)
 
     def force(theta, theta_dot, t, state):
         m = motor_at(plan_time, motor, t)

@@ -307,6 +307,7 @@ def cable_force_model(arm: Arm, plan_time: jax.Array, motor: jax.Array, settings
         settings.friction_law,
         settings.presliding_length,
         settings.hole_law,
+        settings.breakaway,
     )
 
 

@@ -70,7 +70,9 @@ class Settings:
     results, docs/dynamics.md); hole_law: the stick_slip law's update of a hole state, a key
     of `stick_slip.HOLE_LAWS`: "dahl" (Dahl's law, relaxes a sticking hole under vibration)
     or "elastoplastic" (elastic inside the bound, return mapping onto it; docs/dynamics.md
-    "Elasto-plastic hole law").
+    "Elasto-plastic hole law"); breakaway: share z in [0, 1] of the bound below which an
+    "elastoplastic" hole is purely elastic (Dahl's approach beyond; 1: the pure return
+    mapping, no smoothing).
     """
 
     integrator: str = DEFAULT_INTEGRATOR
@@ -89,6 +91,7 @@ class Settings:
     newton_max_iter: int = 30
     presliding_length: float = 0.0
     hole_law: str = DEFAULT_HOLE_LAW
+    breakaway: float = 1.0
 
     def __post_init__(self):
         if self.integrator not in INTEGRATORS:
@@ -115,6 +118,8 @@ class Settings:
             )
         if self.hole_law not in HOLE_LAWS:
             raise InputError("hole_law", f"must be one of {list(HOLE_LAWS)}, got {self.hole_law!r}")
+        if not 0.0 <= self.breakaway <= 1.0:
+            raise InputError("breakaway", f"must lie in [0, 1], got {self.breakaway}")
         if not self.newton_tol > 0:
             raise InputError("newton_tol", f"must be positive, got {self.newton_tol}")
         if not (isinstance(self.newton_max_iter, int) and self.newton_max_iter >= 1):
