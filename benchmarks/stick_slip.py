@@ -6,12 +6,13 @@
 
 hold: the set-up of `tests/test_stick_slip.py::hold` (2 x 2 arm, segment 0 bent by 12 deg in
 0.5 s, then the motors stop; mu = 0.309, stick_slip, cable-elastic law, hole law "dahl" or
-"elastoplastic" with its breakaway share), Jacobian refresh every 50 ms, samples every 10 ms; count = 1 (default):
-Newton evaluations and Jacobian refreshes per step counted by host callbacks (their cost is in
-the wall time; 0: none). Prints the drift ``max |theta(t) - theta(end)|`` over t >= 1.5 s,
-its history, the rms joint rate per window (residual vibration) and how far the hole states
-q_h move and how close they come to their bounds mu eta_h, and the peaks of the joint-rate
-power spectrum (samples every step with every_step = 1, else every 10 ms: aliased above 50 Hz).
+"elastoplastic" with its breakaway share), Jacobian refresh every 50 ms, samples every 10 ms;
+count = 1 (default): Newton evaluations and Jacobian refreshes per step counted by host
+callbacks (their cost is in the wall time; 0: none). Prints the drift ``max |theta(t) -
+theta(end)|`` over t >= 1.5 s, its history, the rms joint rate per window (residual
+vibration) and how far the hole states q_h move and how close they come to their bounds
+mu eta_h, and the peaks of the joint-rate power spectrum (samples every step with
+every_step = 1, else every 10 ms: aliased above 50 Hz).
 
 gradient: the rollout of `tests/test_stick_slip.py::test_gradient_of_a_short_stick_slip_rollout_
 matches_finite_differences` (2 x 2 arm, 20 ms, Newton to 1e-12): the loss's forward-mode
@@ -117,7 +118,8 @@ def hold(
     )
     t = np.arange(1, n + 1) * s.output_dt
     failure = dy.FAILURES[int(carry.failure)]
-    print(f"{law} (breakaway {breakaway}), h = {h_ms} ms, newton_tol = {newton_tol}, rho_inf = {rho_inf}: ", end="")
+    print(f"{law} (breakaway {breakaway}), h = {h_ms} ms, newton_tol = {newton_tol}, ", end="")
+    print(f"rho_inf = {rho_inf}: ", end="")
     print(failure, end="")
     if failure != "none":
         print(f" at t = {float(carry.failure_time):.3f} s")

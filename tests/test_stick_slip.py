@@ -180,25 +180,51 @@ def test_elastoplastic_hole_law_is_elastic_inside_and_clipped_at_the_bound():
     )
 
 
+def test_breakaway_share_makes_the_elastoplastic_law_elastic_below_z_dahl_beyond():
+    """Breakaway share z = 0.5: from q = 0, the slide reaches z mu eta elastically (slope
+    lambda), then ``q = mu eta - (1 - z) mu eta exp(-u_rest / ((1 - z) mu eta / lambda))``
+    (slope continuous at z mu eta); unloading from there is elastic (slope lambda); z = 1 is
+    the pure return mapping."""
+    z, bound, lam = 0.5, jnp.array(0.02), jnp.array(1e5)
+    to_start = z * bound / lam  # slide [m] that reaches z mu eta
+    for extra in (0.0, 0.3 * to_start, 3 * to_start):
+        q = ss.hole_law(0.0, to_start + extra, bound, lam, 0.0, "elastoplastic", z)
+        expect = bound - (1 - z) * bound * np.exp(-extra / ((1 - z) * bound / lam))
+        np.testing.assert_allclose(q, expect, rtol=1e-12)
+
+    def law(w, q_n=0.0):
+        return ss.hole_law(q_n, w, bound, lam, 0.0, "elastoplastic", z)
+
+    eps = 1e-6 * to_start
+    for w in (to_start - eps, to_start + eps):  # C1 at the breakaway point
+        np.testing.assert_allclose(jax.grad(law)(w), lam, rtol=1e-5)
+    loaded = law(2 * to_start)
+    assert z * bound < loaded < bound
+    np.testing.assert_allclose(jax.grad(law)(-1e-9, loaded), lam, rtol=1e-12)  # unloading
+    clipped = ss.hole_law(0.0, 2 * to_start, bound, lam, 0.0, "elastoplastic", 1.0)
+    np.testing.assert_allclose(clipped, bound, rtol=0, atol=0)
+
+
 def test_vibration_inside_the_band_ratchets_dahl_holes_not_elastoplastic_ones(small_arm, rng):
-    """`update` on the arm: holes loaded inside their band (a 1 mrad slide, then back), then
-    10 cycles of +-10 prad about the pose. Elasto-plastic: every hole back to 1e-3 of one
-    excursion (measured 8e-5: second order, lambda follows the committed tensions); Dahl:
-    the holes move by more than one excursion (first order, measured ~10x)."""
+    """`update` on the arm: holes loaded inside their band (a 3 nrad move from the relaxed
+    state), then 10 cycles of 1 prad about that pose. Elasto-plastic: every hole back to
+    1e-3 of one excursion (measured 4e-5; second order: lambda follows the committed
+    tensions); Dahl: the holes move by more than one excursion (first order, measured 9x)."""
     arm = small_arm
     theta, motor, start = bent_state(arm, rng, scale=0.05)
     d = jnp.asarray(rng.normal(size=theta.shape))
     bound = np.asarray(arm.hole_mu * friction.hole_wrap_angles(arm, theta))
+    theta = theta + 3e-9 * d
     for law in ss.HOLE_LAWS:
-        slid = update(arm, theta + 1e-3 * d, motor, start, law=law)
-        base = update(arm, theta, motor, slid, law=law)
-        inside = np.asarray(friction.hole_mask(arm)) & (np.abs(np.asarray(base.q)) < 0.99 * bound)
+        base = update(arm, theta, motor, start, law=law)
+        use = np.abs(np.asarray(base.q)) / np.where(bound > 0, bound, np.inf)
+        inside = np.asarray(friction.hole_mask(arm)) & (use > 0.1) & (use < 0.95)
         assert inside.sum() >= 4
-        excursion = np.abs(np.asarray(update(arm, theta + 1e-11 * d, motor, base, law=law).q))
+        excursion = np.abs(np.asarray(update(arm, theta + 1e-12 * d, motor, base, law=law).q))
         excursion = np.abs(excursion - np.abs(np.asarray(base.q)))[inside].max()
         state = base
         for _ in range(10):
-            state = update(arm, theta + 1e-11 * d, motor, state, law=law)
+            state = update(arm, theta + 1e-12 * d, motor, state, law=law)
             state = update(arm, theta, motor, state, law=law)
         change = np.abs(np.asarray(state.q - base.q))[inside].max()
         if law == "elastoplastic":
@@ -207,9 +233,12 @@ def test_vibration_inside_the_band_ratchets_dahl_holes_not_elastoplastic_ones(sm
             assert change > excursion, (change, excursion)
 
 
-def test_hole_law_must_be_a_known_name():
+def test_hole_law_must_be_a_known_name_and_the_breakaway_a_share():
     with pytest.raises(InputError, match="hole_law"):
         dy.Settings("generalized_alpha", friction_law="stick_slip", hole_law="coulomb")
+    for bad in (-0.1, 1.5, float("nan")):
+        with pytest.raises(InputError, match="breakaway"):
+            dy.Settings("generalized_alpha", friction_law="stick_slip", breakaway=bad)
 
 
 @pytest.mark.parametrize("bad", [-1e-6, float("nan"), float("inf")])

@@ -1,6 +1,8 @@
 """Closed-form force Jacobians of the sticking law (model.stick_slip_tangent) and the rollout
 that uses them (the generalized-alpha iteration matrix)."""
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -15,9 +17,9 @@ from sccm_jax.sim import integrators
 from sccm_jax.sim import rollout as dy
 from sccm_jax.sim.planning import Waypoint, plan_trajectory
 
-jacobians = jax.jit(stick_slip_jacobians)
+jacobians = jax.jit(stick_slip_jacobians, static_argnames="law")
 forces = jax.jit(ss.stick_slip_forces)
-update = jax.jit(ss.update)
+update = jax.jit(ss.update, static_argnames="law")
 relaxed = jax.jit(ss.relaxed_state)
 bounds = jax.jit(lambda arm, th: arm.hole_mu * friction.hole_wrap_angles(arm, th))
 
@@ -37,39 +39,48 @@ def arm():
     return sj.arm_from_dict(small_dict(), source="small")  # one Arm: one compile per function
 
 
-@jax.jit
-def directional(arm, theta, theta_dot, motor, state, d):
+@functools.partial(jax.jit, static_argnames="law")
+def directional(arm, theta, theta_dot, motor, state, d, law="dahl", breakaway=1.0):
     """(K d, D d) by one forward-mode pass of the force along d (angles, then rates)."""
 
     def tau(th, td):
-        return ss.stick_slip_forces(arm, th, td, motor, state)[0]
+        return ss.stick_slip_forces(arm, th, td, motor, state, 0.0, None, law, breakaway)[0]
 
     return -jax.jvp(lambda th: tau(th, theta_dot), (theta,), (d,))[1], -jax.jvp(
         lambda td: tau(theta, td), (theta_dot,), (d,)
     )[1]
 
 
-def test_closed_form_jacobians_along_a_direction(arm, rng):
+@pytest.mark.parametrize(
+    "law, breakaway", [("dahl", 1.0), ("elastoplastic", 1.0), ("elastoplastic", 0.5)]
+)
+def test_closed_form_jacobians_along_a_direction(arm, rng, law, breakaway):
     """K d and D d of `stick_slip_jacobians` against one forward-mode pass of the force, holes
-    sticking and sliding (1 nrad after a 1 mrad slide; the full matrices in the slow test)."""
+    sticking and sliding (1 nrad after a 1 mrad slide; the full matrices in the slow test), for
+    both hole laws (elasto-plastic: sticking holes lambda, sliding ones the capstan coupling)."""
     n2 = 2 * arm.n_joints
     theta0 = jnp.asarray(rng.normal(0.0, 0.05, n2))
     motor = jnp.asarray(rng.normal(0.0, 2e-5, arm.n_cables))
+    kw = dict(law=law, breakaway=breakaway)
     state = update(
-        arm, theta0 + 1e-3 * jnp.asarray(rng.normal(size=n2)), motor, relaxed(arm, theta0, motor)
+        arm,
+        theta0 + 1e-3 * jnp.asarray(rng.normal(size=n2)),
+        motor,
+        relaxed(arm, theta0, motor),
+        **kw,
     )
     theta = theta0 + 1e-9 * jnp.asarray(rng.normal(size=n2))
     theta_dot = jnp.asarray(rng.normal(0.0, 0.1, n2))
     bound = np.asarray(bounds(arm, theta))
     on = np.isclose(
-        np.abs(np.asarray(update(arm, theta, motor, state).q)), bound, rtol=1e-12, atol=0
+        np.abs(np.asarray(update(arm, theta, motor, state, **kw).q)), bound, rtol=1e-12, atol=0
     )
     holes = np.asarray(friction.hole_mask(arm)) & (bound > 0)
     assert 0.2 < on[holes].mean() < 0.99  # both kinds of hole
-    k, d = jacobians(arm, theta, theta_dot, motor, state, 0.0)
+    k, d = jacobians(arm, theta, theta_dot, motor, state, 0.0, None, **kw)
     for _ in range(2):
         u = jnp.asarray(rng.normal(size=n2))
-        ku, du = directional(arm, theta, theta_dot, motor, state, u)
+        ku, du = directional(arm, theta, theta_dot, motor, state, u, **kw)
         np.testing.assert_allclose(k @ u, ku, rtol=0, atol=1e-11 * float(jnp.abs(ku).max()))
         np.testing.assert_allclose(d @ u, du, rtol=0, atol=1e-13)
 
