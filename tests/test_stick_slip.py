@@ -252,10 +252,19 @@ def arm2():
     return sj.arm_from_dict(small_dict(2, 2), source="small")
 
 
-def hold(arm, seconds, bend_s=0.5, presliding_length=0.0, h=2e-3, newton_tol=1e-9):
+def hold(
+    arm,
+    seconds,
+    bend_s=0.5,
+    presliding_length=0.0,
+    h=2e-3,
+    newton_tol=1e-9,
+    hole_law="dahl",
+    breakaway=1.0,
+):
     """Bend segment 0 by 12 deg in `bend_s` (the motors follow the plan), then the motors stop;
-    simulated for `seconds` after the stop (stick_slip, generalized-alpha, step h [s], samples
-    every 10 ms, Jacobian refresh every 50 ms)."""
+    simulated for `seconds` after the stop (stick_slip with the hole law `hole_law`,
+    generalized-alpha, step h [s], samples every 10 ms, Jacobian refresh every 50 ms)."""
     bent = np.deg2rad([[12.0, 0.0], [0.0, 0.0]])
     wps = [Waypoint(0.0, np.zeros((2, 2))), Waypoint(bend_s, bent, leg="joint")]
     plan = plan_trajectory(arm, wps)
@@ -267,6 +276,8 @@ def hold(arm, seconds, bend_s=0.5, presliding_length=0.0, h=2e-3, newton_tol=1e-
         friction_law="stick_slip",
         presliding_length=presliding_length,
         newton_tol=newton_tol,
+        hole_law=hole_law,
+        breakaway=breakaway,
     )
     return dy.simulate_plan(arm, plan, s, end_time=bend_s + seconds)
 
@@ -319,6 +330,69 @@ def test_friction_holds_the_pose_for_10_s(arm2, h):
     assert drift_after(held, 1.5) < 1e-6
 
 
+@pytest.fixture(scope="module")
+def elastoplastic_hold(arm2):
+    """10 s holds of the elasto-plastic hole law at the default newton_tol, one per (h,
+    breakaway) asked for, shared by the tests below."""
+    runs = {}
+
+    def get(h, breakaway=1.0):
+        if (h, breakaway) not in runs:
+            runs[h, breakaway] = hold(
+                arm2, 11.0, h=h, hole_law="elastoplastic", breakaway=breakaway
+            )
+        return runs[h, breakaway]
+
+    return get
+
+
+@pytest.mark.slow  # 10 s of holding, one rollout each (0.5-1 min on the 2 cores)
+@pytest.mark.parametrize(
+    "h, breakaway",
+    [
+        pytest.param(
+            2e-3,
+            1.0,
+            marks=pytest.mark.xfail(
+                reason="session 6: Newton does not converge at 0.342 s (a 2-cycle between the "
+                "sticking and sliding Jacobians of the pure return mapping at h = 2 ms)",
+                strict=True,
+            ),
+        ),
+        (2e-3, 0.5),
+        (1e-3, 1.0),
+        (5e-4, 1.0),
+    ],
+)
+def test_elastoplastic_law_holds_the_pose_for_10_s(elastoplastic_hold, h, breakaway):
+    """The issue's criterion with the elasto-plastic hole law at the default newton_tol 1e-9:
+    drift over 1.5-11.5 s < 1e-6 rad. Measured 6.1e-8 (1 ms), 7.2e-8 rad (0.5 ms) with the
+    pure return mapping (also 6.1e-8, 7.3e-8 at 1e-12: converged in the tolerance), 3.6e-7
+    rad at 2 ms with the breakaway share 0.5 (Dahl's law: 1.36e-6, 5.2e-6, 3.2e-5 rad at 2, 1,
+    0.5 ms; docs/dynamics.md, session 6): what is left is the amplitude of the residual 46 Hz
+    vibration, not a creep."""
+    held = elastoplastic_hold(h, breakaway)
+    assert held.failure == "none"
+    assert drift_after(held, 1.5) < 1e-6
+
+
+@pytest.mark.slow  # shares the 1 ms holding rollout
+def test_elastoplastic_tension_ratio_on_the_bound_while_sliding_inside_while_holding(
+    arm2, elastoplastic_hold
+):
+    """As `test_tension_ratio_on_the_bound_while_sliding_inside_while_holding` for the
+    elasto-plastic law (1 ms): motor/anchor = e^(mu sum eta) on the pulling cable during the
+    bend (to 1e-6 of the exponent), every cable within the bounds after the stop."""
+    held = elastoplastic_hold(1e-3)
+    wrap = np.asarray(jax.jit(jax.vmap(lambda th: friction.hole_wrap_angles(arm2, th)))(held.theta))
+    bound = float(arm2.hole_mu) * wrap.sum(axis=(2, 3))  # (T, W)
+    use = np.log(held.motor_tension / held.anchor_tension) / np.where(bound > 0, bound, np.inf)
+    mid = np.searchsorted(held.time, 0.25)
+    pulled = int(np.argmax(-held.motor[mid]))  # the cable reeled in most
+    assert abs(use[mid, pulled] - 1.0) < 1e-6
+    assert np.all(np.abs(use[held.time > 0.6]) <= 1.0 + 1e-12)
+
+
 @pytest.mark.slow  # three 10 s rollouts
 def test_holding_drift_converges_in_the_newton_tolerance(arm2):
     """2 ms: the drift over 1.5-11.5 s moves by < 1e-8 rad from newton_tol 1e-11 to 1e-12
@@ -331,15 +405,20 @@ def test_holding_drift_converges_in_the_newton_tolerance(arm2):
 
 
 @pytest.mark.slow  # two generalized-alpha compiles
-def test_frictionless_stick_slip_relaxes_like_the_regularized_arm(arm2):
-    """mu = 0: the stick_slip law is the frictionless network, so the rollout equals the one
-    of the regularized law (kappa = tanh(v / v_s) multiplies mu = 0) under the same integrator."""
+@pytest.mark.parametrize("hole_law", ss.HOLE_LAWS)
+def test_frictionless_stick_slip_relaxes_like_the_regularized_arm(arm2, hole_law):
+    """mu = 0: the stick_slip law is the frictionless network (either hole law: every bound is
+    0), so the rollout equals the one of the regularized law (kappa = tanh(v / v_s) multiplies
+    mu = 0) under the same integrator."""
     arm = arm2.replace(hole_mu=jnp.zeros(()))
     bent = np.deg2rad([[12.0, 0.0], [0.0, 0.0]])
     plan = plan_trajectory(arm, [Waypoint(0.0, np.zeros((2, 2))), Waypoint(0.2, bent, leg="joint")])
     runs = [
         dy.simulate_plan(
-            arm, plan, dy.Settings("generalized_alpha", 2e-3, 5, 25, friction_law=law), end_time=0.4
+            arm,
+            plan,
+            dy.Settings("generalized_alpha", 2e-3, 5, 25, friction_law=law, hole_law=hole_law),
+            end_time=0.4,
         )
         for law in ("stick_slip", "regularized")
     ]
