@@ -112,6 +112,10 @@ def hold(
     carry, (th, td, state) = rollout(arm, jnp.asarray(plan.joint_angles[0]))
     th, td, q = np.asarray(th), np.asarray(td), np.asarray(state.q)
     wall = time.perf_counter() - t0
+    t0 = time.perf_counter()  # the same rollout again: run time without the compile
+    jax.block_until_ready(rollout(arm, jnp.asarray(plan.joint_angles[0])))
+    run = time.perf_counter() - t0
+    counts[:] = [c // 2 for c in counts]
     steps = n * every
     bound = np.asarray(
         jax.jit(jax.vmap(lambda x: arm.hole_mu * friction.hole_wrap_angles(arm, x)))(th)
@@ -127,7 +131,8 @@ def hold(
     k = np.searchsorted(t, 1.5)
     dev = np.abs(th - th[-1]).max(axis=1)
     use = np.abs(q) / np.where(bound > 0, bound, np.inf)
-    print(f", drift over 1.5 s - end {dev[k:].max():.3e} rad (compile + run {wall:.0f} s)")
+    print(f", drift over 1.5 s - end {dev[k:].max():.3e} rad (compile + run {wall:.1f} s, ", end="")
+    print(f"run alone {run:.1f} s)")
     if count == "1":  # every step evaluates the force once more at its root (`integrators.step`)
         print(
             f"  per step: {counts[0] / steps - 1:.2f} Newton evaluations, "

@@ -359,7 +359,6 @@ def elastoplastic_hold(arm2):
                 strict=True,
             ),
         ),
-        (2e-3, 0.5),
         (1e-3, 1.0),
         (5e-4, 1.0),
     ],
@@ -367,10 +366,10 @@ def elastoplastic_hold(arm2):
 def test_elastoplastic_law_holds_the_pose_for_10_s(elastoplastic_hold, h, breakaway):
     """The issue's criterion with the elasto-plastic hole law at the default newton_tol 1e-9:
     drift over 1.5-11.5 s < 1e-6 rad. Measured 6.1e-8 (1 ms), 7.2e-8 rad (0.5 ms) with the
-    pure return mapping (also 6.1e-8, 7.3e-8 at 1e-12: converged in the tolerance), 3.6e-7
-    rad at 2 ms with the breakaway share 0.5 (Dahl's law: 1.36e-6, 5.2e-6, 3.2e-5 rad at 2, 1,
-    0.5 ms; docs/dynamics.md, session 6): what is left is the amplitude of the residual 46 Hz
-    vibration, not a creep."""
+    pure return mapping (also 6.1e-8, 7.3e-8 at 1e-12: converged in the tolerance; Dahl's
+    law: 1.36e-6, 5.2e-6, 3.2e-5 rad at 2, 1, 0.5 ms; docs/dynamics.md, session 6): what is
+    left is the amplitude of the residual 46 Hz vibration, not a creep. At 2 ms a breakaway
+    share 0.5 runs (3.6e-7 rad) but creeps above it (1.27e-6 rad at 0.5 ms): not tested."""
     held = elastoplastic_hold(h, breakaway)
     assert held.failure == "none"
     assert drift_after(held, 1.5) < 1e-6
