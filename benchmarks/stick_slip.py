@@ -2,6 +2,7 @@
 
     python benchmarks/stick_slip.py hold [h_ms] [newton_tol] [rho_inf] [seconds] [every_step]
         [hole_law] [breakaway] [count]
+    python benchmarks/stick_slip.py bend [h_ms] [newton_tol] [hole_law] [breakaway]
     python benchmarks/stick_slip.py gradient [law]
 
 hold: the set-up of `tests/test_stick_slip.py::hold` (2 x 2 arm, segment 0 bent by 12 deg in
@@ -13,6 +14,9 @@ theta(end)|`` over t >= 1.5 s, its history, the rms joint rate per window (resid
 vibration) and how far the hole states q_h move and how close they come to their bounds
 mu eta_h, and the peaks of the joint-rate power spectrum (samples every step with
 every_step = 1, else every 10 ms: aliased above 50 Hz).
+
+bend: the first 1 s of the same set-up (the 0.5 s bend and the stop): the failure and its time,
+Newton evaluations and refreshes per step (host callbacks), theta_1 and theta_2 at 1 s.
 
 gradient: the rollout of `tests/test_stick_slip.py::test_gradient_of_a_short_stick_slip_rollout_
 matches_finite_differences` (2 x 2 arm, 20 ms, Newton to 1e-12): the loss's forward-mode
@@ -159,6 +163,41 @@ def hold(
         )
 
 
+def bend(h_ms="2", newton_tol="1e-9", law="dahl", breakaway="1"):
+    arm = small_arm()
+    h = float(h_ms) * 1e-3
+    bent = np.deg2rad([[12.0, 0.0], [0.0, 0.0]])
+    plan = plan_trajectory(arm, [Waypoint(0.0, np.zeros((2, 2))), Waypoint(0.5, bent, leg="joint")])
+    pt, motor = jnp.asarray(plan.time), jnp.asarray(plan.motor)
+    s = dy.Settings(
+        "generalized_alpha",
+        h,
+        round(10e-3 / h),
+        round(50e-3 / h),
+        friction_law="stick_slip",
+        newton_tol=float(newton_tol),
+        hole_law=law,
+        breakaway=float(breakaway),
+    )
+    n, counts = 100, [0, 0]
+
+    @jax.jit
+    def rollout(arm, theta0):
+        model = gi.cable_force_model(arm, pt, motor, "stick_slip", 0.0, law, s.breakaway)
+        model = counted(model, counts)
+        return gi.advance(arm, model, gi.initial_carry(arm, model, theta0, None, s), n, s)
+
+    carry, (th, _, _) = rollout(arm, jnp.asarray(plan.joint_angles[0]))
+    th = np.asarray(th)
+    steps = n * s.output_every
+    print(
+        f"{law} (breakaway {breakaway}), h = {h_ms} ms, newton_tol = {newton_tol}: "
+        f"{dy.FAILURES[int(carry.failure)]} at {float(carry.failure_time):.3f} s; per step "
+        f"{counts[0] / steps - 1:.2f} Newton evaluations, {counts[1] / steps:.3f} refreshes; "
+        f"theta_1, theta_2 (1 s) = {th[-1][0]:.7f}, {th[-1][1]:.4e} rad"
+    )
+
+
 def gradient(law="stick_slip"):
     arm2 = small_arm()
     bent = np.deg2rad([[8.0, 5.0], [-6.0, 4.0]])
@@ -249,4 +288,4 @@ def step_check(arm2, plan, s, theta0, law, steps=10, eps=1e-7):
 
 if __name__ == "__main__":
     what = sys.argv[1] if len(sys.argv) > 1 else "hold"
-    {"hold": hold, "gradient": gradient}[what](*sys.argv[2:])
+    {"hold": hold, "bend": bend, "gradient": gradient}[what](*sys.argv[2:])
