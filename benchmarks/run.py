@@ -59,6 +59,10 @@ GPU_SUITE = [  # in priority order: a run cut short keeps the first rows
           "batches": [1048576], "chunk": 131072}),
     (240, {"workload": "trajectory", "batches": [4096], "seconds": 20.0, "chunk_seconds": 1.0}),
     (240, {"workload": "mjx_rollout", "links": 10, "batches": [64], "steps": 100}),
+    # the sticking law (issue 14), first 2 s of the paper trajectory: cases 17:
+    (200, {"workload": "trajectory", "batches": [1024], "seconds": 2.0, "chunk_seconds": 0.5,
+           "integrator": "generalized_alpha", "friction_law": "stick_slip",
+           "newton_max_iter": 60}),
 ]  # fmt: skip
 
 QUICK_SUITE = [

@@ -226,7 +226,8 @@ def trajectory(case: dict) -> Iterator[dict]:
 
     case: batches, seconds, chunk_seconds, unroll (list: one row per value), time_limit_s,
     integrator (default linear_implicit_euler, the earlier GPU rows; "generalized_alpha" is
-    the package default, issue 14's 1024-rollout target). Rate = rollouts x simulated seconds
+    the package default, issue 14's 1024-rollout target), friction_law and newton_max_iter
+    (default: the scenario's). Rate = rollouts x simulated seconds
     per wall second; rollout i has its own pretension.
     """
     arm = sj.load_arm(CONFIG)
@@ -234,16 +235,25 @@ def trajectory(case: dict) -> Iterator[dict]:
     arm = scenario.arm_for(arm)
     plan = _block(dy.plan_scenario(arm, scenario))
 
-    def force_for(a):
-        return dy.cable_force_fn(a, plan.time, plan.motor)
-
     for batch in case["batches"]:
         thetas = jnp.broadcast_to(plan.joint_angles[0], (batch, 2 * arm.n_joints))
         for unroll in case.get("unroll", [1]):
             integrator = case.get("integrator", "linear_implicit_euler")
-            settings = dataclasses.replace(scenario.settings, integrator=integrator, unroll=unroll)
+            settings = dataclasses.replace(
+                scenario.settings,
+                integrator=integrator,
+                unroll=unroll,
+                friction_law=case.get("friction_law", scenario.settings.friction_law),
+                newton_max_iter=case.get("newton_max_iter", scenario.settings.newton_max_iter),
+            )
             name = {"linear_implicit_euler": "implicit Euler"}.get(integrator, integrator)
             variant = f"{name} {1e3 * settings.time_step:g} ms, unroll {unroll}"
+            if settings.friction_law != "regularized":
+                variant += f", {settings.friction_law}"
+
+            def force_for(a, settings=settings):
+                return dy.cable_force_model(a, plan.time, plan.motor, settings)
+
             pretension = _pretensions(arm, batch)
             yield rollout_rows(
                 "trajectory, friction", variant, arm, force_for, thetas, pretension, case, settings
