@@ -49,6 +49,34 @@ def test_recursive_matches_mujoco_on_paper_arm(paper_arm, rng, tool):
         assert np.abs(b_ref).max() > 1.0 and np.abs(b_grav - b_ref).max() > 1.0  # not trivial
 
 
+inverse_dynamics = jax.jit(chain.inverse_dynamics, static_argnums=4)
+
+
+@pytest.mark.parametrize("tool", [False, True])
+def test_inverse_dynamics_matches_mujoco_inverse(paper_arm, rng, tool):
+    """M theta_dd + bias in one Newton-Euler pass (the implicit integrators' residual) against
+    MuJoCo C's mj_inverse (passive forces added back: qfrc_inverse = M qacc + bias - passive)
+    and against M theta_dd + bias_forces, gravity on."""
+    heavy = paper_arm.replace(gravity=GRAVITY)
+    model, data = mjcf.load_mujoco(heavy, tool=tool)
+    idx = mjcf.qpos_index(heavy)
+    for _ in range(3):
+        theta, theta_dot = random_state(heavy, rng)
+        theta_dd = rng.normal(scale=20.0, size=theta.shape)
+        data.qpos[:] = mjcf.theta_to_qpos(heavy, theta)
+        data.qvel[:] = mjcf.theta_to_qpos(heavy, theta_dot)
+        data.qacc[:] = mjcf.theta_to_qpos(heavy, theta_dd)
+        mujoco.mj_inverse(model, data)
+        ref = (data.qfrc_inverse + data.qfrc_passive)[idx]
+        got = inverse_dynamics(heavy, theta, theta_dot, theta_dd, tool)
+        np.testing.assert_allclose(got, ref, rtol=0, atol=1e-10 * np.abs(ref).max())
+        via_m = mass_matrix(heavy, theta, tool) @ theta_dd + bias_forces(
+            heavy, theta, theta_dot, tool
+        )
+        np.testing.assert_allclose(got, via_m, rtol=0, atol=1e-12 * np.abs(ref).max())
+        assert np.abs(ref - bias_forces(heavy, theta, theta_dot, tool)).max() > 1.0
+
+
 def test_mass_matrix_symmetric_positive_definite(paper_arm, rng):
     theta, _ = random_state(paper_arm, rng)
     m = np.asarray(mass_matrix(paper_arm, theta, True))

@@ -46,7 +46,7 @@ import jax.numpy as jnp
 
 from sccm_jax.model import linalg
 from sccm_jax.model.arm import Arm
-from sccm_jax.model.chain import bias_forces, mass_matrix
+from sccm_jax.model.chain import bias_forces, inverse_dynamics, kinetic_energy, mass_matrix
 from sccm_jax.sim.planning import motor_at
 from sccm_jax.sim.settings import failure_code
 
@@ -196,12 +196,11 @@ def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refres
     chain = dict(tool=settings.tool, backend=settings.backend)
     t_new = t + h
 
-    def residual(c: AlphaCarry, qdd):
+    def residual(c: AlphaCarry, qdd):  # M q_dd' + bias - f, M not formed (inverse dynamics)
         theta, v, _ = _kinematics(c, qdd, h, coef)
         force, state = model.force(theta, v, t_new, c.friction)
-        mass = mass_matrix(arm, theta, **chain)
-        r = mass @ qdd + bias_forces(arm, theta, v, **chain) - force
-        return r, (theta, v, state, mass)
+        r = inverse_dynamics(arm, theta, v, qdd, **chain) - force
+        return r, (theta, v, state)
 
     sg = jax.lax.stop_gradient
     frozen = jax.tree.map(sg, carry)
@@ -260,9 +259,9 @@ def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refres
     # the predictor's or an iterate's, stale where a hole switched between stick and slip)
     qdd = jax.lax.custom_root(lambda q: residual(carry, q)[0], root, lambda _, x: x, tangent_solve)
     converged = change <= settings.newton_tol
-    _, (theta, v, state, mass) = residual(carry, qdd)
+    _, (theta, v, state) = residual(carry, qdd)
     _, _, a_new = _kinematics(carry, qdd, h, coef)
-    energy = 0.5 * v @ mass @ v
+    energy = kinetic_energy(arm, theta, v, tool=settings.tool)
     return theta, v, qdd, a_new, state, evaluations, converged, energy, lu
 
 

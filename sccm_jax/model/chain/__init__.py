@@ -55,6 +55,22 @@ def bias_forces(
     return _backend(backend).bias_forces(arm, theta, theta_dot, tool)
 
 
+def inverse_dynamics(
+    arm: Arm, theta, theta_dot, theta_dd, tool: bool = False, backend: str = "recursive"
+) -> jax.Array:
+    """(2N,) joint forces ``M(theta) theta_dd + bias_forces(theta, theta_dot)`` of Eq. 28
+    [N m]: the left side of the equation of motion. "recursive": one Newton-Euler pass, M is not
+    formed (the implicit integrators' residual); "mjx": ``M theta_dd + bias``."""
+    theta, theta_dot = _vector(arm, theta, "theta"), _vector(arm, theta_dot, "theta_dot")
+    theta_dd = _vector(arm, theta_dd, "theta_dd")
+    if backend == "recursive":
+        return recursive.inverse_dynamics(arm, theta, theta_dot, theta_dd, tool)
+    impl = _backend(backend)
+    return impl.mass_matrix(arm, theta, tool) @ theta_dd + impl.bias_forces(
+        arm, theta, theta_dot, tool
+    )
+
+
 def kinetic_energy(arm: Arm, theta, theta_dot, tool: bool = False) -> jax.Array:
     """Kinetic energy of the links (and tool) ``0.5 theta_dot^T M theta_dot`` [J]."""
     theta, theta_dot = _vector(arm, theta, "theta"), _vector(arm, theta_dot, "theta_dot")
@@ -66,4 +82,11 @@ def gravity_potential(arm: Arm, theta, tool: bool = False) -> jax.Array:
     return recursive.gravity_potential(arm, _vector(arm, theta, "theta"), tool)
 
 
-__all__ = ["BACKENDS", "bias_forces", "gravity_potential", "kinetic_energy", "mass_matrix"]
+__all__ = [
+    "BACKENDS",
+    "bias_forces",
+    "gravity_potential",
+    "inverse_dynamics",
+    "kinetic_energy",
+    "mass_matrix",
+]

@@ -10,9 +10,9 @@ time does not grow with N (the only recursion is the associative scan of `link_f
 * `mass_matrix`: composite-rigid-body algorithm. With ``I^c_k`` the summed spatial inertia of
   links k..N-1 (and the tool), ``M[a, b] = S_a^T I^c_max(k(a), k(b)) S_b`` for joint angles a, b
   on links k(a), k(b).
-* `bias_forces`: recursive Newton-Euler with zero joint acceleration and base acceleration
-  ``[0; -g]``: ``c(theta, theta_dot) + g(theta)`` with ``M theta_dd + bias = tau`` (MuJoCo's
-  ``qfrc_bias``).
+* `inverse_dynamics`: recursive Newton-Euler with base acceleration ``[0; -g]``:
+  ``M theta_dd + c(theta, theta_dot) + g(theta)`` without forming M; `bias_forces` is it at
+  zero joint acceleration (``M theta_dd + bias = tau``, MuJoCo's ``qfrc_bias``).
 
 Link j: body frame (P_j, R_j), mass ``link_mass[j]``, centre of mass
 ``P_j + R_j [0, 0, link_com[j]]``, principal inertia ``link_inertia[j]`` about it in link axes.
@@ -140,26 +140,36 @@ def _link_velocities(s: jax.Array, theta_dot: jax.Array):
     return vel, parent, middle
 
 
-def bias_forces(arm: Arm, theta: jax.Array, theta_dot: jax.Array, tool: bool = False) -> jax.Array:
-    """(2N,) bias forces ``c(theta, theta_dot) + g(theta)`` of Eq. 28, theta ordering [N m].
+def inverse_dynamics(
+    arm: Arm, theta: jax.Array, theta_dot: jax.Array, theta_dd: jax.Array, tool: bool = False
+) -> jax.Array:
+    """(2N,) joint forces ``M(theta) theta_dd + c(theta, theta_dot) + g(theta)`` of Eq. 28 [N m]
+    in one recursive Newton-Euler pass, without forming M.
 
-    ``M theta_dd + bias = tau``. Recursive Newton-Euler with theta_dd = 0: link velocities
-    ``V_k = sum_(j <= k) S_j theta_dot_j``, bias accelerations ``A_k = [0; -g] + sum_(j <= k)
-    (V_parent x S_j) theta_dot_j``, link forces ``f_k = I_k A_k + V_k x* I_k V_k``, and
-    ``bias_a = S_a^T sum_(k >= k(a)) f_k``. Each axis turns with the frame that carries it:
-    t2_j with link j-1, t1_j with the frame after t2_j.
+    Link velocities ``V_k = sum_(j <= k) S_j theta_dot_j``, accelerations ``A_k = [0; -g] +
+    sum_(j <= k) (S_j theta_dd_j + (V_parent x S_j) theta_dot_j)``, link forces ``f_k = I_k A_k
+    + V_k x* I_k V_k``, and ``tau_a = S_a^T sum_(k >= k(a)) f_k``. Each axis turns with the
+    frame that carries it: t2_j with link j-1, t1_j with the frame after t2_j.
     """
     s = motion_subspaces(arm, theta)
     rate = jnp.reshape(theta_dot, (-1, 2))
+    accel = jnp.reshape(theta_dd, (-1, 2))
     vel, parent, middle = _link_velocities(s, theta_dot)
     axis_rate = _motion_cross(middle, s[:, 0]) * rate[:, :1]  # t1_j
     axis_rate = axis_rate + _motion_cross(parent, s[:, 1]) * rate[:, 1:]  # t2_j
+    axis_rate = axis_rate + s[:, 0] * accel[:, :1] + s[:, 1] * accel[:, 1:]
     base = jnp.concatenate([jnp.zeros(3, theta.dtype), -arm.gravity.astype(theta.dtype)])
     acc = base + jnp.cumsum(axis_rate, axis=0)
     inertia = link_inertias(arm, theta, tool)
     force = inertia.apply(acc) + _force_cross(vel, inertia.apply(vel))
     transmitted = _reverse_cumsum(force)  # (N, 6)
     return jnp.einsum("kia,ka->ki", s, transmitted).reshape(-1)
+
+
+def bias_forces(arm: Arm, theta: jax.Array, theta_dot: jax.Array, tool: bool = False) -> jax.Array:
+    """(2N,) bias forces ``c(theta, theta_dot) + g(theta)`` of Eq. 28, theta ordering [N m]:
+    `inverse_dynamics` at theta_dd = 0 (``M theta_dd + bias = tau``, MuJoCo's ``qfrc_bias``)."""
+    return inverse_dynamics(arm, theta, theta_dot, jnp.zeros_like(theta_dot), tool)
 
 
 def kinetic_energy(
