@@ -375,6 +375,8 @@ def test_active_rollout_holds_after_and_keeps_the_derivative(arm2):
         ({"simulation": {"gravity_m_s2": [0, 0]}}, "simulation.gravity_m_s2"),
         ({"simulation": {"friction_law": "stick_slip"}}, "simulation.friction_law"),
         ({"simulation": {"rho_inf": 2.0}}, "simulation.rho_inf"),
+        ({"simulation": {"newton_tol_rad": 0.0}}, "simulation.newton_tol_rad"),
+        ({"simulation": {"newton_max_iter": 2.5}}, "simulation.newton_max_iter"),
         ({"plan": {"sample_dt_s": -1}}, "plan.sample_dt_s"),
     ],
 )
@@ -388,6 +390,20 @@ def test_scenario_errors_name_the_key(change, key):
         data[table].update(values)
     with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
         scenario_from_dict(data, "test")
+
+
+def test_scenario_sets_the_newton_iteration():
+    import tomllib
+
+    from sccm_jax.config.fields import resolve_path
+
+    data = tomllib.loads(resolve_path(SMALL_SCENARIO).read_text())
+    data["simulation"].update(newton_tol_rad=1e-11, newton_max_iter=60)
+    settings = scenario_from_dict(data, "test").settings
+    assert (settings.newton_tol, settings.newton_max_iter) == (1e-11, 60)
+    del data["simulation"]["newton_tol_rad"], data["simulation"]["newton_max_iter"]
+    default = scenario_from_dict(data, "test").settings
+    assert (default.newton_tol, default.newton_max_iter) == (1e-9, 30)
 
 
 def test_settings_validation():

@@ -107,6 +107,13 @@ def test_scenario_errors_name_the_key():
         S.scenario_from_dict(d)
     with pytest.raises(ConfigError, match="has 3 segments, the arm has 2"):
         S.prepare_crossing(sj.arm_from_dict(small_dict()), S.scenario_from_dict(_scenario_dict()))
+    with pytest.raises(ConfigError, match=r"simulation\.newton_max_iter.*>= 1"):
+        d = _scenario_dict()
+        d["simulation"]["newton_max_iter"] = 0
+        S.scenario_from_dict(d)
+    d = _scenario_dict()
+    d["simulation"].update(newton_tol_rad=1e-11, newton_max_iter=60)
+    assert S.scenario_from_dict(d).settings.newton_max_iter == 60
 
 
 def test_shipped_scenario_loads_and_quick_overrides():

@@ -43,6 +43,8 @@ _SCENARIO_KEYS = {
         "chunks",
         "friction_law",
         "rho_inf",
+        "newton_tol_rad",
+        "newton_max_iter",
     },
 }
 # Settings keyword -> scenario key (for an InputError raised by Settings.__post_init__)
@@ -56,7 +58,24 @@ _SETTINGS_KEYS = {
     "energy_limit": "energy_limit_j",
     "friction_law": "friction_law",
     "rho_inf": "rho_inf",
+    "newton_tol": "newton_tol_rad",
+    "newton_max_iter": "newton_max_iter",
 }
+# [simulation] keys of the implicit solvers' Newton iteration (generalized_alpha,
+# energy_midpoint), shared by the scenario and slit readers -> Settings keyword
+NEWTON_KEYS = {"newton_tol_rad": "newton_tol", "newton_max_iter": "newton_max_iter"}
+
+
+def newton_options(sim: Fields) -> dict:
+    """The Newton settings a [simulation] table gives (Settings keywords; absent keys: none)."""
+    out = {}
+    if sim.has("newton_tol_rad"):
+        out["newton_tol"] = sim.number("newton_tol_rad", above=0.0)
+    if sim.has("newton_max_iter"):
+        out["newton_max_iter"] = sim.number("newton_max_iter", lo=1, integer=True)
+    return out
+
+
 _SETTINGS = Settings()
 _SCENARIO = Scenario(name="", waypoints=())
 
@@ -100,6 +119,7 @@ def _settings(sim: Fields) -> Settings:
             energy_limit=sim.number("energy_limit_j", _SETTINGS.energy_limit),
             friction_law=sim.data.get("friction_law"),
             rho_inf=sim.number("rho_inf", _SETTINGS.rho_inf),
+            **newton_options(sim),
         )
     except InputError as e:
         raise sim.error(_SETTINGS_KEYS.get(e.name, e.name), e.reason) from None
