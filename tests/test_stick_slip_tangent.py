@@ -52,24 +52,22 @@ def directional(arm, theta, theta_dot, motor, state, d, law="dahl", breakaway=1.
 
 
 @pytest.mark.parametrize(
-    "law, breakaway", [("dahl", 1.0), ("elastoplastic", 1.0), ("elastoplastic", 0.5)]
+    "law, breakaway, at_slide",
+    [("dahl", 1.0, False), ("elastoplastic", 1.0, True), ("elastoplastic", 0.5, False)],
 )
-def test_closed_form_jacobians_along_a_direction(arm, rng, law, breakaway):
+def test_closed_form_jacobians_along_a_direction(arm, rng, law, breakaway, at_slide):
     """K d and D d of `stick_slip_jacobians` against one forward-mode pass of the force, holes
     sticking and sliding (1 nrad after a 1 mrad slide; the full matrices in the slow test), for
-    both hole laws (elasto-plastic: sticking holes lambda, sliding ones the capstan coupling)."""
+    both hole laws (elasto-plastic: sticking holes lambda, sliding ones the capstan coupling).
+    The 1 nrad is taken from the start of the slide, or (`at_slide`) from its end: the pure
+    clip puts every hole on its opposite bound after reversing the 1 mrad."""
     n2 = 2 * arm.n_joints
     theta0 = jnp.asarray(rng.normal(0.0, 0.05, n2))
     motor = jnp.asarray(rng.normal(0.0, 2e-5, arm.n_cables))
     kw = dict(law=law, breakaway=breakaway)
-    state = update(
-        arm,
-        theta0 + 1e-3 * jnp.asarray(rng.normal(size=n2)),
-        motor,
-        relaxed(arm, theta0, motor),
-        **kw,
-    )
-    theta = theta0 + 1e-9 * jnp.asarray(rng.normal(size=n2))
+    slid = theta0 + 1e-3 * jnp.asarray(rng.normal(size=n2))
+    state = update(arm, slid, motor, relaxed(arm, theta0, motor), **kw)
+    theta = (slid if at_slide else theta0) + 1e-9 * jnp.asarray(rng.normal(size=n2))
     theta_dot = jnp.asarray(rng.normal(0.0, 0.1, n2))
     bound = np.asarray(bounds(arm, theta))
     on = np.isclose(
