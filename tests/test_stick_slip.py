@@ -381,7 +381,8 @@ def test_elastoplastic_tension_ratio_on_the_bound_while_sliding_inside_while_hol
 ):
     """As `test_tension_ratio_on_the_bound_while_sliding_inside_while_holding` for the
     elasto-plastic law (1 ms): motor/anchor = e^(mu sum eta) on the pulling cable during the
-    bend (to 1e-6 of the exponent), every cable within the bounds after the stop."""
+    bend (to 1e-6 of the exponent), every cable within the bounds after the stop and the
+    pulling one off its bound."""
     held = elastoplastic_hold(1e-3)
     wrap = np.asarray(jax.jit(jax.vmap(lambda th: friction.hole_wrap_angles(arm2, th)))(held.theta))
     bound = float(arm2.hole_mu) * wrap.sum(axis=(2, 3))  # (T, W)
@@ -390,6 +391,7 @@ def test_elastoplastic_tension_ratio_on_the_bound_while_sliding_inside_while_hol
     pulled = int(np.argmax(-held.motor[mid]))  # the cable reeled in most
     assert abs(use[mid, pulled] - 1.0) < 1e-6
     assert np.all(np.abs(use[held.time > 0.6]) <= 1.0 + 1e-12)
+    assert use[-1, pulled] < 1.0 - 1e-3, use[-1, pulled]
 
 
 @pytest.mark.slow  # three 10 s rollouts
