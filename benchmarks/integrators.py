@@ -5,6 +5,8 @@ energy and numerical dissipation (printed; docs/dynamics.md, "Generalized-alpha:
     python benchmarks/integrators.py order         # frictionless arm, h = 4, 2, 1, 0.5 ms
     python benchmarks/integrators.py paper         # paper trajectory, regularized law, 4 steps
     python benchmarks/integrators.py slit          # quick slit crossing, regularized law
+    python benchmarks/integrators.py converge slit stick_slip     # sticking law: Newton, order
+    python benchmarks/integrators.py converge paper regularized 2,1 1e-5   # v_s = 1e-5 m/s
     python benchmarks/integrators.py energy        # drift through slack cables, 20 s
     python benchmarks/integrators.py energy 1 20 3 energy_midpoint   # the same, discrete gradient
     python benchmarks/integrators.py energy 1 1 3 generalized_alpha,energy_midpoint  # cost ratio
@@ -31,6 +33,7 @@ import numpy as np
 import sccm_jax as sj
 from sccm_jax.model import linalg
 from sccm_jax.model.clearance import tool_centre
+from sccm_jax.sim import integrators
 from sccm_jax.sim import rollout as dy
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
@@ -175,6 +178,126 @@ def slit(law="regularized", rho="0.8"):
     order_table(dev, "mm")
     print("smallest clearance:")
     order_table(clear, "mm")
+
+
+@contextlib.contextmanager
+def newton_log():
+    """Newton evaluations of every generalized-alpha step: `integrators.step` wrapped (at trace
+    time) with a host callback of (step end time [s], evaluations); yields the list it fills."""
+    kept, log = integrators.step, []
+
+    def counted(arm, model, carry, t, settings, lu, refresh):
+        out = kept(arm, model, carry, t, settings, lu, refresh)
+        jax.debug.callback(
+            lambda tt, e: log.append((float(tt), int(e))), t + settings.time_step, out[5]
+        )
+        return out
+
+    integrators.step = counted
+    try:
+        yield log
+    finally:
+        integrators.step = kept
+
+
+def _newton_stats(log, until):
+    """(mean, max) evaluations per step over the steps ending before `until` [s]."""
+    evals = np.array([e for t, e in log if t < until - 1e-9] or [0])
+    return evals.mean(), evals.max()
+
+
+def _paper_case(arm, plan, s, end=20.0):
+    """Paper trajectory: {track, deviation (max |tool - plan|), final deviation}, carry,
+    compile [s], wall [s]."""
+    theta, carry, c, w, _ = paper_run(arm, plan, s, end)
+    track = tool_track(arm, theta)
+    knots = np.rint(s.output_dt * np.arange(1, theta.shape[0] + 1) / 0.01).astype(int)
+    dev = np.linalg.norm(track - tool_track(arm, np.asarray(plan.joint_angles)[knots]), axis=1)
+    out = {"track": 1e3 * track, "deviation": 1e3 * dev.max(), "final deviation": 1e3 * dev[-1]}
+    return out, carry, c, w
+
+
+def _slit_case(arm, crossing, scenario, s):
+    """Quick slit crossing: {smallest clearance, max deviation, first contact}, metrics as a
+    carry (failure, failure_time), compile [s], wall [s]."""
+    from sccm_jax.studies import slit as sl
+
+    keys = ("integrator", "time_step", "output_every", "jacobian_every", "friction_law")
+    s = dataclasses.replace(
+        scenario.settings,
+        rho_inf=s.rho_inf,
+        newton_max_iter=s.newton_max_iter,
+        newton_tol=s.newton_tol,
+        **{k: getattr(s, k) for k in keys},
+    )
+    t0 = time.perf_counter()
+    exe = jax.jit(sl.crossing_sample, static_argnames="settings")
+    exe = exe.lower(arm, crossing, settings=s).compile()
+    c = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    m = jax.tree.map(np.asarray, jax.block_until_ready(exe(arm, crossing)))
+    w = time.perf_counter() - t0
+    out = {
+        "smallest clearance": 1e3 * float(m.min_clearance),
+        "max deviation": 1e3 * float(m.max_deviation),
+        "first contact": float(m.first_contact_time),
+    }
+    return out, m, c, w
+
+
+def converge(
+    case="slit", law="stick_slip", steps="4,2,1,0.5", v_s="", max_iter="30", retry="60", tol="1e-9"
+):
+    """Generalized-alpha (rho_inf 0.8, output and Jacobian refresh every 20 ms) with `law` on
+    the quick slit crossing (case "slit") or the 20 s paper trajectory ("paper") at the steps
+    `steps` [ms]: per h the figures, compile and wall time, Newton evaluations per step (mean,
+    max, steps before any failure), failure and its time; a step size whose run fails Newton
+    at `max_iter` evaluations is run again at `retry`. Then the differences between successive
+    steps and the observed order (the retry's figures where the first run failed). v_s [m/s]:
+    the regularized law's width (arm leaf; "" the config's); tol: `newton_tol` [rad]."""
+    from sccm_jax.studies import slit as sl
+
+    if case == "paper":
+        arm, plan = paper_setup()
+    else:
+        arm = sj.load_arm("configs/paper.toml")
+        scenario = sl.load_scenario("configs/scenarios/slit_crossing.toml", quick=True)
+        crossing = sl.prepare_crossing(arm, scenario)
+    if v_s:
+        arm = arm.replace(sliding_velocity_scale=jnp.asarray(float(v_s)))
+    print(
+        f"{case}, generalized_alpha rho_inf 0.8, {law}, v_s "
+        f"{float(arm.sliding_velocity_scale):g} m/s, Jacobian every 20 ms, newton_tol {tol}"
+    )
+    print(
+        "| h [ms] | newton_max_iter | figures | Newton evals/step mean, max | failure (time) "
+        "| compile [s] | wall [s] |"
+    )
+    rows = {}
+    for h_ms in (float(x) for x in steps.split(",")):
+        for n_iter in (int(max_iter), int(retry)):
+            s = _alpha(h_ms * 1e-3, law, "0.8", newton_max_iter=n_iter, newton_tol=float(tol))
+            with newton_log() as log:
+                if case == "paper":
+                    out, carry, c, w = _paper_case(arm, plan, s)
+                else:
+                    out, carry, c, w = _slit_case(arm, crossing, scenario, s)
+            fail = int(carry.failure)
+            mean, most = _newton_stats(log, float(carry.failure_time))
+            figures = ", ".join(f"{k} {v:.6f}" for k, v in out.items() if k != "track")
+            print(
+                f"| {h_ms:g} | {n_iter} | {figures} | {mean:.2f}, {most} | {dy.FAILURES[fail]}"
+                f" ({float(carry.failure_time):.3f} s) | {c:.0f} | {w:.0f} |",
+                flush=True,
+            )
+            if fail == 0:
+                rows[h_ms] = out
+            if fail != 4:  # only a Newton failure is retried
+                break
+    for key in next(iter(rows.values()), {}):
+        if key != "first contact":
+            print(f"{key} [mm], successive differences:")
+            order_table({h: r[key] for h, r in rows.items()}, "mm")
 
 
 def _small_release(kick_deg, seed=12345):
