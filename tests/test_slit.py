@@ -170,3 +170,41 @@ def test_regularized_crossing_converges_in_v_s_to_the_sticking_law():
     assert float(m_reg.first_contact_time) == pytest.approx(float(m_stick.first_contact_time))
     assert abs(float(m_reg.min_clearance - m_stick.min_clearance)) < 1e-4
     assert abs(float(m_reg.max_deviation - m_stick.max_deviation)) < 1e-4
+
+
+@pytest.mark.slow  # three stick_slip generalized-alpha crossings of the paper arm: ~4-5 minutes
+def test_sticking_crossing_converges_in_the_time_step():
+    """h-convergence of the sticking law (issue 14; docs/dynamics.md, "Sticking law: convergence
+    in h (session 6)"): the paper arm's quick crossing under generalized-alpha (rho_inf 0.8,
+    Jacobian every 20 ms) with friction_law = "stick_slip" at h = 4, 2, 1 ms (4 ms needs
+    newton_max_iter = 60: at 30 a step fails Newton at 1.51 s) gives the same first contact, the
+    successive differences of the smallest clearance and the largest deviation shrink, and
+    the 2 / 1 ms ones are below 0.01 mm (measured 1.0e-3 and 0.9e-3 mm)."""
+    import dataclasses
+
+    arm = sj.load_arm("configs/paper.toml")
+    scenario = S.load_scenario("configs/scenarios/slit_crossing.toml", quick=True)
+    crossing = S.prepare_crossing(arm, scenario)
+    run = jax.jit(S.crossing_sample, static_argnames="settings")
+    figures = []
+    for h, max_iter in ((4e-3, 60), (2e-3, 30), (1e-3, 30)):
+        every = int(round(0.02 / h))
+        s = dataclasses.replace(
+            scenario.settings,
+            integrator="generalized_alpha",
+            friction_law="stick_slip",
+            rho_inf=0.8,
+            time_step=h,
+            output_every=every,
+            jacobian_every=every,
+            newton_max_iter=max_iter,
+        )
+        m = run(arm, crossing, s)
+        assert int(m.failure) == 0, h
+        figures.append(
+            (float(m.min_clearance), float(m.max_deviation), float(m.first_contact_time))
+        )
+    (c4, d4, t4), (c2, d2, t2), (c1, d1, t1) = figures
+    assert t4 == t2 == t1
+    assert abs(c2 - c1) < abs(c4 - c2) and abs(d2 - d1) < abs(d4 - d2)
+    assert abs(c2 - c1) < 1e-5 and abs(d2 - d1) < 1e-5
