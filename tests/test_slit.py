@@ -144,7 +144,9 @@ def test_regularized_crossing_converges_in_v_s_to_the_sticking_law():
     v_s = 1e-5 m/s (generalized-alpha, 5 ms: converged in h to 1 um) gives the smallest
     clearance and the largest deviation of the stick_slip law (sigma = 0, no regularization
     knob, 2 ms) to 0.1 mm, and the same first contact. (The default v_s = 1e-4 m/s is 1.3 mm
-    away: not asserted here, documented.)"""
+    away: not asserted here, documented. Session 6: 1e-5 m/s is where the regularized figures
+    cross the sticking law's, not their limit: at 3e-6 m/s they are 0.1 mm past them, docs/
+    dynamics.md "Sticking law: convergence in h (session 6)".)"""
     import dataclasses
 
     arm = sj.load_arm("configs/paper.toml")
