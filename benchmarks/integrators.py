@@ -246,7 +246,14 @@ def _slit_case(arm, crossing, scenario, s):
 
 
 def converge(
-    case="slit", law="stick_slip", steps="4,2,1,0.5", v_s="", max_iter="30", retry="60", tol="1e-9"
+    case="slit",
+    law="stick_slip",
+    steps="4,2,1,0.5",
+    v_s="",
+    max_iter="30",
+    retry="60",
+    tol="1e-9",
+    jacobian_ms="20",
 ):
     """Generalized-alpha (rho_inf 0.8, output and Jacobian refresh every 20 ms) with `law` on
     the quick slit crossing (case "slit") or the 20 s paper trajectory ("paper") at the steps
@@ -254,7 +261,8 @@ def converge(
     max, steps before any failure), failure and its time; a step size whose run fails Newton
     at `max_iter` evaluations is run again at `retry`. Then the differences between successive
     steps and the observed order (the retry's figures where the first run failed). v_s [m/s]:
-    the regularized law's width (arm leaf; "" the config's); tol: `newton_tol` [rad]."""
+    the regularized law's width (arm leaf; "" the config's); tol: `newton_tol` [rad];
+    jacobian_ms: the predictor refresh interval [ms] (output stays every 20 ms)."""
     from sccm_jax.studies import slit as sl
 
     if case == "paper":
@@ -266,8 +274,8 @@ def converge(
     if v_s:
         arm = arm.replace(sliding_velocity_scale=jnp.asarray(float(v_s)))
     print(
-        f"{case}, generalized_alpha rho_inf 0.8, {law}, v_s "
-        f"{float(arm.sliding_velocity_scale):g} m/s, Jacobian every 20 ms, newton_tol {tol}"
+        f"{case}, generalized_alpha rho_inf 0.8, {law}, v_s {float(arm.sliding_velocity_scale):g}"
+        f" m/s, Jacobian every {jacobian_ms} ms, newton_tol {tol}"
     )
     print(
         "| h [ms] | newton_max_iter | figures | Newton evals/step mean, max | failure (time) "
@@ -277,6 +285,7 @@ def converge(
     for h_ms in (float(x) for x in steps.split(",")):
         for n_iter in (int(max_iter), int(retry)):
             s = _alpha(h_ms * 1e-3, law, "0.8", newton_max_iter=n_iter, newton_tol=float(tol))
+            s = dataclasses.replace(s, jacobian_every=max(1, int(round(float(jacobian_ms) / h_ms))))
             with newton_log() as log:
                 if case == "paper":
                     out, carry, c, w = _paper_case(arm, plan, s)
