@@ -377,6 +377,7 @@ def test_active_rollout_holds_after_and_keeps_the_derivative(arm2):
         ({"simulation": {"rho_inf": 2.0}}, "simulation.rho_inf"),
         ({"simulation": {"newton_tol_rad": 0.0}}, "simulation.newton_tol_rad"),
         ({"simulation": {"newton_max_iter": 2.5}}, "simulation.newton_max_iter"),
+        ({"simulation": {"hole_law": "coulomb"}}, "simulation.hole_law"),
         ({"plan": {"sample_dt_s": -1}}, "plan.sample_dt_s"),
     ],
 )
@@ -398,12 +399,14 @@ def test_scenario_sets_the_newton_iteration():
     from sccm_jax.config.fields import resolve_path
 
     data = tomllib.loads(resolve_path(SMALL_SCENARIO).read_text())
-    data["simulation"].update(newton_tol_rad=1e-11, newton_max_iter=60)
+    data["simulation"].update(newton_tol_rad=1e-11, newton_max_iter=60, hole_law="elastoplastic")
     settings = scenario_from_dict(data, "test").settings
     assert (settings.newton_tol, settings.newton_max_iter) == (1e-11, 60)
-    del data["simulation"]["newton_tol_rad"], data["simulation"]["newton_max_iter"]
+    assert settings.hole_law == "elastoplastic"
+    for key in ("newton_tol_rad", "newton_max_iter", "hole_law"):
+        del data["simulation"][key]
     default = scenario_from_dict(data, "test").settings
-    assert (default.newton_tol, default.newton_max_iter) == (1e-9, 30)
+    assert (default.newton_tol, default.newton_max_iter, default.hole_law) == (1e-9, 30, "dahl")
 
 
 def test_settings_validation():

@@ -13,6 +13,7 @@ import numpy as np
 from sccm_jax.config.fields import Fields, read_toml
 from sccm_jax.errors import ConfigError, InputError
 from sccm_jax.model.chain import BACKENDS
+from sccm_jax.model.stick_slip import HOLE_LAWS
 from sccm_jax.sim.planning import Waypoint
 from sccm_jax.sim.scenario import Scenario
 from sccm_jax.sim.settings import Settings
@@ -45,6 +46,7 @@ _SCENARIO_KEYS = {
         "rho_inf",
         "newton_tol_rad",
         "newton_max_iter",
+        "hole_law",
     },
 }
 # Settings keyword -> scenario key (for an InputError raised by Settings.__post_init__)
@@ -60,15 +62,24 @@ _SETTINGS_KEYS = {
     "rho_inf": "rho_inf",
     "newton_tol": "newton_tol_rad",
     "newton_max_iter": "newton_max_iter",
+    "hole_law": "hole_law",
 }
 # [simulation] keys of the implicit solvers' Newton iteration (generalized_alpha,
-# energy_midpoint), shared by the scenario and slit readers -> Settings keyword
-NEWTON_KEYS = {"newton_tol_rad": "newton_tol", "newton_max_iter": "newton_max_iter"}
+# energy_midpoint) and of the sticking law's hole update, shared by the scenario and slit
+# readers -> Settings keyword
+NEWTON_KEYS = {
+    "newton_tol_rad": "newton_tol",
+    "newton_max_iter": "newton_max_iter",
+    "hole_law": "hole_law",
+}
 
 
 def newton_options(sim: Fields) -> dict:
-    """The Newton settings a [simulation] table gives (Settings keywords; absent keys: none)."""
+    """The Newton and hole-law settings a [simulation] table gives (Settings keywords; absent
+    keys: none)."""
     out = {}
+    if sim.has("hole_law"):
+        out["hole_law"] = sim.string("hole_law", None, tuple(HOLE_LAWS))
     if sim.has("newton_tol_rad"):
         out["newton_tol"] = sim.number("newton_tol_rad", above=0.0)
     if sim.has("newton_max_iter"):
