@@ -222,41 +222,59 @@ def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refres
     # kept); the outer loop refactors there and goes on. Two loops, not a `cond` in one: under
     # vmap a `cond` on a per-rollout predicate runs both branches, that is a force Jacobian and
     # an LU at every iteration of every rollout; here it runs once per refactoring round.
-    def inner_body(c):
-        qdd, dq, change, lu_k, halvings, evals, _, r_keep = c
-        trial = qdd - 0.5**halvings * dq
-        r, _ = residual(frozen, trial)
-        dq_t = linalg.lu_solve(lu_k, r)
-        change_t = angle_scale * jnp.max(jnp.abs(dq_t))
-        accept = (change_t < change) | (halvings >= _HALVINGS)
-        stale = (change_t > 0.25 * change) | (refresh & (evals == 0))
-        renew = accept & stale & (change_t > settings.newton_tol)
-        return (
-            jnp.where(accept, trial, qdd),
-            jnp.where(accept, dq_t, dq),
-            jnp.where(accept, change_t, change),
-            lu_k,
-            jnp.where(accept, 0, halvings + 1),
-            evals + 1,
-            renew,
-            jnp.where(accept, r, r_keep),
-        )
+    # `adaptive` False (the fallback attempt): refactored at the predictor only.
+    def solve(lu0, at_predictor, adaptive):
+        def inner_body(c):
+            qdd, dq, change, lu_k, halvings, evals, _, r_keep = c
+            trial = qdd - 0.5**halvings * dq
+            r, _ = residual(frozen, trial)
+            dq_t = linalg.lu_solve(lu_k, r)
+            change_t = angle_scale * jnp.max(jnp.abs(dq_t))
+            accept = (change_t < change) | (halvings >= _HALVINGS)
+            stale = (adaptive & (change_t > 0.25 * change)) | (at_predictor & (evals == 0))
+            renew = accept & stale & (change_t > settings.newton_tol)
+            return (
+                jnp.where(accept, trial, qdd),
+                jnp.where(accept, dq_t, dq),
+                jnp.where(accept, change_t, change),
+                lu_k,
+                jnp.where(accept, 0, halvings + 1),
+                evals + 1,
+                renew,
+                jnp.where(accept, r, r_keep),
+            )
 
-    def inner(c):
-        return jax.lax.while_loop(lambda c: running(c) & ~c[6], inner_body, c)
+        def inner(c):
+            return jax.lax.while_loop(lambda c: running(c) & ~c[6], inner_body, c)
 
-    def refactor(c):  # at the accepted iterate, whose residual is c[7]
-        qdd, _, _, _, halvings, evals, _, r = c
-        lu_new = iteration_matrix(arm, model, frozen, t, settings, qdd)
-        dq_new = linalg.lu_solve(lu_new, r)
-        change = angle_scale * jnp.max(jnp.abs(dq_new))
-        return inner((qdd, dq_new, change, lu_new, halvings, evals, jnp.asarray(False), r))
+        def refactor(c):  # at the accepted iterate, whose residual is c[7]
+            qdd, _, _, _, halvings, evals, _, r = c
+            lu_new = iteration_matrix(arm, model, frozen, t, settings, qdd)
+            dq_new = linalg.lu_solve(lu_new, r)
+            change = angle_scale * jnp.max(jnp.abs(dq_new))
+            return inner((qdd, dq_new, change, lu_new, halvings, evals, jnp.asarray(False), r))
 
-    q0 = frozen.acceleration
-    zero, no = jnp.asarray(0), jnp.asarray(False)
-    start = (q0, jnp.zeros_like(q0), jnp.asarray(jnp.inf), lu, zero, zero, no, jnp.zeros_like(q0))
-    c = jax.lax.while_loop(lambda c: c[6], refactor, inner(start))
-    qdd, dq, change, lu, _, evaluations, _, _ = c
+        q0 = frozen.acceleration
+        zero, no = jnp.asarray(0), jnp.asarray(False)
+        start = (q0, jnp.zeros_like(q0), jnp.asarray(jnp.inf), lu0, zero, zero, no, q0 * 0)
+        return jax.lax.while_loop(lambda c: c[6], refactor, inner(start))
+
+    # The adaptive refactoring can 2-cycle (a refreshed matrix sends the iterate back to the
+    # previous one, whose matrix sends it back again: the elasto-plastic hole law at 2 ms). A
+    # step it does not converge is redone from the predictor with the predictor's matrix held.
+    # A while_loop, not a cond: under vmap it runs the retry only while some rollout needs it.
+    first = solve(lu, refresh, True)
+
+    def retry(a):
+        c, tries, spent = a
+        c = solve(c[3], jnp.asarray(True), True)
+        return c, tries + 1, spent + c[5]
+
+    def failed(a):
+        return (a[0][2] > settings.newton_tol) & (a[1] < 1)
+
+    c, _, evaluations = jax.lax.while_loop(failed, retry, (first, jnp.asarray(0), first[5]))
+    qdd, dq, change, lu, _, _, _, _ = c
     root = qdd - dq  # the pending correction applied
 
     def tangent_solve(linear, b):  # the exact Jacobian dr/dq_dd at the root (2N linear calls)
