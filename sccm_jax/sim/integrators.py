@@ -25,7 +25,8 @@ likewise beta'; K = -df/dtheta, D = -df/dtheta_dot at the predictor: `ForceModel
 closed form for the sticking law, else forward-mode autodiff), LU-factored once and reused over
 the iterations and over `Settings.jacobian_every` steps (modified Newton). The iterations stop
 when the angle correction ``beta' h^2 |A^-1 r|`` is below `Settings.newton_tol` [rad]; a step
-that needs more than `Settings.newton_max_iter` is a failure (code 4, "Newton did not
+that needs more than `Settings.newton_max_iter` is retried once from the predictor with the
+matrix refactored there, and if that fails too it is a failure (code 4, "Newton did not
 converge"), as are the checks of `rollout.advance` (non-finite state, angle limit,
 kinetic-energy limit). Derivatives (forward and reverse mode): the iterations run on
 stop-gradient values; `jax.lax.custom_root` differentiates the converged ``r(q_dd') = 0`` by the
@@ -193,7 +194,8 @@ def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refres
     shrink by less than 4x: the matrix is stale, a hole switched between sticking and sliding
     or a cable went slack). Each Newton correction is backtracked (halved up to `_HALVINGS`
     times) until the scaled correction at the new iterate is smaller: plain Newton can cycle
-    at the kinks of the friction law.
+    at the kinks of the friction law. A step not converged in `newton_max_iter` evaluations is
+    retried once from the predictor with the matrix refactored there.
 
     Returns (theta', v', q_dd', a', state', evaluations, converged, kinetic energy [J], LU).
     """
@@ -222,8 +224,7 @@ def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refres
     # kept); the outer loop refactors there and goes on. Two loops, not a `cond` in one: under
     # vmap a `cond` on a per-rollout predicate runs both branches, that is a force Jacobian and
     # an LU at every iteration of every rollout; here it runs once per refactoring round.
-    # `adaptive` False (the fallback attempt): refactored at the predictor only.
-    def solve(lu0, at_predictor, adaptive):
+    def solve(lu0, at_predictor):  # Newton from the predictor with `lu0` (refactored there?)
         def inner_body(c):
             qdd, dq, change, lu_k, halvings, evals, _, r_keep = c
             trial = qdd - 0.5**halvings * dq
@@ -231,7 +232,7 @@ def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refres
             dq_t = linalg.lu_solve(lu_k, r)
             change_t = angle_scale * jnp.max(jnp.abs(dq_t))
             accept = (change_t < change) | (halvings >= _HALVINGS)
-            stale = (adaptive & (change_t > 0.25 * change)) | (at_predictor & (evals == 0))
+            stale = (change_t > 0.25 * change) | (at_predictor & (evals == 0))
             renew = accept & stale & (change_t > settings.newton_tol)
             return (
                 jnp.where(accept, trial, qdd),
@@ -259,15 +260,18 @@ def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refres
         start = (q0, jnp.zeros_like(q0), jnp.asarray(jnp.inf), lu0, zero, zero, no, q0 * 0)
         return jax.lax.while_loop(lambda c: c[6], refactor, inner(start))
 
-    # The adaptive refactoring can 2-cycle (a refreshed matrix sends the iterate back to the
-    # previous one, whose matrix sends it back again: the elasto-plastic hole law at 2 ms). A
-    # step it does not converge is redone from the predictor with the predictor's matrix held.
-    # A while_loop, not a cond: under vmap it runs the retry only while some rollout needs it.
-    first = solve(lu, refresh, True)
+    # Started from an earlier step's matrix the refactored iterates can 2-cycle (each refreshed
+    # matrix sends the iterate back to the other one: the elasto-plastic hole law at 2 ms,
+    # 0.342 s into the bend); started from a matrix fresh at the predictor the same step
+    # converges in 11 evaluations. So a step that fails is redone once from the predictor with
+    # the matrix refactored there (another `newton_max_iter` evaluations); steps that converge
+    # are unchanged. A while_loop, not a cond: under vmap the retry runs only while some rollout
+    # needs it.
+    first = solve(lu, refresh)
 
     def retry(a):
         c, tries, spent = a
-        c = solve(c[3], jnp.asarray(True), True)
+        c = solve(c[3], jnp.asarray(True))
         return c, tries + 1, spent + c[5]
 
     def failed(a):
