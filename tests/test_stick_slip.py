@@ -375,6 +375,20 @@ def test_elastoplastic_law_holds_the_pose_for_10_s(elastoplastic_hold, h, breaka
     assert drift_after(held, 1.5) < 1e-6
 
 
+def check_bound_use(arm, held):
+    """Share of the capstan bound in use on every cable, ln(motor / anchor) / (mu sum eta):
+    1 on the pulling cable during the bend (to 1e-6), within [-1, 1] everywhere after the stop
+    (0.6 s on), and the pulling cable off its bound at the end."""
+    wrap = np.asarray(jax.jit(jax.vmap(lambda th: friction.hole_wrap_angles(arm, th)))(held.theta))
+    bound = float(arm.hole_mu) * wrap.sum(axis=(2, 3))  # (T, W)
+    use = np.log(held.motor_tension / held.anchor_tension) / np.where(bound > 0, bound, np.inf)
+    mid = np.searchsorted(held.time, 0.25)
+    pulled = int(np.argmax(-held.motor[mid]))  # the cable reeled in most
+    assert abs(use[mid, pulled] - 1.0) < 1e-6
+    assert np.all(np.abs(use[held.time > 0.6]) <= 1.0 + 1e-12)
+    assert use[-1, pulled] < 1.0 - 1e-3, use[-1, pulled]
+
+
 @pytest.mark.slow  # shares the 1 ms holding rollout
 def test_elastoplastic_tension_ratio_on_the_bound_while_sliding_inside_while_holding(
     arm2, elastoplastic_hold
@@ -383,15 +397,7 @@ def test_elastoplastic_tension_ratio_on_the_bound_while_sliding_inside_while_hol
     elasto-plastic law (1 ms): motor/anchor = e^(mu sum eta) on the pulling cable during the
     bend (to 1e-6 of the exponent), every cable within the bounds after the stop and the
     pulling one off its bound."""
-    held = elastoplastic_hold(1e-3)
-    wrap = np.asarray(jax.jit(jax.vmap(lambda th: friction.hole_wrap_angles(arm2, th)))(held.theta))
-    bound = float(arm2.hole_mu) * wrap.sum(axis=(2, 3))  # (T, W)
-    use = np.log(held.motor_tension / held.anchor_tension) / np.where(bound > 0, bound, np.inf)
-    mid = np.searchsorted(held.time, 0.25)
-    pulled = int(np.argmax(-held.motor[mid]))  # the cable reeled in most
-    assert abs(use[mid, pulled] - 1.0) < 1e-6
-    assert np.all(np.abs(use[held.time > 0.6]) <= 1.0 + 1e-12)
-    assert use[-1, pulled] < 1.0 - 1e-3, use[-1, pulled]
+    check_bound_use(arm2, elastoplastic_hold(1e-3))
 
 
 @pytest.mark.slow  # three 10 s rollouts
@@ -431,16 +437,7 @@ def test_tension_ratio_on_the_bound_while_sliding_inside_while_holding(arm2, hel
     """During the bend the pulling cable slides: motor/anchor = e^(mu sum eta) (every hole on
     its bound, to 1e-6 of the exponent); after the stop every cable's ratio stays within
     [e^(-mu sum eta), e^(mu sum eta)] and the pulling one comes off the bound."""
-    held, _ = held_and_free
-    wrap = np.asarray(jax.jit(jax.vmap(lambda th: friction.hole_wrap_angles(arm2, th)))(held.theta))
-    bound = float(arm2.hole_mu) * wrap.sum(axis=(2, 3))  # (T, W)
-    use = np.log(held.motor_tension / held.anchor_tension) / np.where(bound > 0, bound, np.inf)
-    mid = np.searchsorted(held.time, 0.25)
-    pulled = int(np.argmax(-held.motor[mid]))  # the cable reeled in most
-    assert abs(use[mid, pulled] - 1.0) < 1e-6
-    after = held.time > 0.6
-    assert np.all(np.abs(use[after]) <= 1.0 + 1e-12)
-    assert use[-1, pulled] < 1.0 - 1e-3
+    check_bound_use(arm2, held_and_free[0])
 
 
 @pytest.mark.slow  # reverse mode through the Newton loop: a long compile (12 min, load 20)
