@@ -350,15 +350,7 @@ def elastoplastic_hold(arm2):
 @pytest.mark.parametrize(
     "h, breakaway",
     [
-        pytest.param(
-            2e-3,
-            1.0,
-            marks=pytest.mark.xfail(
-                reason="session 6: Newton does not converge at 0.342 s (a 2-cycle between the "
-                "sticking and sliding Jacobians of the pure return mapping at h = 2 ms)",
-                strict=True,
-            ),
-        ),
+        (2e-3, 1.0),
         (1e-3, 1.0),
         (5e-4, 1.0),
     ],
@@ -366,9 +358,10 @@ def elastoplastic_hold(arm2):
 def test_elastoplastic_law_holds_the_pose_for_10_s(elastoplastic_hold, h, breakaway):
     """The issue's criterion with the elasto-plastic hole law at the default newton_tol 1e-9:
     drift over 1.5-11.5 s < 1e-6 rad. Measured 6.1e-8 (1 ms), 7.2e-8 rad (0.5 ms) with the
-    pure return mapping (also 6.1e-8, 7.3e-8 at 1e-12: converged in the tolerance; Dahl's
-    law: 1.36e-6, 5.2e-6, 3.2e-5 rad at 2, 1, 0.5 ms; docs/dynamics.md, session 6): what is
-    left is the amplitude of the residual 46 Hz vibration, not a creep. At 2 ms a breakaway
+    pure return mapping, 7.9e-8 rad (2 ms) with `integrators.step`'s retry of a failed step
+    (without it Newton 2-cycles at 0.342 s); 6.1e-8, 7.3e-8 at 1e-12 (converged in the
+    tolerance); Dahl's law: 1.36e-6, 5.2e-6, 3.2e-5 rad at 2, 1, 0.5 ms (docs/dynamics.md,
+    session 6): what is left is the amplitude of the residual 46 Hz vibration, not a creep. At 2 ms a breakaway
     share 0.5 runs (3.6e-7 rad) but creeps above it (1.27e-6 rad at 0.5 ms): not tested."""
     held = elastoplastic_hold(h, breakaway)
     assert held.failure == "none"
