@@ -361,8 +361,9 @@ def test_elastoplastic_law_holds_the_pose_for_10_s(elastoplastic_hold, h, breaka
     pure return mapping, 7.9e-8 rad (2 ms) with `integrators.step`'s retry of a failed step
     (without it Newton 2-cycles at 0.342 s); 6.1e-8, 7.3e-8 at 1e-12 (converged in the
     tolerance); Dahl's law: 1.36e-6, 5.2e-6, 3.2e-5 rad at 2, 1, 0.5 ms (docs/dynamics.md,
-    session 6): what is left is the amplitude of the residual 46 Hz vibration, not a creep. At 2 ms a breakaway
-    share 0.5 runs (3.6e-7 rad) but creeps above it (1.27e-6 rad at 0.5 ms): not tested."""
+    session 6): what is left is the amplitude of the residual 46 Hz vibration, not a creep.
+    At 2 ms a breakaway share 0.5 runs (3.6e-7 rad) but creeps above it (1.27e-6 rad at
+    0.5 ms): not tested."""
     held = elastoplastic_hold(h, breakaway)
     assert held.failure == "none"
     assert drift_after(held, 1.5) < 1e-6
