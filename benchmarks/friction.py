@@ -47,15 +47,7 @@ def run(arm, plan, settings, end=20.0, autodiff_jacobians=False):
     def f(arm, motor, theta0):
         if not autodiff_jacobians:
             return dy.motor_rollout(arm, plan.time, motor, theta0, None, n, settings)
-        model = integrators.cable_force_model(
-            arm,
-            plan.time,
-            motor,
-            settings.friction_law,
-            settings.presliding_length,
-            settings.hole_law,
-            settings.breakaway,
-        )._replace(jacobians=None)
+        model = dy.cable_force_model(arm, plan.time, motor, settings)._replace(jacobians=None)
         carry = integrators.initial_carry(arm, model, theta0, None, settings)
         carry, (theta, theta_dot, _) = integrators.advance(arm, model, carry, n, settings)
         return carry, (theta, theta_dot)

@@ -74,6 +74,42 @@ def counted(model: gi.ForceModel, counts: list[int]) -> gi.ForceModel:
     return model._replace(force=force, jacobians=jacobians)
 
 
+def bent_arm(h_ms, newton_tol, law, breakaway, rho_inf="0.8", every=None):
+    """The holding set-up (`tests/test_stick_slip.py::hold`): the 2 x 2 arm, the plan that bends
+    segment 0 by 12 deg in 0.5 s and stops, generalized-alpha stick_slip settings at h [ms]
+    (samples every `every` steps, default 10 ms; Jacobian refresh every 50 ms)."""
+    arm = small_arm()
+    h = float(h_ms) * 1e-3
+    bent = np.deg2rad([[12.0, 0.0], [0.0, 0.0]])
+    plan = plan_trajectory(arm, [Waypoint(0.0, np.zeros((2, 2))), Waypoint(0.5, bent, leg="joint")])
+    s = dy.Settings(
+        "generalized_alpha",
+        h,
+        every or round(10e-3 / h),
+        round(50e-3 / h),
+        friction_law="stick_slip",
+        newton_tol=float(newton_tol),
+        rho_inf=float(rho_inf),
+        hole_law=law,
+        breakaway=float(breakaway),
+    )
+    return arm, plan, s
+
+
+def rollout_fn(plan, s, n, counts=None):
+    """jit (arm, theta0) -> `integrators.advance` over n samples of the settings' force model
+    (`counted` into `counts` unless None)."""
+    pt, motor = jnp.asarray(plan.time), jnp.asarray(plan.motor)
+
+    @jax.jit
+    def rollout(arm, theta0):
+        model = dy.cable_force_model(arm, pt, motor, s)
+        model = model if counts is None else counted(model, counts)
+        return gi.advance(arm, model, gi.initial_carry(arm, model, theta0, None, s), n, s)
+
+    return rollout
+
+
 def hold(
     h_ms="2",
     newton_tol="1e-9",
@@ -84,34 +120,13 @@ def hold(
     breakaway="1",
     count="1",
 ):
-    arm = small_arm()
-    h, bend_s = float(h_ms) * 1e-3, 0.5
-    bent = np.deg2rad([[12.0, 0.0], [0.0, 0.0]])
-    plan = plan_trajectory(
-        arm, [Waypoint(0.0, np.zeros((2, 2))), Waypoint(bend_s, bent, leg="joint")]
-    )
-    every, jac = (1 if every_step == "1" else round(10e-3 / h)), round(50e-3 / h)
-    s = dy.Settings(
-        "generalized_alpha",
-        h,
-        every,
-        jac,
-        friction_law="stick_slip",
-        newton_tol=float(newton_tol),
-        rho_inf=float(rho_inf),
-        hole_law=law,
-        breakaway=float(breakaway),
-    )
-    pt, motor = jnp.asarray(plan.time), jnp.asarray(plan.motor)
+    bend_s = 0.5
+    every = 1 if every_step == "1" else None
+    arm, plan, s = bent_arm(h_ms, newton_tol, law, breakaway, rho_inf, every)
     n = int(np.ceil((bend_s + float(seconds)) / s.output_dt - 1e-9))
     counts = [0, 0]
-
-    @jax.jit
-    def rollout(arm, theta0):
-        model = gi.cable_force_model(arm, pt, motor, "stick_slip", 0.0, law, s.breakaway)
-        model = counted(model, counts) if count == "1" else model
-        return gi.advance(arm, model, gi.initial_carry(arm, model, theta0, None, s), n, s)
-
+    rollout = rollout_fn(plan, s, n, counts if count == "1" else None)
+    every = s.output_every
     t0 = time.perf_counter()
     carry, (th, td, state) = rollout(arm, jnp.asarray(plan.joint_angles[0]))
     th, td, q = np.asarray(th), np.asarray(td), np.asarray(state.q)
@@ -164,29 +179,9 @@ def hold(
 
 
 def bend(h_ms="2", newton_tol="1e-9", law="dahl", breakaway="1"):
-    arm = small_arm()
-    h = float(h_ms) * 1e-3
-    bent = np.deg2rad([[12.0, 0.0], [0.0, 0.0]])
-    plan = plan_trajectory(arm, [Waypoint(0.0, np.zeros((2, 2))), Waypoint(0.5, bent, leg="joint")])
-    pt, motor = jnp.asarray(plan.time), jnp.asarray(plan.motor)
-    s = dy.Settings(
-        "generalized_alpha",
-        h,
-        round(10e-3 / h),
-        round(50e-3 / h),
-        friction_law="stick_slip",
-        newton_tol=float(newton_tol),
-        hole_law=law,
-        breakaway=float(breakaway),
-    )
+    arm, plan, s = bent_arm(h_ms, newton_tol, law, breakaway)
     n, counts = 100, [0, 0]
-
-    @jax.jit
-    def rollout(arm, theta0):
-        model = gi.cable_force_model(arm, pt, motor, "stick_slip", 0.0, law, s.breakaway)
-        model = counted(model, counts)
-        return gi.advance(arm, model, gi.initial_carry(arm, model, theta0, None, s), n, s)
-
+    rollout = rollout_fn(plan, s, n, counts)
     carry, (th, _, _) = rollout(arm, jnp.asarray(plan.joint_angles[0]))
     th = np.asarray(th)
     steps = n * s.output_every

@@ -182,14 +182,17 @@ def rollout_rows(workload, variant, arm, force_for, thetas, pretension, case, se
     n_chunks = int(round(case["seconds"] / case["chunk_seconds"]))
     batched = () if pretension is None else (pretension,)
 
+    def arm_of(f0):  # the rollout's arm: its own pretension, if given
+        return arm if not f0 else arm.replace(cable_pretension=jnp.full(arm.n_cables, f0[0]))
+
     def one(*args):
         *f0, carry = args
-        a = arm if not f0 else arm.replace(cable_pretension=jnp.full(arm.n_cables, f0[0]))
+        a = arm_of(f0)
         return dy.advance(a, force_for(a), carry, per_chunk, settings)[0]
 
     def start(*args):
         *f0, th = args
-        a = arm if not f0 else arm.replace(cable_pretension=jnp.full(arm.n_cables, f0[0]))
+        a = arm_of(f0)
         return dy.start_carry(a, force_for(a), th, None, settings)
 
     # every leaf its own buffer: the carry is donated, and leaves of equal value may share one
@@ -227,8 +230,8 @@ def trajectory(case: dict) -> Iterator[dict]:
     case: batches, seconds, chunk_seconds, unroll (list: one row per value), time_limit_s,
     integrator (default linear_implicit_euler, the earlier GPU rows; "generalized_alpha" is
     the package default, issue 14's 1024-rollout target), friction_law and newton_max_iter
-    (default: the scenario's). Rate = rollouts x simulated seconds
-    per wall second; rollout i has its own pretension.
+    (default: the scenario's). Rate = rollouts x simulated seconds per wall second;
+    rollout i has its own pretension.
     """
     arm = sj.load_arm(CONFIG)
     scenario = load_scenario(TRAJECTORY)

@@ -65,16 +65,12 @@ _SETTINGS_KEYS = {
     "hole_law": "hole_law",
 }
 # [simulation] keys of the implicit solvers' Newton iteration (generalized_alpha,
-# energy_midpoint) and of the sticking law's hole update, shared by the scenario and slit
-# readers -> Settings keyword
-NEWTON_KEYS = {
-    "newton_tol_rad": "newton_tol",
-    "newton_max_iter": "newton_max_iter",
-    "hole_law": "hole_law",
-}
+# energy_midpoint) and of the sticking law's hole update, read by `solver_options` for the
+# scenario and the slit readers alike
+SOLVER_KEYS = ("newton_tol_rad", "newton_max_iter", "hole_law")
 
 
-def newton_options(sim: Fields) -> dict:
+def solver_options(sim: Fields) -> dict:
     """The Newton and hole-law settings a [simulation] table gives (Settings keywords; absent
     keys: none)."""
     out = {}
@@ -130,7 +126,7 @@ def _settings(sim: Fields) -> Settings:
             energy_limit=sim.number("energy_limit_j", _SETTINGS.energy_limit),
             friction_law=sim.data.get("friction_law"),
             rho_inf=sim.number("rho_inf", _SETTINGS.rho_inf),
-            **newton_options(sim),
+            **solver_options(sim),
         )
     except InputError as e:
         raise sim.error(_SETTINGS_KEYS.get(e.name, e.name), e.reason) from None

@@ -8,7 +8,7 @@ import dataclasses
 import numpy as np
 
 from sccm_jax.config.fields import Fields, read_toml
-from sccm_jax.config.scenario import NEWTON_KEYS, newton_options
+from sccm_jax.config.scenario import SOLVER_KEYS, solver_options
 from sccm_jax.errors import ConfigError, InputError
 from sccm_jax.sim.compensation import CompensationOptions
 from sccm_jax.sim.settings import DEFAULT_INTEGRATOR, FRICTION_LAWS, INTEGRATORS, Settings
@@ -82,7 +82,7 @@ def scenario_from_dict(data: dict, source: str = "<dict>", quick: bool = False) 
             "tool",
             "friction_law",
             "rho_inf",
-            *NEWTON_KEYS,
+            *SOLVER_KEYS,
         },
     )
     fast = top.table("quick", _SCENARIO_TIMES | _COMPENSATION_STEPS)
@@ -118,7 +118,7 @@ def scenario_from_dict(data: dict, source: str = "<dict>", quick: bool = False) 
             output_every=timed(sim, "output_every", default=10, lo=1, integer=True),
             jacobian_every=timed(sim, "jacobian_every", default=1, lo=1, integer=True),
             tool=sim.boolean("tool", True),
-            **newton_options(sim),
+            **solver_options(sim),
         )
     except InputError as e:  # a combination of keys (e.g. jacobian_every vs output_every)
         section = "quick" if e.name in over else "simulation"

@@ -45,8 +45,9 @@ Update from the committed state (q_n, crossing lengths l_n, motor-end tension T0
     second order in the slide), so vibration inside the band cannot ratchet the holes; no new
     parameter. An optional breakaway share z < 1 (`Settings.breakaway`, `_elastoplastic`)
     replaces the corner at the bound by Dahl's approach over the outer (1 - z) of the band.
-    Measured (docs/dynamics.md, session 6): holds a stopped arm to ~7e-8 rad over 10 s at h = 1
-    and 0.5 ms, but the pure clip makes generalized-alpha's Newton 2-cycle at h = 2 ms.
+    Measured (docs/dynamics.md, session 6): holds a stopped arm to ~8e-8 rad over 10 s at h = 2,
+    1 and 0.5 ms (at 2 ms thanks to `integrators.step`'s retry of a failed step: started from
+    an earlier step's matrix the pure clip makes Newton 2-cycle).
 
 Tensions: motor end ``T0 = c(k dl)`` (Eq. 31-32, one elastic cable as in `cables`), then hole
 by hole ``T_(h+1) = T_h e^(-q_h)`` (Eq. 30 with kappa mu eta = q): `cables.cable_forces` with

@@ -69,11 +69,10 @@ class Settings:
     (`stick_slip.update`; 0: the cable-elastic law; larger values are cheaper but move the
     results, docs/dynamics.md); hole_law: the stick_slip law's update of a hole state, a key
     of `stick_slip.HOLE_LAWS`: "dahl" (Dahl's law, relaxes a sticking hole under vibration)
-    or "elastoplastic" (elastic inside the bound, return mapping onto it; no creep, but
-    Newton fails at h = 2 ms on the 2 x 2 arm's bend: docs/dynamics.md "Elasto-plastic hole
-    law"); breakaway: share z in [0, 1] of the bound below which an
-    "elastoplastic" hole is purely elastic (Dahl's approach beyond; 1: the pure return
-    mapping, no smoothing).
+    or "elastoplastic" (elastic inside the bound, return mapping onto it; no creep:
+    docs/dynamics.md "Elasto-plastic hole law"); breakaway: share z in [0, 1] of the bound
+    below which an "elastoplastic" hole is purely elastic (Dahl's approach beyond; 1: the pure
+    return mapping, no smoothing).
     """
 
     integrator: str = DEFAULT_INTEGRATOR
