@@ -64,7 +64,9 @@ def main(argv=None) -> int:
     scenario = load_scenario("configs/scenarios/paper_trajectory.toml")
     arm = scenario.arm_for(sj.load_arm("configs/paper.toml"))
     # the linearly implicit step (`dy.step`), not the scenario's generalized_alpha
-    settings = dataclasses.replace(scenario.settings, integrator="linear_implicit_euler")
+    settings = dataclasses.replace(
+        scenario.settings, integrator="linear_implicit_euler", friction_law="regularized"
+    )
     h = settings.time_step
     plan_time = jnp.array([0.0, 100.0])
 

@@ -229,9 +229,10 @@ def trajectory(case: dict) -> Iterator[dict]:
 
     case: batches, seconds, chunk_seconds, unroll (list: one row per value), time_limit_s,
     integrator (default linear_implicit_euler, the earlier GPU rows; "generalized_alpha" is
-    the package default, issue 14's 1024-rollout target), friction_law and newton_max_iter
-    (default: the scenario's). Rate = rollouts x simulated seconds per wall second;
-    rollout i has its own pretension.
+    the package default, issue 14's 1024-rollout target), friction_law (default
+    "regularized", the law of the earlier rows; the scenario names "stick_slip" since session
+    7) and newton_max_iter (default: the scenario's). Rate = rollouts x simulated seconds per
+    wall second; rollout i has its own pretension.
     """
     arm = sj.load_arm(CONFIG)
     scenario = load_scenario(TRAJECTORY)
@@ -246,7 +247,7 @@ def trajectory(case: dict) -> Iterator[dict]:
                 scenario.settings,
                 integrator=integrator,
                 unroll=unroll,
-                friction_law=case.get("friction_law", scenario.settings.friction_law),
+                friction_law=case.get("friction_law", "regularized"),
                 newton_max_iter=case.get("newton_max_iter", scenario.settings.newton_max_iter),
             )
             name = {"linear_implicit_euler": "implicit Euler"}.get(integrator, integrator)
@@ -480,7 +481,9 @@ def profile(case: dict) -> Iterator[dict]:
     theta_dot = jnp.asarray(rng.uniform(-0.05, 0.05, (batch, 2 * arm.n_joints)))
     motor = jnp.asarray(rng.uniform(-1e-3, 1e-3, (batch, arm.n_cables)))
     # the linearly implicit step is what is profiled (`dy.step`), not the scenario's integrator
-    settings = dataclasses.replace(scenario.settings, integrator="linear_implicit_euler")
+    settings = dataclasses.replace(
+        scenario.settings, integrator="linear_implicit_euler", friction_law="regularized"
+    )
     plan_time = jnp.array([0.0, 100.0])
 
     def force_fn(th, td, m):

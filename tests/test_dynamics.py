@@ -399,14 +399,18 @@ def test_scenario_sets_the_newton_iteration():
     from sccm_jax.config.fields import resolve_path
 
     data = tomllib.loads(resolve_path(SMALL_SCENARIO).read_text())
-    data["simulation"].update(newton_tol_rad=1e-11, newton_max_iter=60, hole_law="elastoplastic")
+    data["simulation"].update(newton_tol_rad=1e-11, newton_max_iter=60, hole_law="dahl")
     settings = scenario_from_dict(data, "test").settings
     assert (settings.newton_tol, settings.newton_max_iter) == (1e-11, 60)
-    assert settings.hole_law == "elastoplastic"
+    assert settings.hole_law == "dahl"
     for key in ("newton_tol_rad", "newton_max_iter", "hole_law"):
         del data["simulation"][key]
     default = scenario_from_dict(data, "test").settings
-    assert (default.newton_tol, default.newton_max_iter, default.hole_law) == (1e-9, 30, "dahl")
+    assert (default.newton_tol, default.newton_max_iter, default.hole_law) == (
+        1e-9,
+        30,
+        "elastoplastic",
+    )
 
 
 def test_settings_validation():

@@ -19,13 +19,15 @@ from sccm_jax.studies.base import PaperStudy, paper_row
 
 
 def _on_implicit_euler(load):
-    """A scenario loader whose scenarios integrate with the implicit Euler."""
+    """A scenario loader whose scenarios integrate with the implicit Euler (and the
+    regularized friction law, the one it takes)."""
 
     def loader(path):
         sc = load(path)
-        return dataclasses.replace(
-            sc, settings=dataclasses.replace(sc.settings, integrator="linear_implicit_euler")
+        settings = dataclasses.replace(
+            sc.settings, integrator="linear_implicit_euler", friction_law="regularized"
         )
+        return dataclasses.replace(sc, settings=settings)
 
     return loader
 
@@ -37,8 +39,9 @@ def test_quick_report_on_a_reduced_arm(tmp_path, monkeypatch):
     constant-curvature arm has 4 DOF, fewer than the 5 constraints of the slit approach (end
     point and end axis on the line), so the slit study cannot run on it.
 
-    Not a test of the integrator: the trajectory study runs on the implicit Euler, the cheaper
-    scheme (the shipped scenario names generalized_alpha, whose rollout compiles ~1.8x longer;
+    Not a test of the integrator: the trajectory study runs on the implicit Euler and the
+    regularized law, the cheaper scheme (the shipped scenario names generalized_alpha and the
+    sticking law, whose rollout compiles ~1.8x longer and runs several times longer;
     docs/dynamics.md "Defaults").
     """
     from sccm_jax.studies import trajectory

@@ -129,7 +129,7 @@ def test_dahl_update_with_a_presliding_length_is_the_closed_form(one_joint_arm):
     target = np.where(slide >= 0, bound, -bound)
     uses = []
     for sigma in (0.0, 1e-5, 1e-4):
-        q = np.asarray(update(arm, moved, motor, state, sigma).q)[hole]
+        q = np.asarray(update(arm, moved, motor, state, sigma, law="dahl").q)[hole]
         expect = target * (1 - np.exp(-np.abs(slide) / (sigma + bound / lam)))
         np.testing.assert_allclose(q, expect, rtol=1e-10, atol=1e-15)
         uses.append(np.abs(q).sum())

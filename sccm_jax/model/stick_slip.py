@@ -29,13 +29,14 @@ Update from the committed state (q_n, crossing lengths l_n, motor-end tension T0
   (`Settings.presliding_length`; it smooths the law for Newton but moves the results and lets
   the arm vibrate in the presliding spring, docs/dynamics.md):
 
-  - "dahl" (the default): Dahl's law ``dq/dw = (mu eta / s)(1 - q sign(w) / (mu eta))``
+  - "dahl": Dahl's law ``dq/dw = (mu eta / s)(1 - q sign(w) / (mu eta))``
     integrated exactly over the slide, ``q = q* + (q_n - q*) exp(-|w| / s)`` (q* = +-mu eta in
     the direction of w), then ``q = clip(q, -mu eta(theta), +mu eta(theta))``. Its stiffness
     inside the band depends on the direction of the slide (``lambda (1 - q sign(w) / (mu
     eta))`` at sigma = 0), so a back-and-forth slide of amplitude a moves q by about ``-2 q a /
     s``: a residual vibration relaxes a sticking hole (a creep, docs/dynamics.md, session 5);
-  - "elastoplastic": perfect plasticity by the backward-Euler return mapping (Simo & Hughes,
+  - "elastoplastic" (the default, `DEFAULT_HOLE_LAW`): perfect plasticity by the
+    backward-Euler return mapping (Simo & Hughes,
     Computational Inelasticity, 1998, Ch. 1, the frictional device; the elasto-plastic friction
     model of Dupont et al., IEEE TAC 47(5), 2002, with the breakaway at the bound): the elastic
     predictor ``q_trial = q_n + k w`` with the constant stiffness ``k = mu eta / s`` (= lambda
@@ -170,10 +171,14 @@ def constants(arm: Arm) -> Constants:
     return Constants(p, rest_lengths(arm), driving_cable_stiffness(arm), _beyond_compliance(arm, p))
 
 
-HOLE_LAWS = ("dahl", "elastoplastic")  # `hole_law`, `Settings.hole_law`
+HOLE_LAWS = ("elastoplastic", "dahl")  # `hole_law`, `Settings.hole_law`
+# no creep of a held pose (8e-8 rad over 10 s at every h; Dahl 1e-6 .. 3e-5), 0.6-0.7x Dahl's
+# Newton evaluations, and the paper trajectory completes at h = 4 and 5 ms, where Dahl's Newton
+# stalls (docs/dynamics.md "Elasto-plastic hole law")
+DEFAULT_HOLE_LAW = "elastoplastic"
 
 
-def hole_law(q_n, slide, bound, lam, presliding_length, law="dahl", breakaway=1.0):
+def hole_law(q_n, slide, bound, lam, presliding_length, law=DEFAULT_HOLE_LAW, breakaway=1.0):
     """Elementwise hole update (module docstring) from q_n after the slide w [m], bound mu eta,
     lambda [1/m], sigma [m]. law "dahl": ``q = q* + (q_n - q*) exp(-|w| / s)``, q* = +-mu eta
     in the direction of w, s = sigma + mu eta / lambda; "elastoplastic" (`_elastoplastic`):
@@ -245,7 +250,7 @@ def update(
     state: FrictionState,
     presliding_length: float = 0.0,
     consts: Constants | None = None,
-    law: str = "dahl",
+    law: str = DEFAULT_HOLE_LAW,
     breakaway: float = 1.0,
 ) -> FrictionState:
     """The hole law `law` (a `HOLE_LAWS` name, `hole_law`) over the slide from the committed
@@ -281,7 +286,7 @@ def stick_slip_forces(
     state: FrictionState,
     presliding_length: float = 0.0,
     consts: Constants | None = None,
-    law: str = "dahl",
+    law: str = DEFAULT_HOLE_LAW,
     breakaway: float = 1.0,
 ) -> tuple[jax.Array, FrictionState]:
     """(2N,) generalized cable force [N m] (driving cables with sticking capstan friction,

@@ -35,7 +35,14 @@ from sccm_jax.model.arm import Arm
 from sccm_jax.model.cables import linkage_force, smooth_tension
 from sccm_jax.model.friction import hole_mask, hole_wrap_angles
 from sccm_jax.model.kinematics import crossing_gradients, crossing_hessians
-from sccm_jax.model.stick_slip import Constants, FrictionState, constants, hole_law, holes
+from sccm_jax.model.stick_slip import (
+    DEFAULT_HOLE_LAW,
+    Constants,
+    FrictionState,
+    constants,
+    hole_law,
+    holes,
+)
 
 
 def _per_joint_derivative(fn, theta: jax.Array) -> jax.Array:
@@ -54,7 +61,7 @@ def stick_slip_jacobians(
     state: FrictionState,
     presliding_length: float = 0.0,
     consts: Constants | None = None,
-    law: str = "dahl",
+    law: str = DEFAULT_HOLE_LAW,
     breakaway: float = 1.0,
 ) -> tuple[jax.Array, jax.Array]:
     """``K = -d tau / d theta`` [N m/rad] and ``D = -d tau / d theta_dot`` [N m s/rad], (2N, 2N),

@@ -48,6 +48,7 @@ import jax.numpy as jnp
 from sccm_jax.model import linalg
 from sccm_jax.model.arm import Arm
 from sccm_jax.model.chain import bias_forces, inverse_dynamics, kinetic_energy, mass_matrix
+from sccm_jax.model.stick_slip import DEFAULT_HOLE_LAW
 from sccm_jax.sim.planning import motor_at
 from sccm_jax.sim.settings import failure_code
 
@@ -79,7 +80,7 @@ def cable_force_model(
     motor,
     law: str,
     presliding_length: float = 0.0,
-    hole_law: str = "dahl",
+    hole_law: str = DEFAULT_HOLE_LAW,
     breakaway: float = 1.0,
 ) -> ForceModel:
     """The cable network driven by the motor knots `motor` (K, W) at `plan_time` (K,) under

@@ -14,7 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from sccm_jax.errors import InputError
-from sccm_jax.model.stick_slip import HOLE_LAWS
+from sccm_jax.model.stick_slip import DEFAULT_HOLE_LAW, HOLE_LAWS
 
 # integrator name -> gamma of the linearly implicit scheme (None: explicit)
 INTEGRATORS: dict[str, float | None] = {
@@ -32,7 +32,6 @@ FRICTION_LAWS = ("stick_slip", "regularized")  # model.stick_slip / cables.cable
 # the friction law when none is named, for every integrator (stick_slip: ~40x slower per step,
 # docs/dynamics.md "Defaults")
 DEFAULT_FRICTION_LAW = "regularized"
-DEFAULT_HOLE_LAW = "dahl"  # the stick_slip hole update (docs/dynamics.md, session 6)
 
 # failure codes of `Carry.failure`
 FAILURES = {
@@ -68,9 +67,9 @@ class Settings:
     presliding length sigma [m] of the stick_slip law in series with the cable's elasticity
     (`stick_slip.update`; 0: the cable-elastic law; larger values are cheaper but move the
     results, docs/dynamics.md); hole_law: the stick_slip law's update of a hole state, a key
-    of `stick_slip.HOLE_LAWS`: "dahl" (Dahl's law, relaxes a sticking hole under vibration)
-    or "elastoplastic" (elastic inside the bound, return mapping onto it; no creep:
-    docs/dynamics.md "Elasto-plastic hole law"); breakaway: share z in [0, 1] of the bound
+    of `stick_slip.HOLE_LAWS`: "elastoplastic" (the default: elastic inside the bound, return
+    mapping onto it; no creep: docs/dynamics.md "Elasto-plastic hole law") or "dahl" (Dahl's
+    law, relaxes a sticking hole under vibration); breakaway: share z in [0, 1] of the bound
     below which an "elastoplastic" hole is purely elastic (Dahl's approach beyond; 1: the pure
     return mapping, no smoothing).
     """

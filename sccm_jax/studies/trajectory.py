@@ -367,7 +367,13 @@ def reproduce(arm: Arm, out_dir, quick: bool, progress=None) -> dict:
         "of Eq. 33 (0-10 s, minimum jerk), then a straight end-point line to the Eq. 33 "
         "configuration (10-20 s) by damped least-squares IK; motors follow l(theta_plan) - l(0). "
         "700 g tool, zero gravity, capstan friction mu = 0.309, linkage damping of the config.",
-        f"Integration: {s.integrator}, h = {1e3 * s.time_step:g} ms, force Jacobian every "
+        f"Friction law: {s.friction_law}"
+        + (
+            f" ({s.hole_law} holes: static friction, no velocity scale)"
+            if s.friction_law == "stick_slip"
+            else " (kappa = tanh(v / v_s): depends on v_s)"
+        )
+        + f". Integration: {s.integrator}, h = {1e3 * s.time_step:g} ms, force Jacobian every "
         f"{s.jacobian_every} steps; simulated {numbers['simulated_s']:.1f} s in "
         f"{numbers['wall_s']:.1f} s wall (compile included). docs/dynamics.md has the "
         "integrator measurements.",
