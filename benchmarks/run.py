@@ -63,6 +63,9 @@ GPU_SUITE = [  # in priority order: a run cut short keeps the first rows
     (200, {"workload": "trajectory", "batches": [1024], "seconds": 2.0, "chunk_seconds": 0.5,
            "integrator": "generalized_alpha", "friction_law": "stick_slip",
            "newton_max_iter": 60}),
+    (200, {"workload": "trajectory", "batches": [1024], "seconds": 2.0, "chunk_seconds": 0.5,
+           "integrator": "generalized_alpha", "friction_law": "stick_slip",
+           "newton_max_iter": 60, "time_step_ms": 4.0}),
 ]  # fmt: skip
 
 QUICK_SUITE = [

@@ -231,8 +231,9 @@ def trajectory(case: dict) -> Iterator[dict]:
     integrator (default linear_implicit_euler, the earlier GPU rows; "generalized_alpha" is
     the package default, issue 14's 1024-rollout target), friction_law (default
     "regularized", the law of the earlier rows; the scenario names "stick_slip" since session
-    7) and newton_max_iter (default: the scenario's). Rate = rollouts x simulated seconds per
-    wall second; rollout i has its own pretension.
+    7), newton_max_iter (default: the scenario's) and time_step_ms (default: the scenario's
+    2 ms; when given, output and Jacobian refresh every 20 ms). Rate = rollouts x simulated
+    seconds per wall second; rollout i has its own pretension.
     """
     arm = sj.load_arm(CONFIG)
     scenario = load_scenario(TRAJECTORY)
@@ -250,6 +251,12 @@ def trajectory(case: dict) -> Iterator[dict]:
                 friction_law=case.get("friction_law", "regularized"),
                 newton_max_iter=case.get("newton_max_iter", scenario.settings.newton_max_iter),
             )
+            if "time_step_ms" in case:
+                h = 1e-3 * case["time_step_ms"]
+                every = max(1, int(round(0.02 / h)))
+                settings = dataclasses.replace(
+                    settings, time_step=h, output_every=every, jacobian_every=every
+                )
             name = {"linear_implicit_euler": "implicit Euler"}.get(integrator, integrator)
             variant = f"{name} {1e3 * settings.time_step:g} ms, unroll {unroll}"
             if settings.friction_law != "regularized":
