@@ -182,13 +182,22 @@ def test_regularized_crossing_converges_in_v_s_to_the_sticking_law():
 
 
 @pytest.mark.slow  # three stick_slip generalized-alpha crossings of the paper arm: ~4-5 minutes
-def test_sticking_crossing_converges_in_the_time_step():
+@pytest.mark.parametrize(
+    "hole_law, steps",
+    [
+        ("dahl", ((4e-3, 60), (2e-3, 30), (1e-3, 30))),
+        # at 4 ms the elasto-plastic law's Newton stalls at 1.124 s (30 and 60 evaluations)
+        ("elastoplastic", ((2e-3, 30), (1e-3, 30), (5e-4, 30))),
+    ],
+)
+def test_sticking_crossing_converges_in_the_time_step(hole_law, steps):
     """h-convergence of the sticking law (issue 14; docs/dynamics.md, "Sticking law: convergence
-    in h (session 6)"): the paper arm's quick crossing under generalized-alpha (rho_inf 0.8,
-    Jacobian every 20 ms) with friction_law = "stick_slip" at h = 4, 2, 1 ms (4 ms needs
-    newton_max_iter = 60: at 30 a step fails Newton at 1.51 s) gives the same first contact, the
-    successive differences of the smallest clearance and the largest deviation shrink, and
-    the 2 / 1 ms ones are below 0.01 mm (measured 1.0e-3 and 0.9e-3 mm)."""
+    in h (session 6)" and "The sticking law in the paper-trajectory scenario (session 7)"): the
+    paper arm's quick crossing under generalized-alpha (rho_inf 0.8, Jacobian every 20 ms) with
+    friction_law = "stick_slip" at three steps (Dahl: 4, 2, 1 ms, 4 ms with newton_max_iter =
+    60; elasto-plastic: 2, 1, 0.5 ms) gives the same first contact, the successive differences
+    of the smallest clearance and the largest deviation shrink, and the last ones are below
+    0.01 mm (measured: Dahl 1.0e-3 and 0.9e-3 mm, elasto-plastic 0.30e-3 and 0.33e-3 mm)."""
     import dataclasses
 
     arm = sj.load_arm("configs/paper.toml")
@@ -196,12 +205,13 @@ def test_sticking_crossing_converges_in_the_time_step():
     crossing = S.prepare_crossing(arm, scenario)
     run = jax.jit(S.crossing_sample, static_argnames="settings")
     figures = []
-    for h, max_iter in ((4e-3, 60), (2e-3, 30), (1e-3, 30)):
+    for h, max_iter in steps:
         every = int(round(0.02 / h))
         s = dataclasses.replace(
             scenario.settings,
             integrator="generalized_alpha",
             friction_law="stick_slip",
+            hole_law=hole_law,
             rho_inf=0.8,
             time_step=h,
             output_every=every,
