@@ -465,3 +465,38 @@ def test_sccm_simulate_writes_series_summary_and_figures(arm2, tmp_path, capsys)
     assert any(str(f).endswith("animation.gif") for f in summary["results"]["files"])
     bad = ["simulate", "--config", str(config), "--scenario", str(tmp_path / "none.toml")]
     assert main(bad) == 2 and "file not found" in capsys.readouterr().err
+
+
+@pytest.mark.slow  # two 20 s sticking-law rollouts of the paper arm: ~3 minutes
+def test_paper_trajectory_figures_converge_in_the_time_step():
+    """The shipped paper-trajectory scenario (sticking law, docs/dynamics.md "The sticking law
+    in the paper-trajectory scenario (session 7)"): the report's figures at the quick step
+    (5 ms) and at 1 ms agree within half the precision they are printed at (0.01 mm, 0.1 N,
+    0.001 deg); measured 3.1 um, 0.0014 N and 2.2e-5 deg."""
+    import dataclasses
+
+    from sccm_jax.studies.trajectory import summary_numbers
+
+    arm = sj.load_arm("configs/paper.toml")
+    scenario = load_scenario("configs/scenarios/paper_trajectory.toml")
+    arm = scenario.arm_for(arm)
+    plan = dy.plan_scenario(arm, scenario)
+    assert scenario.settings.friction_law == "stick_slip"
+    figures = []
+    for h in (5e-3, 1e-3):
+        every = int(round(0.02 / h))
+        s = dataclasses.replace(
+            scenario.settings, time_step=h, output_every=every, jacobian_every=every
+        )
+        sim = dy.simulate_plan(arm, plan, s, end_time=20.0)
+        figures.append(summary_numbers(arm, plan, sim))
+    coarse, fine = figures
+    for key, half in (
+        ("end_deviation_max_mm", 0.005),
+        ("end_deviation_final_mm", 0.005),
+        ("driving_tension_max_n", 0.05),
+        ("linkage_tension_max_n", 0.05),
+        ("joint_deviation_max_deg", 0.0005),
+    ):
+        assert abs(coarse[key] - fine[key]) < half, (key, coarse[key], fine[key])
+    assert coarse["joint_deviation_max_time_s"] == fine["joint_deviation_max_time_s"]

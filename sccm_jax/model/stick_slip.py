@@ -271,6 +271,51 @@ def _update(arm, theta, motor, state, presliding_length, consts, law, breakaway)
     return new, h
 
 
+def hinge_forces(
+    arm: Arm,
+    theta: jax.Array,
+    theta_dot: jax.Array,
+    motor: jax.Array,
+    state: FrictionState,
+    forced: jax.Array,
+    previous: jax.Array,
+    presliding_length: float = 0.0,
+    consts: Constants | None = None,
+) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """The "elastoplastic" (breakaway 1) force of `stick_slip_forces` with some holes kept on
+    their elastic line ``q_n + k w`` beyond the bound (up to twice it); the class of every
+    hole under the true law (W, N, 2) int8: +1 / -1 where the elastic predictor lies beyond
+    the upper / lower bound (sliding), 0 inside (sticking); and the holes kept on the line.
+
+    Those are `forced` (W, N, 2) bool, the set of the iterate before, updated against its
+    classes `previous`: a hole joins where its class changed sign (it jumped from one bound to
+    the other), and leaves where it stays beyond the same bound as before.
+
+    A device of Newton's method (`integrators.step`'s retry of a failed step), not a friction
+    law: where the kept holes lie inside their bounds (what the iteration converges to) the
+    force is the true one. Holes of nearly straight joints (mu eta < 5e-4: a band of slide of
+    ~1e-9 m) otherwise jump from one bound to the other and back between iterates while the
+    step's root holds them inside: Newton 2-cycles (docs/dynamics.md, session 7)."""
+    consts = constants(arm) if consts is None else consts
+    h = holes(arm, theta, motor, state, consts)
+    safe = jnp.where(h.bound > 0, h.bound, 1.0)
+    k = h.lam / (1.0 + presliding_length * h.lam / safe)
+    elastic = state.q + k * h.slide
+    real = hole_mask(arm) & (h.bound > 0)
+    beyond = jnp.sign(elastic) * (jnp.abs(elastic) > h.bound)
+    classes = jnp.where(real, beyond, 0).astype(jnp.int8)
+    jumped = classes * previous < 0
+    forced = (forced | jumped) & ~((classes == previous) & (classes != 0))
+    line = jnp.clip(elastic, -2 * h.bound, 2 * h.bound)
+    q = jnp.where(forced & real, line, jnp.clip(elastic, -h.bound, h.bound))
+    kappa = jnp.where(real, q / safe, 0.0)
+    tension = smooth_tension(arm, h.elastic)[:, None] * capstan_factors(arm, h.wrap, kappa)
+    link, radius, _ = _linkage_forces(arm, theta, theta_dot)
+    grads = crossing_gradients(arm, theta)
+    tau = generalized_force(arm, tension, grads, smooth_tension(arm, link), radius)
+    return tau, classes, forced
+
+
 def kappa_of(arm: Arm, theta: jax.Array, q: jax.Array) -> jax.Array:
     """kappa of Eq. 30 that gives q: ``q / (mu eta)`` (0 where mu eta = 0)."""
     bound = arm.hole_mu * hole_wrap_angles(arm, theta)

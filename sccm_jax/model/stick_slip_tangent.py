@@ -63,11 +63,13 @@ def stick_slip_jacobians(
     consts: Constants | None = None,
     law: str = DEFAULT_HOLE_LAW,
     breakaway: float = 1.0,
+    sticking: jax.Array | None = None,
 ) -> tuple[jax.Array, jax.Array]:
     """``K = -d tau / d theta`` [N m/rad] and ``D = -d tau / d theta_dot`` [N m s/rad], (2N, 2N),
     of `stick_slip.stick_slip_forces` at (theta, theta_dot, l_m) from the committed `state`
     under the hole law `law` (`stick_slip.HOLE_LAWS`, breakaway share `breakaway`; module
-    docstring)."""
+    docstring). sticking: (W, N, 2) bool, holes whose tangent is the elastic one of their band
+    whatever their state (`stick_slip.hinge_forces`; None: the law's own)."""
     consts = constants(arm) if consts is None else consts
     w, n = arm.n_cables, arm.n_joints
     h = holes(arm, theta, motor, state, consts)
@@ -79,6 +81,10 @@ def stick_slip_jacobians(
     ones = jnp.ones_like(h.slide)
     q, alpha = jax.jvp(lambda s: updated(s, h.bound), (h.slide,), (ones,))
     beta = jax.jvp(lambda b: updated(h.slide, b), (h.bound,), (ones,))[1]
+    if sticking is not None:  # the elastic tangent of the band at these holes
+        k = h.lam / (1.0 + presliding_length * h.lam / jnp.where(h.bound > 0, h.bound, 1.0))
+        alpha = jnp.where(sticking, k, alpha)
+        beta = jnp.where(sticking, 0.0, beta)
     q, alpha, beta = (jnp.where(positive, x, 0.0) for x in (q, alpha, beta))
 
     t0, dt0 = jax.jvp(lambda e: smooth_tension(arm, e), (h.elastic,), (jnp.ones_like(h.elastic),))

@@ -61,12 +61,17 @@ StatefulForce = Callable[[jax.Array, jax.Array, jax.Array, jax.Array], tuple[jax
 class ForceModel(NamedTuple):
     """A generalized force with an internal state: ``force(theta, theta_dot, t, state) ->
     (f, state')``, ``initial(theta0, t0) -> state`` (the state a rollout starts from) and
-    optionally ``jacobians(theta, theta_dot, t, state) -> (K, D)``, ``K = -df/dtheta``,
-    ``D = -df/dtheta_dot`` (None: `linear_implicit.force_jacobians`, forward mode)."""
+    optionally ``jacobians(theta, theta_dot, t, state, forced=None) -> (K, D)``,
+    ``K = -df/dtheta``, ``D = -df/dtheta_dot`` (None: `linear_implicit.force_jacobians`,
+    forward mode), and ``hinge(theta, theta_dot, t, state, forced, previous) -> (f, classes,
+    forced')``, the force the retry of a failed step iterates on where the law has one
+    (`stick_slip.hinge_forces`; `forced` and the classes (W, N, 2)), with `jacobians` of the
+    same `forced` holes."""
 
     force: StatefulForce
     initial: Callable[[jax.Array, jax.Array], jax.Array]
     jacobians: Callable | None = None
+    hinge: Callable | None = None
 
 
 def stateless(force_fn) -> ForceModel:
@@ -91,7 +96,12 @@ def cable_force_model(
     `stick_slip_tangent.stick_slip_jacobians`) or "regularized" (`cables.cable_forces`,
     kappa = tanh(v / v_s), no state)."""
     from sccm_jax.model.cables import cable_forces
-    from sccm_jax.model.stick_slip import constants, relaxed_state, stick_slip_forces
+    from sccm_jax.model.stick_slip import (
+        constants,
+        hinge_forces,
+        relaxed_state,
+        stick_slip_forces,
+    )
     from sccm_jax.model.stick_slip_tangent import stick_slip_jacobians
 
     if law == "regularized":
@@ -103,14 +113,21 @@ def cable_force_model(
         m = motor_at(plan_time, motor, t)
         return stick_slip_forces(arm, theta, theta_dot, m, state, *extra)
 
-    def jacobians(theta, theta_dot, t, state):
+    def jacobians(theta, theta_dot, t, state, forced=None):
         m = motor_at(plan_time, motor, t)
-        return stick_slip_jacobians(arm, theta, theta_dot, m, state, *extra)
+        return stick_slip_jacobians(arm, theta, theta_dot, m, state, *extra, forced)
+
+    def hinge(theta, theta_dot, t, state, forced, previous):
+        m = motor_at(plan_time, motor, t)
+        return hinge_forces(
+            arm, theta, theta_dot, m, state, forced, previous, presliding_length, consts
+        )
 
     def initial(theta0, t0):
         return relaxed_state(arm, theta0, motor_at(plan_time, motor, t0))
 
-    return ForceModel(force, initial, jacobians)
+    pure_clip = hole_law == "elastoplastic" and breakaway == 1.0
+    return ForceModel(force, initial, jacobians, hinge if pure_clip else None)
 
 
 def coefficients(rho_inf: float) -> tuple[float, float, float, float]:
@@ -163,10 +180,10 @@ def _kinematics(carry: AlphaCarry, qdd_new, h, coef):
     return theta, v, a_new
 
 
-def iteration_matrix(arm, model: ForceModel, carry: AlphaCarry, t, settings, qdd=None):
+def iteration_matrix(arm, model: ForceModel, carry: AlphaCarry, t, settings, qdd=None, forced=None):
     """`linalg.lu_factor` of ``M + gamma' h D + beta' h^2 K`` at the step's end for the end
-    acceleration `qdd`
-    (default: the predictor q_dd' = q_dd)."""
+    acceleration `qdd` (default: the predictor q_dd' = q_dd), K and D with the hinge holes
+    `forced` (`ForceModel.hinge`; None: the law's own)."""
     from sccm_jax.sim.linear_implicit import force_jacobians  # it imports this module
 
     h = settings.time_step
@@ -181,8 +198,10 @@ def iteration_matrix(arm, model: ForceModel, carry: AlphaCarry, t, settings, qdd
 
     if model.jacobians is None:
         stiffness, damping = force_jacobians(force, theta, v, t_new)
-    else:
+    elif forced is None:
         stiffness, damping = model.jacobians(theta, v, t_new, carry.friction)
+    else:
+        stiffness, damping = model.jacobians(theta, v, t_new, carry.friction, forced)
     ratio = (1 - alpha_f) / (1 - alpha_m)
     mass = mass_matrix(arm, theta, tool=settings.tool, backend=settings.backend)
     lhs = mass + ratio * gamma * h * damping + ratio * beta * h * h * stiffness
@@ -213,27 +232,42 @@ def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refres
         r = inverse_dynamics(arm, theta, v, qdd, **chain) - force
         return r, (theta, v, state)
 
+    def iterate(c: AlphaCarry, qdd, forced, previous, hinge):  # what Newton iterates on
+        if not hinge:
+            return residual(c, qdd)[0], forced, previous
+        theta, v, _ = _kinematics(c, qdd, h, coef)
+        force, classes, forced = model.hinge(theta, v, t_new, c.friction, forced, previous)
+        return inverse_dynamics(arm, theta, v, qdd, **chain) - force, forced, classes
+
+    def consistent(c):  # every hinge hole inside its bound: the residual is the true one
+        return jnp.all(~c[8] | (c[9] == 0))
+
     sg = jax.lax.stop_gradient
     frozen = jax.tree.map(sg, carry)
 
     def running(c):
         change, evals = c[2], c[5]
-        return (change > settings.newton_tol) & (evals < settings.newton_max_iter)
+        busy = (change > settings.newton_tol) | ~consistent(c)
+        return busy & (evals < settings.newton_max_iter)
 
     # Modified Newton with the matrix `lu_k` held: the inner loop stops when it converges, runs
     # out of iterations or finds the matrix stale (`renew`, the accepted iterate's residual `r`
     # kept); the outer loop refactors there and goes on. Two loops, not a `cond` in one: under
     # vmap a `cond` on a per-rollout predicate runs both branches, that is a force Jacobian and
     # an LU at every iteration of every rollout; here it runs once per refactoring round.
-    def solve(lu0, at_predictor):  # Newton from the predictor with `lu0` (refactored there?)
+    # hinge (the retry, where the model has `ForceModel.hinge`): full Newton (every correction
+    # taken, the matrix refactored at every iterate) on the hinge force, whose kept holes
+    # (c[8]) and hole classes (c[9]) the iterate carries; converged when the correction is
+    # below the tolerance and every kept hole lies inside its bound.
+    def solve(lu0, at_predictor, hinge=False):  # Newton from the predictor with `lu0`
         def inner_body(c):
-            qdd, dq, change, lu_k, halvings, evals, _, r_keep = c
+            qdd, dq, change, lu_k, halvings, evals, _, r_keep, forced, classes = c
             trial = qdd - 0.5**halvings * dq
-            r, _ = residual(frozen, trial)
+            r, forced_t, classes_t = iterate(frozen, trial, forced, classes, hinge)
             dq_t = linalg.lu_solve(lu_k, r)
             change_t = angle_scale * jnp.max(jnp.abs(dq_t))
-            accept = (change_t < change) | (halvings >= _HALVINGS)
-            stale = (change_t > 0.25 * change) | (at_predictor & (evals == 0))
+            accept = (change_t < change) | (halvings >= _HALVINGS) | hinge
+            stale = (change_t > 0.25 * change) | (at_predictor & (evals == 0)) | hinge
             renew = accept & stale & (change_t > settings.newton_tol)
             return (
                 jnp.where(accept, trial, qdd),
@@ -244,22 +278,28 @@ def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refres
                 evals + 1,
                 renew,
                 jnp.where(accept, r, r_keep),
+                jnp.where(accept, forced_t, forced),
+                jnp.where(accept, classes_t, classes),
             )
 
         def inner(c):
             return jax.lax.while_loop(lambda c: running(c) & ~c[6], inner_body, c)
 
         def refactor(c):  # at the accepted iterate, whose residual is c[7]
-            qdd, _, _, _, halvings, evals, _, r = c
-            lu_new = iteration_matrix(arm, model, frozen, t, settings, qdd)
+            qdd, _, _, _, halvings, evals, _, r, forced, classes = c
+            kept = forced if hinge else None
+            lu_new = iteration_matrix(arm, model, frozen, t, settings, qdd, kept)
             dq_new = linalg.lu_solve(lu_new, r)
             change = angle_scale * jnp.max(jnp.abs(dq_new))
-            return inner((qdd, dq_new, change, lu_new, halvings, evals, jnp.asarray(False), r))
+            no = jnp.asarray(False)
+            return inner((qdd, dq_new, change, lu_new, halvings, evals, no, r, forced, classes))
 
         q0 = frozen.acceleration
         zero, no = jnp.asarray(0), jnp.asarray(False)
+        shape = frozen.friction.q.shape if model.hinge is not None else (0,)
+        holes = (jnp.zeros(shape, bool), jnp.zeros(shape, jnp.int8))
         start = (q0, jnp.zeros_like(q0), jnp.asarray(jnp.inf), lu0, zero, zero, no, q0 * 0)
-        return jax.lax.while_loop(lambda c: c[6], refactor, inner(start))
+        return jax.lax.while_loop(lambda c: c[6], refactor, inner(start + holes))
 
     # Started from an earlier step's matrix the refactored iterates can 2-cycle (each refreshed
     # matrix sends the iterate back to the other one: the elasto-plastic hole law at 2 ms,
@@ -267,19 +307,24 @@ def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refres
     # converges in 11 evaluations. So a step that fails is redone once from the predictor with
     # the matrix refactored there (another `newton_max_iter` evaluations); steps that converge
     # are unchanged. A while_loop, not a cond: under vmap the retry runs only while some rollout
-    # needs it.
+    # needs it. Where the model has a hinge (the elasto-plastic sticking law) the retry is full
+    # Newton on it: the steps that still failed there were 2-cycles of holes of nearly straight
+    # joints jumping between their bounds (docs/dynamics.md, session 7).
     first = solve(lu, refresh)
 
     def retry(a):
         c, tries, spent = a
-        c = solve(c[3], jnp.asarray(True))
+        c = solve(c[3], jnp.asarray(True), hinge=model.hinge is not None)
         return c, tries + 1, spent + c[5]
 
+    def unconverged(c):
+        return (c[2] > settings.newton_tol) | ~consistent(c)
+
     def failed(a):
-        return (a[0][2] > settings.newton_tol) & (a[1] < 1)
+        return unconverged(a[0]) & (a[1] < 1)
 
     c, _, evaluations = jax.lax.while_loop(failed, retry, (first, jnp.asarray(0), first[5]))
-    qdd, dq, change, lu, _, _, _, _ = c
+    qdd, dq, change, lu = c[:4]
     root = qdd - dq  # the pending correction applied
 
     def tangent_solve(linear, b):  # the exact Jacobian dr/dq_dd at the root (2N linear calls)
@@ -289,7 +334,7 @@ def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refres
     # closes over (arm, motor), with the exact Jacobian at the root (the iterations' matrix is
     # the predictor's or an iterate's, stale where a hole switched between stick and slip)
     qdd = jax.lax.custom_root(lambda q: residual(carry, q)[0], root, lambda _, x: x, tangent_solve)
-    converged = change <= settings.newton_tol
+    converged = ~unconverged(c)
     _, (theta, v, state) = residual(carry, qdd)
     _, _, a_new = _kinematics(carry, qdd, h, coef)
     energy = kinetic_energy(arm, theta, v, tool=settings.tool)
