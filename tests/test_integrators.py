@@ -236,3 +236,36 @@ def test_sticking_friction_holds_the_pose(arm2, seconds):
     assert drift < 1e-6
     assert np.abs(free.theta[k:] - free.theta[-1]).max() > 1e-5
     assert np.abs(held.theta[-1] - free.theta[-1]).max() > 1e-5  # friction holds it elsewhere
+
+
+@pytest.mark.slow  # 1.5 s of the paper arm's sticking-law rollout, twice: ~2 minutes
+def test_hinge_retry_completes_the_steps_plain_newton_cycles_on(monkeypatch):
+    """The paper trajectory with a 27 N pretension (shipped scenario: sticking law,
+    elasto-plastic holes, 2 ms): Newton 2-cycles at 1.320 s (holes of nearly straight joints
+    jump between their bounds) under the plain retry of a failed step; the retry on the hinge
+    force (`stick_slip.hinge_forces`) completes it (docs/dynamics.md, session 7)."""
+    import dataclasses
+
+    from sccm_jax.config.scenario import load_scenario
+
+    arm = sj.load_arm("configs/paper.toml")
+    scenario = load_scenario("configs/scenarios/paper_trajectory.toml")
+    arm = scenario.arm_for(arm)
+    plan = dy.plan_scenario(arm, scenario)  # planned for 30 N, run at 27 N
+    arm = arm.replace(cable_pretension=jnp.full(arm.n_cables, 27.0))
+    s = dataclasses.replace(scenario.settings, output_every=10, jacobian_every=10)
+    n = int(round(1.5 / s.output_dt))
+    kept = ig.cable_force_model
+
+    def run():
+        carry, _ = jax.jit(
+            lambda a: dy.motor_rollout(a, plan.time, plan.motor, plan.joint_angles[0], None, n, s)
+        )(arm)
+        return int(carry.failure), float(carry.failure_time)
+
+    assert run() == (0, float("inf"))
+    # the same rollout without the hinge: the plain retry
+    monkeypatch.setattr(ig, "cable_force_model", lambda *a, **k: kept(*a, **k)._replace(hinge=None))
+    failure, when = run()
+    assert dy.FAILURES[failure] == "Newton did not converge"
+    assert when == pytest.approx(1.32, abs=0.01)

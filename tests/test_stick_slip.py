@@ -205,6 +205,45 @@ def test_breakaway_share_makes_the_elastoplastic_law_elastic_below_z_dahl_beyond
     np.testing.assert_allclose(clipped, bound, rtol=0, atol=0)
 
 
+def test_hinge_force_keeps_jumping_holes_on_their_elastic_line(small_arm, rng):
+    """`stick_slip.hinge_forces` (the Newton device of the retry in `integrators.step`): with no
+    hole kept it is the elasto-plastic force, and its classes are those of the return mapping
+    (+-1 on a bound, 0 inside); a hole whose class changed sign is kept on its elastic line
+    (the force changes where that line lies beyond the bound), and a kept hole that stays
+    beyond the same bound is let go."""
+    arm = small_arm
+    theta, motor, state = bent_state(arm, rng)
+    theta_dot = jnp.asarray(rng.normal(0.0, 0.1, theta.shape))
+    moved = theta + jnp.asarray(rng.normal(0.0, 1e-3, theta.shape))
+    hinge = jax.jit(ss.hinge_forces)
+    none = jnp.zeros(state.q.shape, bool)
+    zero = jnp.zeros(state.q.shape, jnp.int8)
+    tau, classes, kept = hinge(arm, moved, theta_dot, motor, state, none, zero)
+    expect, new = forces(arm, moved, theta_dot, motor, state, law="elastoplastic")
+    np.testing.assert_allclose(tau, expect, rtol=1e-13, atol=1e-13)
+    assert not bool(jnp.any(kept))
+    bound = arm.hole_mu * friction.hole_wrap_angles(arm, moved)
+    real = np.asarray(friction.hole_mask(arm) & (bound > 0))
+    on = np.isclose(np.abs(np.asarray(new.q)), np.asarray(bound), rtol=1e-12) & real
+    c = np.asarray(classes)
+    assert on.sum() > 0
+    np.testing.assert_array_equal(c[on], np.sign(np.asarray(new.q))[on])
+    np.testing.assert_array_equal(c[~on], 0)
+    tiny = theta + 1e-9  # every hole sticks: inside its band, class 0
+    tau_t, classes_t, _ = hinge(arm, tiny, theta_dot, motor, state, none, zero)
+    np.testing.assert_allclose(
+        tau_t, forces(arm, tiny, theta_dot, motor, state, law="elastoplastic")[0], atol=1e-13
+    )
+    assert not bool(jnp.any(classes_t != 0))
+    # the holes on a bound "jumped" from the other one: kept on their line, beyond the bound
+    tau_j, _, kept_j = hinge(arm, moved, theta_dot, motor, state, none, -classes)
+    np.testing.assert_array_equal(np.asarray(kept_j), on)
+    assert float(jnp.max(jnp.abs(tau_j - expect))) > 1e-6
+    # kept, and beyond the same bound as before: let go
+    _, _, kept_s = hinge(arm, moved, theta_dot, motor, state, jnp.asarray(on), classes)
+    assert not bool(jnp.any(kept_s))
+
+
 def test_vibration_inside_the_band_ratchets_dahl_holes_not_elastoplastic_ones(small_arm, rng):
     """`update` on the arm: holes loaded inside their band (a 3 nrad move from the relaxed
     state), then 10 cycles of 1 prad about that pose. Elasto-plastic: every hole back to
