@@ -26,7 +26,8 @@ closed form for the sticking law, else forward-mode autodiff), LU-factored once 
 the iterations and over `Settings.jacobian_every` steps (modified Newton). The iterations stop
 when the angle correction ``beta' h^2 |A^-1 r|`` is below `Settings.newton_tol` [rad]; a step
 that needs more than `Settings.newton_max_iter` is retried once from the predictor with the
-matrix refactored there, and if that fails too it is a failure (code 4, "Newton did not
+matrix refactored there (for the elasto-plastic sticking law: full Newton on the hinge force of
+`stick_slip.hinge_forces`), and if that fails too it is a failure (code 4, "Newton did not
 converge"), as are the checks of `rollout.advance` (non-finite state, angle limit,
 kinetic-energy limit). Derivatives (forward and reverse mode): the iterations run on
 stop-gradient values; `jax.lax.custom_root` differentiates the converged ``r(q_dd') = 0`` by the
