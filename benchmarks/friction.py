@@ -68,7 +68,8 @@ def tool_track(arm, theta):
 
 def speed(end="20", before="1"):
     """Compile and wall time of the compiled rollout over `end` seconds of the trajectory, one
-    process: the stick_slip law (Dahl, default presliding length) under generalized-alpha with
+    process: the stick_slip law (default hole law and presliding length, newton_max_iter 60 as
+    the paper-trajectory scenario) under generalized-alpha with
     the closed-form iteration matrix and, unless before = "0", with the former `jax.jacfwd`
     one; the regularized law under generalized-alpha and under the linearly implicit Euler.
     Ratios against the regularized generalized-alpha run."""
@@ -77,7 +78,9 @@ def speed(end="20", before="1"):
     arm, scenario, plan = setup()
     end = float(end)
     sigma = dy.Settings().presliding_length
-    stick = dy.Settings("generalized_alpha", 2e-3, 5, 25, friction_law="stick_slip")
+    stick = dy.Settings(
+        "generalized_alpha", 2e-3, 5, 25, friction_law="stick_slip", newton_max_iter=60
+    )
     cases = [(f"generalized_alpha, stick_slip (sigma {sigma:g} m)", stick, False)]
     if before != "0":
         cases.append(("  same, jacfwd iteration matrix (before)", stick, True))
