@@ -112,6 +112,9 @@ def test_generalized_alpha_conserves_energy_through_slack_linkage_cables(arm2, r
     assert drift < 5e-3
 
 
+@pytest.mark.slow  # three 1 s rollouts, 55 s of the default run (session 7: suite over 15 min);
+# rho_inf = 1 stays in the default run (test_energy_is_conserved_without_slack), the dissipation
+# against rho_inf is also measured by `benchmarks/integrators.py dissipation`
 def test_numerical_dissipation_grows_as_rho_inf_falls(arm2, rng):
     """Same taut release, 1 s at 2 ms: the energy lost to the integrator increases from
     rho_inf = 1 (none, to 0.05 %) to 0.5 and 0 (the high-frequency content is damped)."""
