@@ -197,6 +197,13 @@ def hole_law(q_n, slide, bound, lam, presliding_length, law=DEFAULT_HOLE_LAW, br
     return jnp.clip(q, -bound, bound)
 
 
+def elastic_stiffness(lam, bound, presliding_length):
+    """The slope of a hole's elastic line ``k = mu eta / s`` [1/m] with ``s = sigma + mu eta /
+    lambda``: exactly lambda at sigma = 0 (a zero bound counts as 1: q is clipped to 0)."""
+    safe = jnp.where(bound > 0, bound, 1.0)
+    return lam / (1.0 + presliding_length * lam / safe)
+
+
 def _elastoplastic(q_n, slide, bound, lam, presliding_length, breakaway):
     """Elasto-plastic update with a breakaway share z (Dupont et al. 2002, single-state
     elasto-plastic model). In the direction sigma = sign(w) of the slide, x = sigma q:
@@ -206,8 +213,7 @@ def _elastoplastic(q_n, slide, bound, lam, presliding_length, breakaway):
     mapping ``clip(q_n + k w)`` (elastic-perfectly plastic); below z mu eta the hole is
     elastic (a slide and its reverse give q back), beyond it small cycles relax q towards
     z mu eta (by at most (1 - z) mu eta)."""
-    safe = jnp.where(bound > 0, bound, 1.0)  # bound = 0: q is clipped to 0 anyway
-    k = lam / (1.0 + presliding_length * lam / safe)  # mu eta / s, exactly lambda at sigma = 0
+    k = elastic_stiffness(lam, bound, presliding_length)
     sign = jnp.where(slide >= 0, 1.0, -1.0)
     x, u = sign * q_n, jnp.abs(slide)
     start = breakaway * bound  # where the Dahl part begins
@@ -298,9 +304,7 @@ def hinge_forces(
     step's root holds them inside: Newton 2-cycles (docs/dynamics.md, session 7)."""
     consts = constants(arm) if consts is None else consts
     h = holes(arm, theta, motor, state, consts)
-    safe = jnp.where(h.bound > 0, h.bound, 1.0)
-    k = h.lam / (1.0 + presliding_length * h.lam / safe)
-    elastic = state.q + k * h.slide
+    elastic = state.q + elastic_stiffness(h.lam, h.bound, presliding_length) * h.slide
     real = hole_mask(arm) & (h.bound > 0)
     beyond = jnp.sign(elastic) * (jnp.abs(elastic) > h.bound)
     classes = jnp.where(real, beyond, 0).astype(jnp.int8)
@@ -308,11 +312,7 @@ def hinge_forces(
     forced = (forced | jumped) & ~((classes == previous) & (classes != 0))
     line = jnp.clip(elastic, -2 * h.bound, 2 * h.bound)
     q = jnp.where(forced & real, line, jnp.clip(elastic, -h.bound, h.bound))
-    kappa = jnp.where(real, q / safe, 0.0)
-    tension = smooth_tension(arm, h.elastic)[:, None] * capstan_factors(arm, h.wrap, kappa)
-    link, radius, _ = _linkage_forces(arm, theta, theta_dot)
-    grads = crossing_gradients(arm, theta)
-    tau = generalized_force(arm, tension, grads, smooth_tension(arm, link), radius)
+    tau = _hole_force(arm, theta, theta_dot, h, q, smooth_tension(arm, h.elastic))
     return tau, classes, forced
 
 
@@ -339,13 +339,18 @@ def stick_slip_forces(
     law `law` (`update`): the tensions of `cables.cable_forces` with ``sliding = q / (mu
     eta)``, the geometry computed once."""
     new, h = _update(arm, theta, motor, state, presliding_length, consts, law, breakaway)
+    return _hole_force(arm, theta, theta_dot, h, new.q, new.motor_tension), new
+
+
+def _hole_force(arm, theta, theta_dot, h: Holes, q, motor_tension) -> jax.Array:
+    """(2N,) generalized force of the hole states q (W, N, 2) at the geometry `h` with the
+    motor-end tension (W,) [N]: Eq. 30 with kappa mu eta = q, plus the linkage cables."""
     positive = h.bound > 0
-    kappa = jnp.where(positive, new.q / jnp.where(positive, h.bound, 1.0), 0.0)
-    tension = new.motor_tension[:, None] * capstan_factors(arm, h.wrap, kappa)
+    kappa = jnp.where(positive, q / jnp.where(positive, h.bound, 1.0), 0.0)
+    tension = motor_tension[:, None] * capstan_factors(arm, h.wrap, kappa)
     link, radius, _ = _linkage_forces(arm, theta, theta_dot)
     grads = crossing_gradients(arm, theta)
-    tau = generalized_force(arm, tension, grads, smooth_tension(arm, link), radius)
-    return tau, new
+    return generalized_force(arm, tension, grads, smooth_tension(arm, link), radius)
 
 
 def stick_slip_state(arm: Arm, theta, theta_dot, motor, state: FrictionState) -> CableState:

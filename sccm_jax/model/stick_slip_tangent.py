@@ -40,6 +40,7 @@ from sccm_jax.model.stick_slip import (
     Constants,
     FrictionState,
     constants,
+    elastic_stiffness,
     hole_law,
     holes,
 )
@@ -82,7 +83,7 @@ def stick_slip_jacobians(
     q, alpha = jax.jvp(lambda s: updated(s, h.bound), (h.slide,), (ones,))
     beta = jax.jvp(lambda b: updated(h.slide, b), (h.bound,), (ones,))[1]
     if sticking is not None:  # the elastic tangent of the band at these holes
-        k = h.lam / (1.0 + presliding_length * h.lam / jnp.where(h.bound > 0, h.bound, 1.0))
+        k = elastic_stiffness(h.lam, h.bound, presliding_length)
         alpha = jnp.where(sticking, k, alpha)
         beta = jnp.where(sticking, 0.0, beta)
     q, alpha, beta = (jnp.where(positive, x, 0.0) for x in (q, alpha, beta))
