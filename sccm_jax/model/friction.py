@@ -53,28 +53,42 @@ def _inbound_pieces(arm: Arm) -> jax.Array:
     return jnp.concatenate([motor_run, piece], axis=1)
 
 
-def _angle_between(u: jax.Array, v: jax.Array) -> jax.Array:
-    """Angle [rad] between vectors along the last axis, ``atan2(|u x v|, u . v)``.
+def _angle_between(u, v) -> jax.Array:
+    """Angle [rad] between vectors given as component triples ``(x, y, z)``,
+    ``atan2(|u x v|, u . v)``, elementwise.
 
     The cross-product norm is made safe at exactly parallel vectors (gradient 0 there instead
-    of NaN; the wrap angle has a kink, like |x|, at that point).
+    of NaN; the wrap angle has a kink, like |x|, at that point). Components, not (..., 3)
+    arrays: XLA fuses them into one elementwise loop (2.7x faster on the CPU than stacked
+    vectors and `jnp.cross`, docs/performance.md).
     """
-    cross = jnp.cross(u, v)
-    sq = jnp.sum(cross * cross, axis=-1)
+    (ux, uy, uz), (vx, vy, vz) = u, v
+    cx, cy, cz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+    sq = cx * cx + cy * cy + cz * cz
     positive = sq > 0
     norm = jnp.where(positive, jnp.sqrt(jnp.where(positive, sq, 1.0)), 0.0)
-    return jnp.arctan2(norm, jnp.sum(u * v, axis=-1))
+    return jnp.arctan2(norm, ux * vx + uy * vy + uz * vz)
 
 
 @per_joint
 def _wrap_angles(t1, t2, radius, angle, offset, inbound, outbound):
-    """(proximal, distal) wrap angles (W, N) from the joint angles (1, N) (`hole_wrap_angles`)."""
-    cross_piece = jnp.stack(crossing_vector(t1, t2, radius, angle, offset), -1)
+    """(proximal, distal) wrap angles (W, N) from the joint angles (1, N) (`hole_wrap_angles`);
+    inbound, outbound (W, N, 3): the in-link pieces (`_inbound_pieces`)."""
+    cross_piece = crossing_vector(t1, t2, radius, angle, offset)
+    inbound = (inbound[..., 0], inbound[..., 1], inbound[..., 2])
     ox, oy, oz = outbound[..., 0], outbound[..., 1], outbound[..., 2]
     c1, s1, c2, s2 = jnp.cos(t1), jnp.sin(t1), jnp.cos(t2), jnp.sin(t2)
     x1, y1, z1 = c1 * ox + s1 * oz, oy, -s1 * ox + c1 * oz  # Ry(t1)
-    outbound_prox = jnp.stack([x1, c2 * y1 - s2 * z1, s2 * y1 + c2 * z1], -1)  # then Rx(t2)
+    outbound_prox = (x1, c2 * y1 - s2 * z1, s2 * y1 + c2 * z1)  # then Rx(t2)
     return _angle_between(inbound, cross_piece), _angle_between(cross_piece, outbound_prox)
+
+
+def _wrap_inputs(arm: Arm, theta: jax.Array):
+    t1, t2 = joint_pairs(arm, theta)
+    inbound = _inbound_pieces(arm)
+    outbound = jnp.concatenate([inbound[:, 1:], inbound[:, :1]], axis=1)  # last column unused
+    radius, angle, offset = arm.hole_radius, arm.hole_angle, arm.disc_offset[None, :]
+    return t1[None, :], t2[None, :], radius, angle, offset, inbound, outbound
 
 
 def hole_wrap_angles(arm: Arm, theta: jax.Array) -> jax.Array:
@@ -87,19 +101,19 @@ def hole_wrap_angles(arm: Arm, theta: jax.Array) -> jax.Array:
     ``Rx(t2_j) Ry(t1_j)``. Zero at the anchor and at holes the cable does not pass. Each
     depends on its own joint's angles only (`kinematics.per_joint`: cheap force Jacobians).
     """
-    t1, t2 = joint_pairs(arm, theta)
-    inbound = _inbound_pieces(arm)
-    outbound = jnp.concatenate([inbound[:, 1:], inbound[:, :1]], axis=1)  # last column unused
-    prox, dist = _wrap_angles(
-        t1[None, :],
-        t2[None, :],
-        arm.hole_radius,
-        arm.hole_angle,
-        arm.disc_offset[None, :],
-        inbound,
-        outbound,
-    )
+    prox, dist = _wrap_angles(*_wrap_inputs(arm, theta))
     return jnp.where(hole_mask(arm), jnp.stack([prox, dist], -1), 0.0)
+
+
+def hole_wrap_angle_derivatives(arm: Arm, theta: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """`hole_wrap_angles` (W, N, 2) [rad] and their derivatives in the own joint's angles
+    (W, N, 2 holes, 2 angles) d eta_h / d(t1_j, t2_j) [rad/rad] (every other derivative is
+    zero): one forward pass per angle (`kinematics.per_joint`)."""
+    (prox, dist), d1, d2 = _wrap_angles.derivatives(*_wrap_inputs(arm, theta))
+    mask = hole_mask(arm)
+    wrap = jnp.where(mask, jnp.stack([prox, dist], -1), 0.0)
+    d = jnp.stack([jnp.stack(d1, -1), jnp.stack(d2, -1)], -1)  # (W, N, 2 holes, 2 angles)
+    return wrap, jnp.where(mask[..., None], d, 0.0)
 
 
 def hole_shortening(arm: Arm, crossing_change: jax.Array) -> jax.Array:

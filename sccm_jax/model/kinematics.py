@@ -50,8 +50,15 @@ def per_joint(fn: Callable) -> Callable:
     ``d1 * dt1 + d2 * dt2``: `jax.jacfwd` over all 2N angles (the force Jacobians of Eq. 28)
     costs two passes of `fn` instead of 2N, whatever the number of tangents. Tangents of
     `params` (arm leaves) take the ordinary JVP of `fn`. Same values and derivatives (every
-    order) as `fn` itself.
+    order) as `fn` itself. ``.derivatives(t1, t2, *params)`` gives ``(out, d out / d t1,
+    d out / d t2)`` directly (a closed-form Jacobian's per-joint blocks, without the rule).
     """
+
+    def derivatives(t1, t2, *params):
+        """(out, d out / d t1, d out / d t2): one forward pass per angle (no custom rule)."""
+        out, d1 = jax.jvp(lambda a: fn(a, t2, *params), (t1,), (jnp.ones_like(t1),))
+        d2 = jax.jvp(lambda b: fn(t1, b, *params), (t2,), (jnp.ones_like(t2),))[1]
+        return out, d1, d2
 
     @jax.custom_jvp
     def local(t1, t2, *params):
@@ -60,8 +67,7 @@ def per_joint(fn: Callable) -> Callable:
     def rule(primals, tangents):
         t1, t2, *params = primals
         dt1, dt2, *dparams = tangents
-        out, d1 = jax.jvp(lambda a: fn(a, t2, *params), (t1,), (jnp.ones_like(t1),))
-        d2 = jax.jvp(lambda b: fn(t1, b, *params), (t2,), (jnp.ones_like(t2),))[1]
+        out, d1, d2 = derivatives(t1, t2, *params)
         tangent = jax.tree.map(jnp.zeros_like, out)
         for d, dt in ((d1, dt1), (d2, dt2)):
             if not isinstance(dt, SymbolicZero):
@@ -76,6 +82,7 @@ def per_joint(fn: Callable) -> Callable:
         return out, tangent
 
     local.defjvp(rule, symbolic_zeros=True)
+    local.derivatives = derivatives
     return local
 
 
@@ -134,22 +141,29 @@ def _crossing_fn(arm: Arm):
 
 
 @per_joint
-def _crossing_gradient(t1, t2, radius, angle, offset):
-    """(d l / d t1, d l / d t2) of `crossing_length`, elementwise, by forward mode."""
+def _crossing_length_gradient(t1, t2, radius, angle, offset):
+    """(l, d l / d t1, d l / d t2) of `crossing_length`, elementwise, by forward mode."""
 
     def f(a, b):
         return crossing_length(a, b, radius, angle, offset)
 
     t1, t2 = jnp.broadcast_arrays(t1, t2, radius)[:2]
     one, zero = jnp.ones_like(t1), jnp.zeros_like(t1)
-    return jax.jvp(f, (t1, t2), (one, zero))[1], jax.jvp(f, (t1, t2), (zero, one))[1]
+    length, g1 = jax.jvp(f, (t1, t2), (one, zero))
+    return length, g1, jax.jvp(f, (t1, t2), (zero, one))[1]
+
+
+def crossing_lengths_and_gradients(arm: Arm, theta: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """`crossing_lengths` (W, N) [m] and `crossing_gradients` (W, N, 2) [m/rad] in one pass."""
+    theta = check_theta(arm, theta)
+    length, g1, g2 = _crossing_length_gradient(*_crossing_inputs(arm, theta))
+    mask = arm.crossing_mask
+    return jnp.where(mask, length, 0.0), jnp.where(mask[..., None], jnp.stack([g1, g2], -1), 0.0)
 
 
 def crossing_gradients(arm: Arm, theta: jax.Array) -> jax.Array:
     """(W, N, 2) d l_yj / d (t1_j, t2_j) by forward-mode autodiff (the rows of Eq. 4)."""
-    theta = check_theta(arm, theta)
-    g1, g2 = _crossing_gradient(*_crossing_inputs(arm, theta))
-    return jnp.where(arm.crossing_mask[..., None], jnp.stack([g1, g2], axis=-1), 0.0)
+    return crossing_lengths_and_gradients(arm, theta)[1]
 
 
 def crossing_hessians(arm: Arm, theta: jax.Array) -> jax.Array:

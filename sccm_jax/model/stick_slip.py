@@ -88,7 +88,7 @@ from sccm_jax.model.friction import (
     hole_shortening,
     hole_wrap_angles,
 )
-from sccm_jax.model.kinematics import crossing_gradients, crossing_lengths
+from sccm_jax.model.kinematics import crossing_lengths, crossing_lengths_and_gradients
 
 
 class Pieces(NamedTuple):
@@ -226,10 +226,12 @@ def _elastoplastic(q_n, slide, bound, lam, presliding_length, breakaway):
 
 class Holes(NamedTuple):
     """What the update of one configuration shares with the force and its tangent: crossing
-    lengths (W, N) [m], wrap angles (W, N, 2) [rad], the unclamped motor-end force k dl (W,)
-    [N], the kinematic slide (W, N, 2) [m], the bound mu eta and lambda (W, N, 2)."""
+    lengths (W, N) [m] and their gradients (W, N, 2) [m/rad], wrap angles (W, N, 2) [rad], the
+    unclamped motor-end force k dl (W,) [N], the kinematic slide (W, N, 2) [m], the bound
+    mu eta and lambda (W, N, 2)."""
 
     crossing: jax.Array
+    gradient: jax.Array
     wrap: jax.Array
     elastic: jax.Array
     slide: jax.Array
@@ -239,14 +241,14 @@ class Holes(NamedTuple):
 
 def holes(arm: Arm, theta, motor, state: FrictionState, consts: Constants) -> Holes:
     """The `Holes` quantities at (theta, l_m) from the committed `state`."""
-    crossing = crossing_lengths(arm, theta)
+    crossing, gradient = crossing_lengths_and_gradients(arm, theta)
     wrap = hole_wrap_angles(arm, theta)
     elastic = consts.stiffness * (jnp.sum(crossing, axis=1) - consts.rest - motor)
     t0 = smooth_tension(arm, elastic)
     slide = hole_shortening(arm, crossing - state.crossing)
     slide = slide + consts.beyond * (t0 - state.motor_tension)[:, None, None]
     lam = presliding_stiffness(arm, state, consts.pieces)
-    return Holes(crossing, wrap, elastic, slide, arm.hole_mu * wrap, lam)
+    return Holes(crossing, gradient, wrap, elastic, slide, arm.hole_mu * wrap, lam)
 
 
 def update(
@@ -349,8 +351,7 @@ def _hole_force(arm, theta, theta_dot, h: Holes, q, motor_tension) -> jax.Array:
     kappa = jnp.where(positive, q / jnp.where(positive, h.bound, 1.0), 0.0)
     tension = motor_tension[:, None] * capstan_factors(arm, h.wrap, kappa)
     link, radius, _ = _linkage_forces(arm, theta, theta_dot)
-    grads = crossing_gradients(arm, theta)
-    return generalized_force(arm, tension, grads, smooth_tension(arm, link), radius)
+    return generalized_force(arm, tension, h.gradient, smooth_tension(arm, link), radius)
 
 
 def stick_slip_state(arm: Arm, theta, theta_dot, motor, state: FrictionState) -> CableState:

@@ -17,8 +17,11 @@ kinematic slide ``w_p = -sum_(2k >= p) dl_yk + C_p dT0_y`` and ``dT0_y = a_y sum
 with ``A_yj = a_y sum_(p <= 2j) alpha_p C_p``, ``B_yjk = sum_(p <= 2 min(j, k)) alpha_p``,
 ``E_yjkb = beta_(2k) d(mu eta_(2k)) / dt_kb [k <= j] + beta_(2k+1) d(mu eta_(2k+1)) / dt_kb
 [k < j]`` and H_yj the 2 x 2 crossing Hessians. Every per-joint derivative (g, H, d eta) takes
-two forward passes of its joint-local function (`kinematics.per_joint`), the rest is
-(W, N, N) arithmetic: a few force evaluations instead of the 2N tangents of `jax.jacfwd`.
+two forward passes of its joint-local function (`kinematics.per_joint`), the rest is five
+(2N, W) x (W, 2N) products over the cables, masked by the joint blocks k <= j, k > j and
+k < j (no (W, N, N) tensor: 4x cheaper on the CPU than the batched einsum over it,
+docs/performance.md optimization 8): a few force evaluations instead of the 2N tangents of
+`jax.jacfwd`.
 Linkage cables: `jax.jacfwd` of `cables.linkage_force` alone (no geometry). The driving force
 does not depend on theta_dot (the hole state carries the friction), so D is the linkage
 damping. Same values as `jax.jacfwd` of `stick_slip.stick_slip_forces` to rounding
@@ -33,8 +36,8 @@ import numpy as np
 
 from sccm_jax.model.arm import Arm
 from sccm_jax.model.cables import linkage_force, smooth_tension
-from sccm_jax.model.friction import hole_mask, hole_wrap_angles
-from sccm_jax.model.kinematics import crossing_gradients, crossing_hessians
+from sccm_jax.model.friction import hole_mask, hole_wrap_angle_derivatives
+from sccm_jax.model.kinematics import crossing_hessians
 from sccm_jax.model.stick_slip import (
     DEFAULT_HOLE_LAW,
     Constants,
@@ -44,14 +47,6 @@ from sccm_jax.model.stick_slip import (
     hole_law,
     holes,
 )
-
-
-def _per_joint_derivative(fn, theta: jax.Array) -> jax.Array:
-    """(..., 2) d fn / d(t1_j, t2_j) of a joint-local fn of theta (output [..., j] depends on
-    joint j only): one forward pass per angle of every joint at once."""
-    n = theta.shape[0] // 2
-    seeds = jnp.eye(2, dtype=theta.dtype)
-    return jnp.stack([jax.jvp(fn, (theta,), (jnp.tile(e, n),))[1] for e in seeds], axis=-1)
 
 
 def stick_slip_jacobians(
@@ -96,26 +91,32 @@ def stick_slip_jacobians(
     tension = t0[:, None] * decay  # (W, N)
     big_a = a[:, None] * jnp.cumsum(flat(alpha * consts.beyond), 1)[:, before]  # (W, N)
     cum_alpha = jnp.cumsum(flat(alpha), 1)[:, before]  # (W, N)
-    idx = np.minimum(np.arange(n)[:, None], np.arange(n)[None, :])
-    big_b = cum_alpha[:, idx]  # (W, N, N): p <= 2 min(j, k)
 
-    dbound = _per_joint_derivative(lambda th: arm.hole_mu * hole_wrap_angles(arm, th), theta)
+    dbound = arm.hole_mu * hole_wrap_angle_derivatives(arm, theta)[1]  # (W, N, 2 holes, 2)
     e_hole = beta[..., None] * dbound  # (W, N, 2 holes, 2 angles)
-    lower = np.arange(n)[None, :] <= np.arange(n)[:, None]  # [j, k]: k <= j
-    strict = np.arange(n)[None, :] < np.arange(n)[:, None]  # k < j
-    big_e = (
-        lower[None, :, :, None] * e_hole[:, None, :, 0]
-        + strict[None, :, :, None] * e_hole[:, None, :, 1]
-    )  # (W, N, N, 2)
+    g = h.gradient  # (W, N, 2) crossing gradients
 
-    g = crossing_gradients(arm, theta)  # (W, N, 2)
-    scale = decay * a[:, None] - tension * big_a  # (W, N)
-    coef = scale[:, :, None] + tension[:, :, None] * big_b  # (W, N, N)
-    d_tension = coef[..., None] * g[:, None, :, :] - tension[:, :, None, None] * big_e
-    coupled = jnp.einsum("yja,yjkb->jakb", g, d_tension)
-    local = jnp.einsum("yj,yjab->jab", tension, crossing_hessians(arm, theta))
-    coupled = coupled + jnp.eye(n)[:, None, :, None] * local[:, :, None, :]
-    driving = coupled.reshape(2 * n, 2 * n)
+    # K_(ja, kb) - delta_jk (T H)_jab = sum_y g_yja dT_yj / dtheta_kb (module docstring) as
+    # sums over the cables y of (2N, W) x (W, 2N) products, split by the joint blocks k <= j
+    # (min(j, k) = k), k > j (= j) and k < j: no (W, N, N) tensor.
+    def over_cables(left, right):  # [ja, kb] = sum_y left_yja right_ykb
+        return left.reshape(w, 2 * n).T @ right.reshape(w, 2 * n)
+
+    block = np.ones((2, 2))
+    lower = np.kron(np.arange(n)[None, :] <= np.arange(n)[:, None], block)  # [ja, kb]: k <= j
+    strict = np.kron(np.arange(n)[None, :] < np.arange(n)[:, None], block)  # k < j
+    g_scaled = g * (decay * a[:, None] - tension * big_a)[..., None]
+    g_tension = g * tension[..., None]
+    g_alpha = g * cum_alpha[..., None]
+    driving = (
+        over_cables(g_scaled, g)
+        + lower * over_cables(g_tension, g_alpha - e_hole[:, :, 0])
+        + (1.0 - lower) * over_cables(g_tension * cum_alpha[..., None], g)
+        - strict * over_cables(g_tension, e_hole[:, :, 1])
+    )
+    local = jnp.einsum("yj,yjab->jab", tension, crossing_hessians(arm, theta))  # (N, 2, 2)
+    diagonal = jnp.eye(n)[:, None, :, None] * local[:, :, None, :]  # blocks delta_jk (T H)_j
+    driving = driving + diagonal.reshape(2 * n, 2 * n)
 
     k_link = -jax.jacfwd(linkage_force, argnums=1)(arm, theta, theta_dot)
     d_link = -jax.jacfwd(linkage_force, argnums=2)(arm, theta, theta_dot)

@@ -54,6 +54,7 @@ from sccm_jax.sim.planning import motor_at
 from sccm_jax.sim.settings import failure_code
 
 _HALVINGS = 6  # backtracking halvings of one Newton correction
+_STALE = 0.25  # refactor where a correction shrinks by less than this factor (4x)
 
 # f(theta, theta_dot, t, state) -> (force (2N,), new state)
 StatefulForce = Callable[[jax.Array, jax.Array, jax.Array, jax.Array], tuple[jax.Array, jax.Array]]
@@ -268,7 +269,7 @@ def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refres
             dq_t = linalg.lu_solve(lu_k, r)
             change_t = angle_scale * jnp.max(jnp.abs(dq_t))
             accept = (change_t < change) | (halvings >= _HALVINGS) | hinge
-            stale = (change_t > 0.25 * change) | (at_predictor & (evals == 0)) | hinge
+            stale = (change_t > _STALE * change) | (at_predictor & (evals == 0)) | hinge
             renew = accept & stale & (change_t > settings.newton_tol)
             return (
                 jnp.where(accept, trial, qdd),
