@@ -216,3 +216,33 @@ def test_per_joint_jvp_matches_plain_autodiff(small_arm, rng):
             friction.hole_wrap_angles(arm, theta + e) - friction.hole_wrap_angles(arm, theta - e)
         ) / (2 * step)
         np.testing.assert_allclose(jw[..., i], fd, atol=1e-8)
+
+
+def test_direct_per_joint_derivatives_equal_the_jacobian_blocks(small_arm, rng):
+    """`crossing_lengths_and_gradients` and `friction.hole_wrap_angle_derivatives` (the
+    `per_joint(...).derivatives` passes of the closed-form force Jacobian) give the own-joint
+    blocks of `jax.jacfwd` of the plain functions, and zero is all the rest holds."""
+    from sccm_jax.model import friction
+
+    arm = small_arm
+    theta = jnp.asarray(rng.uniform(-0.2, 0.2, 2 * arm.n_joints))
+    n = arm.n_joints
+    own = np.arange(n)
+    length, grad = kin.crossing_lengths_and_gradients(arm, theta)
+    np.testing.assert_array_equal(length, kin.crossing_lengths(arm, theta))
+    jl = np.array(jax.jacfwd(lambda th: kin.crossing_lengths(arm, th))(theta)).reshape(
+        arm.n_cables, n, n, 2
+    )
+    np.testing.assert_allclose(grad, jl[:, own, own], rtol=1e-12, atol=1e-15)
+    jl[:, own, own] = 0.0
+    assert np.all(jl == 0.0)
+
+    wrap, dwrap = friction.hole_wrap_angle_derivatives(arm, theta)
+    np.testing.assert_array_equal(wrap, friction.hole_wrap_angles(arm, theta))
+    jw = np.array(jax.jacfwd(lambda th: friction.hole_wrap_angles(arm, th))(theta)).reshape(
+        arm.n_cables, n, 2, n, 2
+    )
+    np.testing.assert_allclose(dwrap, jw[:, own, :, own].transpose(1, 0, 2, 3), atol=1e-13)
+    assert np.abs(dwrap).max() > 0.1  # the wrap angles do move with their joint
+    jw[:, own, :, own] = 0.0
+    assert np.all(jw == 0.0)
