@@ -17,7 +17,7 @@ kinematic slide ``w_p = -sum_(2k >= p) dl_yk + C_p dT0_y`` and ``dT0_y = a_y sum
 with ``A_yj = a_y sum_(p <= 2j) alpha_p C_p``, ``B_yjk = sum_(p <= 2 min(j, k)) alpha_p``,
 ``E_yjkb = beta_(2k) d(mu eta_(2k)) / dt_kb [k <= j] + beta_(2k+1) d(mu eta_(2k+1)) / dt_kb
 [k < j]`` and H_yj the 2 x 2 crossing Hessians. Every per-joint derivative (g, H, d eta) takes
-two forward passes of its joint-local function (`kinematics.per_joint`), the rest is five
+two forward passes of its joint-local function (`kinematics.per_joint`), the rest is four
 (2N, W) x (W, 2N) products over the cables, masked by the joint blocks k <= j, k > j and
 k < j (no (W, N, N) tensor: 4x cheaper on the CPU than the batched einsum over it,
 docs/performance.md optimization 8): a few force evaluations instead of the 2N tangents of
