@@ -86,22 +86,24 @@ def test_closed_form_jacobians_along_a_direction(arm, rng, law, breakaway, at_sl
 @pytest.mark.slow  # jacfwd compiles (~20 s on the loaded CPU)
 def test_closed_form_jacobians_equal_forward_mode(arm, rng):
     """K and D of `stick_slip_jacobians` against `jax.jacfwd` of the force to rounding:
-    every hole sticking (0.1 nrad from the frictionless state), mixed (1 nrad after a 1 mrad
-    slide), sliding (1 mrad further), and with a presliding length sigma = 1e-5 m."""
+    every hole sticking (0.1 nrad from the frictionless state), mixed (1 nrad on from a 1 mrad
+    slide: the elasto-plastic holes of the slide on their bound go on sliding or stick),
+    sliding (1 mrad back), and with a presliding length sigma = 1e-5 m."""
     n2 = 2 * arm.n_joints
     mask = np.asarray(friction.hole_mask(arm))
     theta0 = jnp.asarray(rng.normal(0.0, 0.05, n2))
     motor = jnp.asarray(rng.normal(0.0, 2e-5, arm.n_cables))
     start = relaxed(arm, theta0, motor)
-    slid = update(arm, theta0 + 1e-3 * jnp.asarray(rng.normal(size=n2)), motor, start)
-    cases = [  # (state, move, sigma, share of the holes on their bound: range)
-        (start, 1e-10, 0.0, (0.0, 0.0)),
-        (slid, 1e-9, 0.0, (0.2, 0.99)),
-        (slid, 1e-3, 0.0, (0.9, 1.0)),
-        (slid, 1e-6, 1e-5, (0.0, 0.5)),
+    theta1 = theta0 + 1e-3 * jnp.asarray(rng.normal(size=n2))
+    slid = update(arm, theta1, motor, start)
+    cases = [  # (state, its angles, move, sigma, share of the holes on their bound: range)
+        (start, theta0, 1e-10, 0.0, (0.0, 0.0)),
+        (slid, theta1, 1e-9, 0.0, (0.2, 0.99)),  # from the slid pose: some go on sliding
+        (slid, theta0, 1e-3, 0.0, (0.9, 1.0)),
+        (slid, theta0, 1e-6, 1e-5, (0.0, 0.5)),
     ]
-    for state, move, sigma, (low, high) in cases:
-        theta = theta0 + move * jnp.asarray(rng.normal(size=n2))
+    for state, at, move, sigma, (low, high) in cases:
+        theta = at + move * jnp.asarray(rng.normal(size=n2))
         theta_dot = jnp.asarray(rng.normal(0.0, 0.1, n2))
         new = update(arm, theta, motor, state, sigma)
         bound = np.asarray(bounds(arm, theta))

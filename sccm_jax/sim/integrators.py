@@ -26,10 +26,10 @@ closed form for the sticking law, else forward-mode autodiff), LU-factored once 
 the iterations and over `Settings.jacobian_every` steps (modified Newton). The iterations stop
 when the angle correction ``beta' h^2 |A^-1 r|`` is below `Settings.newton_tol` [rad]; a step
 that needs more than `Settings.newton_max_iter` is retried once from the predictor with the
-matrix refactored there (for the elasto-plastic sticking law: full Newton on the hinge force of
-`stick_slip.hinge_forces`), and if that fails too it is a failure (code 4, "Newton did not
-converge"), as are the checks of `rollout.advance` (non-finite state, angle limit,
-kinetic-energy limit). Derivatives (forward and reverse mode): the iterations run on
+matrix refactored there (for the elasto-plastic sticking law, if that fails too, once more by
+full Newton on the hinge force of `stick_slip.hinge_forces`), and if that fails it is a failure
+(code 4, "Newton did not converge"), as are the checks of `rollout.advance` (non-finite state,
+angle limit, kinetic-energy limit). Derivatives (forward and reverse mode): the iterations run on
 stop-gradient values; `jax.lax.custom_root` differentiates the converged ``r(q_dd') = 0`` by the
 implicit function theorem, ``dq_dd' = -(dr/dq_dd')^-1 dr``, with the exact Jacobian of the whole
 residual at the root (M(theta'), bias and the friction update's consistent tangent included; 2N
@@ -235,11 +235,18 @@ def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refres
         return r, (theta, v, state)
 
     def iterate(c: AlphaCarry, qdd, forced, previous, hinge):  # what Newton iterates on
-        if not hinge:
+        if hinge is False:
             return residual(c, qdd)[0], forced, previous
+        # hinge: a traced flag (the retry's second try): both residuals, the flagged one kept
         theta, v, _ = _kinematics(c, qdd, h, coef)
-        force, classes, forced = model.hinge(theta, v, t_new, c.friction, forced, previous)
-        return inverse_dynamics(arm, theta, v, qdd, **chain) - force, forced, classes
+        force, classes, kept = model.hinge(theta, v, t_new, c.friction, forced, previous)
+        r_hinge = inverse_dynamics(arm, theta, v, qdd, **chain) - force
+        r_plain = residual(c, qdd)[0]
+        return (
+            jnp.where(hinge, r_hinge, r_plain),
+            jnp.where(hinge, kept, forced),
+            jnp.where(hinge, classes, previous),
+        )
 
     def consistent(c):  # every hinge hole inside its bound: the residual is the true one
         return jnp.all(~c[8] | (c[9] == 0))
@@ -289,7 +296,7 @@ def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refres
 
         def refactor(c):  # at the accepted iterate, whose residual is c[7]
             qdd, _, _, _, halvings, evals, _, r, forced, classes = c
-            kept = forced if hinge else None
+            kept = None if hinge is False else forced & hinge
             lu_new = iteration_matrix(arm, model, frozen, t, settings, qdd, kept)
             dq_new = linalg.lu_solve(lu_new, r)
             change = angle_scale * jnp.max(jnp.abs(dq_new))
@@ -306,24 +313,28 @@ def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refres
     # Started from an earlier step's matrix the refactored iterates can 2-cycle (each refreshed
     # matrix sends the iterate back to the other one: the elasto-plastic hole law at 2 ms,
     # 0.342 s into the bend); started from a matrix fresh at the predictor the same step
-    # converges in 11 evaluations. So a step that fails is redone once from the predictor with
-    # the matrix refactored there (another `newton_max_iter` evaluations); steps that converge
-    # are unchanged. A while_loop, not a cond: under vmap the retry runs only while some rollout
-    # needs it. Where the model has a hinge (the elasto-plastic sticking law) the retry is full
-    # Newton on it: the steps that still failed there were 2-cycles of holes of nearly straight
-    # joints jumping between their bounds (docs/dynamics.md, session 7).
+    # converges in 11 evaluations. So a step that fails is redone from the predictor with the
+    # matrix refactored there (another `newton_max_iter` evaluations); steps that converge are
+    # unchanged. A while_loop, not a cond: under vmap the retry runs only while some rollout
+    # needs it. Where the model has a hinge (the elasto-plastic sticking law) a step that fails
+    # that retry too gets a second one, full Newton on the hinge force: the steps that still
+    # failed were 2-cycles of holes of nearly straight joints jumping between their bounds
+    # (docs/dynamics.md, session 7). The plain retry comes first: the hinge alone does not
+    # converge the 0.342 s step (tests/test_stick_slip_tangent.py, session 8).
     first = solve(lu, refresh)
+    tries_allowed = 1 if model.hinge is None else 2
 
     def retry(a):
         c, tries, spent = a
-        c = solve(c[3], jnp.asarray(True), hinge=model.hinge is not None)
+        hinge = False if model.hinge is None else tries == 1
+        c = solve(c[3], jnp.asarray(True), hinge=hinge)
         return c, tries + 1, spent + c[5]
 
     def unconverged(c):
         return (c[2] > settings.newton_tol) | ~consistent(c)
 
     def failed(a):
-        return unconverged(a[0]) & (a[1] < 1)
+        return unconverged(a[0]) & (a[1] < tries_allowed)
 
     c, _, evaluations = jax.lax.while_loop(failed, retry, (first, jnp.asarray(0), first[5]))
     qdd, dq, change, lu = c[:4]
