@@ -289,6 +289,7 @@ def hinge_forces(
     previous: jax.Array,
     presliding_length: float = 0.0,
     consts: Constants | None = None,
+    active=True,
 ) -> tuple[jax.Array, jax.Array, jax.Array]:
     """The "elastoplastic" (breakaway 1) force of `stick_slip_forces` with some holes kept on
     their elastic line ``q_n + k w`` beyond the bound (up to twice it); the class of every
@@ -297,7 +298,9 @@ def hinge_forces(
 
     Those are `forced` (W, N, 2) bool, the set of the iterate before, updated against its
     classes `previous`: a hole joins where its class changed sign (it jumped from one bound to
-    the other), and leaves where it stays beyond the same bound as before.
+    the other), and leaves where it stays beyond the same bound as before. `active` (a bool,
+    traced or not): False keeps no hole, the force is then the elasto-plastic one (the plain
+    retry of `integrators.step`, which runs in the same program as the hinge retry).
 
     A device of Newton's method (`integrators.step`'s retry of a failed step), not a friction
     law: where the kept holes lie inside their bounds (what the iteration converges to) the
@@ -311,7 +314,7 @@ def hinge_forces(
     beyond = jnp.sign(elastic) * (jnp.abs(elastic) > h.bound)
     classes = jnp.where(real, beyond, 0).astype(jnp.int8)
     jumped = classes * previous < 0
-    forced = (forced | jumped) & ~((classes == previous) & (classes != 0))
+    forced = (forced | jumped) & ~((classes == previous) & (classes != 0)) & active
     line = jnp.clip(elastic, -2 * h.bound, 2 * h.bound)
     q = jnp.where(forced & real, line, jnp.clip(elastic, -h.bound, h.bound))
     tau = _hole_force(arm, theta, theta_dot, h, q, smooth_tension(arm, h.elastic))

@@ -65,10 +65,10 @@ class ForceModel(NamedTuple):
     (f, state')``, ``initial(theta0, t0) -> state`` (the state a rollout starts from) and
     optionally ``jacobians(theta, theta_dot, t, state, forced=None) -> (K, D)``,
     ``K = -df/dtheta``, ``D = -df/dtheta_dot`` (None: `linear_implicit.force_jacobians`,
-    forward mode), and ``hinge(theta, theta_dot, t, state, forced, previous) -> (f, classes,
-    forced')``, the force the retry of a failed step iterates on where the law has one
-    (`stick_slip.hinge_forces`; `forced` and the classes (W, N, 2)), with `jacobians` of the
-    same `forced` holes."""
+    forward mode), and ``hinge(theta, theta_dot, t, state, forced, previous, active) -> (f,
+    classes, forced')``, the force the retry of a failed step iterates on where the law has one
+    (`stick_slip.hinge_forces`; `forced` and the classes (W, N, 2); `active` False: no hole
+    kept, the law's own force), with `jacobians` of the same `forced` holes."""
 
     force: StatefulForce
     initial: Callable[[jax.Array, jax.Array], jax.Array]
@@ -119,10 +119,10 @@ def cable_force_model(
         m = motor_at(plan_time, motor, t)
         return stick_slip_jacobians(arm, theta, theta_dot, m, state, *extra, forced)
 
-    def hinge(theta, theta_dot, t, state, forced, previous):
+    def hinge(theta, theta_dot, t, state, forced, previous, active):
         m = motor_at(plan_time, motor, t)
         return hinge_forces(
-            arm, theta, theta_dot, m, state, forced, previous, presliding_length, consts
+            arm, theta, theta_dot, m, state, forced, previous, presliding_length, consts, active
         )
 
     def initial(theta0, t0):
@@ -237,16 +237,11 @@ def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refres
     def iterate(c: AlphaCarry, qdd, forced, previous, hinge):  # what Newton iterates on
         if hinge is False:
             return residual(c, qdd)[0], forced, previous
-        # hinge: a traced flag (the retry's second try): both residuals, the flagged one kept
+        # hinge: a traced flag (the retry's second try); not set, the hinge force keeps no hole
+        # and is the law's own (`stick_slip.hinge_forces`)
         theta, v, _ = _kinematics(c, qdd, h, coef)
-        force, classes, kept = model.hinge(theta, v, t_new, c.friction, forced, previous)
-        r_hinge = inverse_dynamics(arm, theta, v, qdd, **chain) - force
-        r_plain = residual(c, qdd)[0]
-        return (
-            jnp.where(hinge, r_hinge, r_plain),
-            jnp.where(hinge, kept, forced),
-            jnp.where(hinge, classes, previous),
-        )
+        force, classes, forced = model.hinge(theta, v, t_new, c.friction, forced, previous, hinge)
+        return inverse_dynamics(arm, theta, v, qdd, **chain) - force, forced, classes
 
     def consistent(c):  # every hinge hole inside its bound: the residual is the true one
         return jnp.all(~c[8] | (c[9] == 0))
@@ -296,7 +291,7 @@ def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refres
 
         def refactor(c):  # at the accepted iterate, whose residual is c[7]
             qdd, _, _, _, halvings, evals, _, r, forced, classes = c
-            kept = None if hinge is False else forced & hinge
+            kept = None if hinge is False else forced  # none kept while `hinge` is not set
             lu_new = iteration_matrix(arm, model, frozen, t, settings, qdd, kept)
             dq_new = linalg.lu_solve(lu_new, r)
             change = angle_scale * jnp.max(jnp.abs(dq_new))
