@@ -272,3 +272,27 @@ def test_hinge_retry_completes_the_steps_plain_newton_cycles_on(monkeypatch):
     failure, when = run()
     assert dy.FAILURES[failure] == "Newton did not converge"
     assert when == pytest.approx(1.32, abs=0.01)
+
+
+def test_evaluated_returns_the_known_value_with_the_function_derivatives():
+    """`integrators._evaluated` (the step's state without an evaluation after the loop): the
+    value passed in, not fn's (a stand-in value shows which one comes back), and fn's
+    derivatives in forward and reverse mode, including those of what fn closes over."""
+    scale = jnp.asarray(3.0)
+
+    def outer(x, s):
+        fn = lambda y: (jnp.sin(s * y), s * y**2)  # noqa: E731  closes over s
+        value = jax.tree.map(lambda a: a + 1.0, jax.lax.stop_gradient(fn(x)))
+        got = ig._evaluated(fn, value, x)
+        return got[0].sum() + got[1].sum()
+
+    x = jnp.asarray([0.2, -0.7])
+    plain = float(jnp.sum(jnp.sin(scale * x) + scale * x**2))
+    assert float(outer(x, scale)) == pytest.approx(plain + 4.0, abs=1e-14)  # the value passed
+    want_x = scale * jnp.cos(scale * x) + 2 * scale * x
+    want_s = jnp.sum(x * jnp.cos(scale * x) + x**2)
+    grad_x, grad_s = jax.grad(outer, argnums=(0, 1))(x, scale)
+    np.testing.assert_allclose(grad_x, want_x, rtol=1e-14)
+    np.testing.assert_allclose(grad_s, want_s, rtol=1e-14)
+    _, tangent = jax.jvp(outer, (x, scale), (jnp.ones(2), jnp.asarray(0.5)))
+    np.testing.assert_allclose(tangent, jnp.sum(want_x) + 0.5 * want_s, rtol=1e-14)

@@ -218,9 +218,11 @@ def test_hinge_force_keeps_jumping_holes_on_their_elastic_line(small_arm, rng):
     hinge = jax.jit(ss.hinge_forces)
     none = jnp.zeros(state.q.shape, bool)
     zero = jnp.zeros(state.q.shape, jnp.int8)
-    tau, classes, kept = hinge(arm, moved, theta_dot, motor, state, none, zero)
+    tau, classes, kept, hinge_state = hinge(arm, moved, theta_dot, motor, state, none, zero)
     expect, new = forces(arm, moved, theta_dot, motor, state, law="elastoplastic")
     np.testing.assert_allclose(tau, expect, rtol=1e-13, atol=1e-13)
+    for got, want in zip(hinge_state, new, strict=True):  # no hole kept: the law's own state
+        np.testing.assert_allclose(got, want, rtol=1e-13, atol=1e-15)
     assert not bool(jnp.any(kept))
     bound = arm.hole_mu * friction.hole_wrap_angles(arm, moved)
     real = np.asarray(friction.hole_mask(arm) & (bound > 0))
@@ -230,17 +232,22 @@ def test_hinge_force_keeps_jumping_holes_on_their_elastic_line(small_arm, rng):
     np.testing.assert_array_equal(c[on], np.sign(np.asarray(new.q))[on])
     np.testing.assert_array_equal(c[~on], 0)
     tiny = theta + 1e-9  # every hole sticks: inside its band, class 0
-    tau_t, classes_t, _ = hinge(arm, tiny, theta_dot, motor, state, none, zero)
+    tau_t, classes_t, _, _ = hinge(arm, tiny, theta_dot, motor, state, none, zero)
     np.testing.assert_allclose(
         tau_t, forces(arm, tiny, theta_dot, motor, state, law="elastoplastic")[0], atol=1e-13
     )
     assert not bool(jnp.any(classes_t != 0))
     # the holes on a bound "jumped" from the other one: kept on their line, beyond the bound
-    tau_j, _, kept_j = hinge(arm, moved, theta_dot, motor, state, none, -classes)
+    tau_j, _, kept_j, _ = hinge(arm, moved, theta_dot, motor, state, none, -classes)
     np.testing.assert_array_equal(np.asarray(kept_j), on)
     assert float(jnp.max(jnp.abs(tau_j - expect))) > 1e-6
+    # the same with the flag unset (the plain retry): no hole kept, the law's own force
+    off = (none, -classes, 0.0, None, False)
+    tau_o, _, kept_o, _ = hinge(arm, moved, theta_dot, motor, state, *off)
+    assert not bool(jnp.any(kept_o))
+    np.testing.assert_allclose(tau_o, expect, rtol=1e-13, atol=1e-13)
     # kept, and beyond the same bound as before: let go
-    _, _, kept_s = hinge(arm, moved, theta_dot, motor, state, jnp.asarray(on), classes)
+    _, _, kept_s, _ = hinge(arm, moved, theta_dot, motor, state, jnp.asarray(on), classes)
     assert not bool(jnp.any(kept_s))
 
 
@@ -479,11 +486,20 @@ def test_gradient_of_a_short_stick_slip_rollout_matches_finite_differences(arm2)
     (Newton to 1e-12). The loss is smooth here (central, forward and backward differences agree
     to 1e-5 from steps of 1e-2 to 1e-8 relative, docs/dynamics.md); the implicit derivative
     takes the exact residual Jacobian at each step's root (the stale iteration matrix gave
-    -0.1943, -34.87 against -0.2116, -36.84)."""
+    -0.1943, -34.87 against -0.2116, -36.84). Every rollout of the differences must complete:
+    at mu - 1e-5 the first step needs more than 30 evaluations at this tolerance, so the
+    iteration budget is the paper-trajectory scenario's 60 (with 30 that rollout stopped at
+    14 ms and the difference was -1.3e5)."""
     bent = np.deg2rad([[8.0, 5.0], [-6.0, 4.0]])
     plan = plan_trajectory(arm2, [Waypoint(0.0, bent), Waypoint(0.3, 1.5 * bent, leg="joint")])
     settings = dy.Settings(
-        "generalized_alpha", 2e-3, 5, 1, friction_law="stick_slip", newton_tol=1e-12
+        "generalized_alpha",
+        2e-3,
+        5,
+        1,
+        friction_law="stick_slip",
+        newton_tol=1e-12,
+        newton_max_iter=60,
     )
     n = 2
     times = settings.output_dt * jnp.arange(1, n + 1)
@@ -493,16 +509,22 @@ def test_gradient_of_a_short_stick_slip_rollout_matches_finite_differences(arm2)
         pretension, mu = params
         arm = arm2.replace(cable_pretension=jnp.full(arm2.n_cables, pretension), hole_mu=mu)
         theta0 = plan.joint_angles[0] + 1e-3
-        _, (theta, _) = dy.motor_rollout(arm, plan.time, plan.motor, theta0, None, n, settings)
-        return jnp.sum((theta - target) ** 2) * 1e6
+        c, (theta, _) = dy.motor_rollout(arm, plan.time, plan.motor, theta0, None, n, settings)
+        return jnp.sum((theta - target) ** 2) * 1e6, c.failure
 
     x = jnp.array([30.0, 0.309])
-    grad = np.asarray(jax.jit(jax.grad(loss))(x))
+    grad = np.asarray(jax.jit(jax.grad(loss, has_aux=True))(x)[0])
     f = jax.jit(loss)
+
+    def value(at):
+        v, failure = f(at)
+        assert int(failure) == 0, f"the rollout at {at} stopped: {dy.FAILURES[int(failure)]}"
+        return float(v)
+
     fd = []
     for i, e in enumerate([1e-4, 1e-5]):
         d = np.zeros(2)
         d[i] = e
-        fd.append((float(f(x + d)) - float(f(x - d))) / (2 * e))
+        fd.append((value(x + d) - value(x - d)) / (2 * e))
     assert np.all(np.abs(grad) > 1e-8)
     np.testing.assert_allclose(grad, fd, rtol=1e-4)

@@ -290,11 +290,13 @@ def hinge_forces(
     presliding_length: float = 0.0,
     consts: Constants | None = None,
     active=True,
-) -> tuple[jax.Array, jax.Array, jax.Array]:
+) -> tuple[jax.Array, jax.Array, jax.Array, FrictionState]:
     """The "elastoplastic" (breakaway 1) force of `stick_slip_forces` with some holes kept on
     their elastic line ``q_n + k w`` beyond the bound (up to twice it); the class of every
     hole under the true law (W, N, 2) int8: +1 / -1 where the elastic predictor lies beyond
-    the upper / lower bound (sliding), 0 inside (sticking); and the holes kept on the line.
+    the upper / lower bound (sliding), 0 inside (sticking); the holes kept on the line; and
+    the `FrictionState` of these hole states (that of `stick_slip_forces` where every kept
+    hole lies inside its bound).
 
     Those are `forced` (W, N, 2) bool, the set of the iterate before, updated against its
     classes `previous`: a hole joins where its class changed sign (it jumped from one bound to
@@ -317,8 +319,9 @@ def hinge_forces(
     forced = (forced | jumped) & ~((classes == previous) & (classes != 0)) & active
     line = jnp.clip(elastic, -2 * h.bound, 2 * h.bound)
     q = jnp.where(forced & real, line, jnp.clip(elastic, -h.bound, h.bound))
-    tau = _hole_force(arm, theta, theta_dot, h, q, smooth_tension(arm, h.elastic))
-    return tau, classes, forced
+    q = jnp.where(hole_mask(arm), q, 0.0)
+    new = FrictionState(q, h.crossing, smooth_tension(arm, h.elastic))
+    return _hole_force(arm, theta, theta_dot, h, new.q, new.motor_tension), classes, forced, new
 
 
 def kappa_of(arm: Arm, theta: jax.Array, q: jax.Array) -> jax.Array:

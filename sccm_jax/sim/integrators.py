@@ -24,7 +24,9 @@ matrix ``A = M + gamma' h D + beta' h^2 K`` (``gamma' = gamma (1 - alpha_f) / (1
 likewise beta'; K = -df/dtheta, D = -df/dtheta_dot at the predictor: `ForceModel.jacobians`,
 closed form for the sticking law, else forward-mode autodiff), LU-factored once and reused over
 the iterations and over `Settings.jacobian_every` steps (modified Newton). The iterations stop
-when the angle correction ``beta' h^2 |A^-1 r|`` is below `Settings.newton_tol` [rad]; a step
+when the angle correction ``beta' h^2 |A^-1 r|`` is below `Settings.newton_tol` [rad], and the
+step's result is that iterate with the theta', v' and force-model state its evaluation gave
+(no evaluation after the loop; `_evaluated` gives the state its derivatives); a step
 that needs more than `Settings.newton_max_iter` is retried once from the predictor with the
 matrix refactored there (for the elasto-plastic sticking law, if that fails too, once more by
 full Newton on the hinge force of `stick_slip.hinge_forces`), and if that fails it is a failure
@@ -41,6 +43,7 @@ sliding within the step (8 % gradient error, docs/dynamics.md).
 from __future__ import annotations
 
 from collections.abc import Callable
+from functools import partial
 from typing import NamedTuple
 
 import jax
@@ -66,9 +69,10 @@ class ForceModel(NamedTuple):
     optionally ``jacobians(theta, theta_dot, t, state, forced=None) -> (K, D)``,
     ``K = -df/dtheta``, ``D = -df/dtheta_dot`` (None: `linear_implicit.force_jacobians`,
     forward mode), and ``hinge(theta, theta_dot, t, state, forced, previous, active) -> (f,
-    classes, forced')``, the force the retry of a failed step iterates on where the law has one
-    (`stick_slip.hinge_forces`; `forced` and the classes (W, N, 2); `active` False: no hole
-    kept, the law's own force), with `jacobians` of the same `forced` holes."""
+    classes, forced', state')``, the force the retry of a failed step iterates on where the
+    law has one (`stick_slip.hinge_forces`; `forced` and the classes (W, N, 2); `active`
+    False: no hole kept, the law's own force) and the state of those holes, with `jacobians`
+    of the same `forced` holes."""
 
     force: StatefulForce
     initial: Callable[[jax.Array, jax.Array], jax.Array]
@@ -217,7 +221,8 @@ def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refres
     or a cable went slack). Each Newton correction is backtracked (halved up to `_HALVINGS`
     times) until the scaled correction at the new iterate is smaller: plain Newton can cycle
     at the kinks of the friction law. A step not converged in `newton_max_iter` evaluations is
-    retried once from the predictor with the matrix refactored there.
+    retried once from the predictor with the matrix refactored there. The result is the
+    accepted iterate (its correction below `newton_tol`) with what its evaluation gave.
 
     Returns (theta', v', q_dd', a', state', evaluations, converged, kinetic energy [J], LU).
     """
@@ -236,12 +241,15 @@ def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refres
 
     def iterate(c: AlphaCarry, qdd, forced, previous, hinge):  # what Newton iterates on
         if hinge is False:
-            return residual(c, qdd)[0], forced, previous
+            r, known = residual(c, qdd)
+            return r, forced, previous, known
         # hinge: a traced flag (the retry's second try); not set, the hinge force keeps no hole
         # and is the law's own (`stick_slip.hinge_forces`)
         theta, v, _ = _kinematics(c, qdd, h, coef)
-        force, classes, forced = model.hinge(theta, v, t_new, c.friction, forced, previous, hinge)
-        return inverse_dynamics(arm, theta, v, qdd, **chain) - force, forced, classes
+        hinged = model.hinge(theta, v, t_new, c.friction, forced, previous, hinge)
+        force, classes, forced, state = hinged
+        r = inverse_dynamics(arm, theta, v, qdd, **chain) - force
+        return r, forced, classes, (theta, v, state)
 
     def consistent(c):  # every hinge hole inside its bound: the residual is the true one
         return jnp.all(~c[8] | (c[9] == 0))
@@ -262,12 +270,13 @@ def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refres
     # hinge (the retry, where the model has `ForceModel.hinge`): full Newton (every correction
     # taken, the matrix refactored at every iterate) on the hinge force, whose kept holes
     # (c[8]) and hole classes (c[9]) the iterate carries; converged when the correction is
-    # below the tolerance and every kept hole lies inside its bound.
+    # below the tolerance and every kept hole lies inside its bound. c[10]: theta', v' and the
+    # force model's state at the accepted iterate (the step's result: no evaluation after).
     def solve(lu0, at_predictor, hinge=False):  # Newton from the predictor with `lu0`
         def inner_body(c):
-            qdd, dq, change, lu_k, halvings, evals, _, r_keep, forced, classes = c
+            qdd, dq, change, lu_k, halvings, evals, _, r_keep, forced, classes, known = c
             trial = qdd - 0.5**halvings * dq
-            r, forced_t, classes_t = iterate(frozen, trial, forced, classes, hinge)
+            r, forced_t, classes_t, known_t = iterate(frozen, trial, forced, classes, hinge)
             dq_t = linalg.lu_solve(lu_k, r)
             change_t = angle_scale * jnp.max(jnp.abs(dq_t))
             accept = (change_t < change) | (halvings >= _HALVINGS) | hinge
@@ -284,26 +293,29 @@ def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refres
                 jnp.where(accept, r, r_keep),
                 jnp.where(accept, forced_t, forced),
                 jnp.where(accept, classes_t, classes),
+                jax.tree.map(lambda a, b: jnp.where(accept, a, b), known_t, known),
             )
 
         def inner(c):
             return jax.lax.while_loop(lambda c: running(c) & ~c[6], inner_body, c)
 
         def refactor(c):  # at the accepted iterate, whose residual is c[7]
-            qdd, _, _, _, halvings, evals, _, r, forced, classes = c
+            qdd, _, _, _, halvings, evals, _, r, forced, classes, known = c
             kept = None if hinge is False else forced  # none kept while `hinge` is not set
             lu_new = iteration_matrix(arm, model, frozen, t, settings, qdd, kept)
             dq_new = linalg.lu_solve(lu_new, r)
             change = angle_scale * jnp.max(jnp.abs(dq_new))
             no = jnp.asarray(False)
-            return inner((qdd, dq_new, change, lu_new, halvings, evals, no, r, forced, classes))
+            c = (qdd, dq_new, change, lu_new, halvings, evals, no, r, forced, classes, known)
+            return inner(c)
 
         q0 = frozen.acceleration
         zero, no = jnp.asarray(0), jnp.asarray(False)
         shape = frozen.friction.q.shape if model.hinge is not None else (0,)
         holes = (jnp.zeros(shape, bool), jnp.zeros(shape, jnp.int8))
         start = (q0, jnp.zeros_like(q0), jnp.asarray(jnp.inf), lu0, zero, zero, no, q0 * 0)
-        return jax.lax.while_loop(lambda c: c[6], refactor, inner(start + holes))
+        known = (frozen.theta, frozen.theta_dot, frozen.friction)  # replaced at the first eval
+        return jax.lax.while_loop(lambda c: c[6], refactor, inner(start + holes + (known,)))
 
     # Started from an earlier step's matrix the refactored iterates can 2-cycle (each refreshed
     # matrix sends the iterate back to the other one: the elasto-plastic hole law at 2 ms,
@@ -332,8 +344,8 @@ def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refres
         return unconverged(a[0]) & (a[1] < tries_allowed)
 
     c, _, evaluations = jax.lax.while_loop(failed, retry, (first, jnp.asarray(0), first[5]))
-    qdd, dq, change, lu = c[:4]
-    root = qdd - dq  # the pending correction applied
+    # the accepted iterate (its correction is below newton_tol) and what its evaluation gave
+    root, lu, (_, _, known_state) = c[0], c[3], c[10]
 
     def tangent_solve(linear, b):  # the exact Jacobian dr/dq_dd at the root (2N linear calls)
         return linalg.solve(jax.jacfwd(linear)(b), b)
@@ -343,10 +355,32 @@ def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refres
     # the predictor's or an iterate's, stale where a hole switched between stick and slip)
     qdd = jax.lax.custom_root(lambda q: residual(carry, q)[0], root, lambda _, x: x, tangent_solve)
     converged = ~unconverged(c)
-    _, (theta, v, state) = residual(carry, qdd)
-    _, _, a_new = _kinematics(carry, qdd, h, coef)
+    theta, v, a_new = _kinematics(carry, qdd, h, coef)
+    state = _evaluated(lambda q: residual(carry, q)[1][2], known_state, qdd)
     energy = kinetic_energy(arm, theta, v, tool=settings.tool)
     return theta, v, qdd, a_new, state, evaluations, converged, energy, lu
+
+
+def _evaluated(fn, value, *args):
+    """``fn(*args)``, known to be `value` (computed earlier without derivatives, for example by
+    a Newton loop on stop-gradient values): `value` itself, fn not evaluated again, with the
+    derivatives of fn in forward and reverse mode (`jax.closure_convert` makes what fn closes
+    over explicit arguments of the custom rule)."""
+    converted, hoisted = jax.closure_convert(fn, *args)
+    return _reuse(converted, value, args, tuple(hoisted))
+
+
+@partial(jax.custom_jvp, nondiff_argnums=(0,))
+def _reuse(fn, value, args, hoisted):
+    return value
+
+
+@_reuse.defjvp
+def _reuse_jvp(fn, primals, tangents):
+    value, args, hoisted = primals
+    _, d_args, d_hoisted = tangents
+    _, tangent = jax.jvp(lambda a, c: fn(*a, *c), (args, hoisted), (d_args, d_hoisted))
+    return value, tangent
 
 
 def advance(
