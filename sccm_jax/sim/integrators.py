@@ -25,8 +25,8 @@ likewise beta'; K = -df/dtheta, D = -df/dtheta_dot at the predictor: `ForceModel
 closed form for the sticking law, else forward-mode autodiff), LU-factored once and reused over
 the iterations and over `Settings.jacobian_every` steps (modified Newton). The iterations stop
 when the angle correction ``beta' h^2 |A^-1 r|`` is below `Settings.newton_tol` [rad], and the
-step's result is that iterate with the theta', v' and force-model state its evaluation gave
-(no evaluation after the loop; `_evaluated` gives the state its derivatives); a step
+step's result is that iterate with the force-model state its evaluation gave (no
+evaluation after the loop; `_evaluated` gives the state its derivatives); a step
 that needs more than `Settings.newton_max_iter` is retried once from the predictor with the
 matrix refactored there (for the elasto-plastic sticking law, if that fails too, once more by
 full Newton on the hinge force of `stick_slip.hinge_forces`), and if that fails it is a failure
@@ -222,7 +222,7 @@ def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refres
     times) until the scaled correction at the new iterate is smaller: plain Newton can cycle
     at the kinks of the friction law. A step not converged in `newton_max_iter` evaluations is
     retried once from the predictor with the matrix refactored there. The result is the
-    accepted iterate (its correction below `newton_tol`) with what its evaluation gave.
+    accepted iterate (its correction below `newton_tol`) with the state its evaluation gave.
 
     Returns (theta', v', q_dd', a', state', evaluations, converged, kinetic energy [J], LU).
     """
@@ -241,15 +241,15 @@ def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refres
 
     def iterate(c: AlphaCarry, qdd, forced, previous, hinge):  # what Newton iterates on
         if hinge is False:
-            r, known = residual(c, qdd)
-            return r, forced, previous, known
+            r, (_, _, state) = residual(c, qdd)
+            return r, forced, previous, state
         # hinge: a traced flag (the retry's second try); not set, the hinge force keeps no hole
         # and is the law's own (`stick_slip.hinge_forces`)
         theta, v, _ = _kinematics(c, qdd, h, coef)
-        hinged = model.hinge(theta, v, t_new, c.friction, forced, previous, hinge)
-        force, classes, forced, state = hinged
-        r = inverse_dynamics(arm, theta, v, qdd, **chain) - force
-        return r, forced, classes, (theta, v, state)
+        force, classes, forced, state = model.hinge(
+            theta, v, t_new, c.friction, forced, previous, hinge
+        )
+        return inverse_dynamics(arm, theta, v, qdd, **chain) - force, forced, classes, state
 
     def consistent(c):  # every hinge hole inside its bound: the residual is the true one
         return jnp.all(~c[8] | (c[9] == 0))
@@ -270,8 +270,8 @@ def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refres
     # hinge (the retry, where the model has `ForceModel.hinge`): full Newton (every correction
     # taken, the matrix refactored at every iterate) on the hinge force, whose kept holes
     # (c[8]) and hole classes (c[9]) the iterate carries; converged when the correction is
-    # below the tolerance and every kept hole lies inside its bound. c[10]: theta', v' and the
-    # force model's state at the accepted iterate (the step's result: no evaluation after).
+    # below the tolerance and every kept hole lies inside its bound. c[10]: the force model's
+    # state at the accepted iterate (the step's result: no evaluation after).
     def solve(lu0, at_predictor, hinge=False):  # Newton from the predictor with `lu0`
         def inner_body(c):
             qdd, dq, change, lu_k, halvings, evals, _, r_keep, forced, classes, known = c
@@ -314,7 +314,7 @@ def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refres
         shape = frozen.friction.q.shape if model.hinge is not None else (0,)
         holes = (jnp.zeros(shape, bool), jnp.zeros(shape, jnp.int8))
         start = (q0, jnp.zeros_like(q0), jnp.asarray(jnp.inf), lu0, zero, zero, no, q0 * 0)
-        known = (frozen.theta, frozen.theta_dot, frozen.friction)  # replaced at the first eval
+        known = frozen.friction  # replaced at the first evaluation
         return jax.lax.while_loop(lambda c: c[6], refactor, inner(start + holes + (known,)))
 
     # Started from an earlier step's matrix the refactored iterates can 2-cycle (each refreshed
@@ -345,7 +345,7 @@ def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refres
 
     c, _, evaluations = jax.lax.while_loop(failed, retry, (first, jnp.asarray(0), first[5]))
     # the accepted iterate (its correction is below newton_tol) and what its evaluation gave
-    root, lu, (_, _, known_state) = c[0], c[3], c[10]
+    root, lu, known_state = c[0], c[3], c[10]
 
     def tangent_solve(linear, b):  # the exact Jacobian dr/dq_dd at the root (2N linear calls)
         return linalg.solve(jax.jacfwd(linear)(b), b)
