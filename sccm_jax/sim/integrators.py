@@ -214,108 +214,174 @@ def iteration_matrix(arm, model: ForceModel, carry: AlphaCarry, t, settings, qdd
     return linalg.lu_factor(lhs)  # one LAPACK call per matrix under vmap (deadlock-free on CPU)
 
 
+class Newton(NamedTuple):
+    """The Newton iteration of one step (`step`): iterate (the accepted end acceleration
+    q_dd'), correction (``A^-1 r`` there), change (``beta' h^2 |correction|_inf`` [rad]), lu
+    (the matrix in use), halvings (of the correction being tried), evaluations, renew (the
+    matrix is stale: refactor at the iterate), residual (r at the iterate), forced and classes
+    (the hinge's kept holes and hole classes, (W, N, 2); (0,) without a hinge) and state (the
+    force model's state at the iterate: the step's result, no evaluation after)."""
+
+    iterate: jax.Array
+    correction: jax.Array
+    change: jax.Array
+    lu: linalg.LUFactors
+    halvings: jax.Array
+    evaluations: jax.Array
+    renew: jax.Array
+    residual: jax.Array
+    forced: jax.Array
+    classes: jax.Array
+    state: jax.Array
+
+
+def _angle_scale(settings) -> float:
+    """beta' h^2: the angle change [rad] per unit of end acceleration [rad/s^2]."""
+    alpha_m, alpha_f, _, beta = coefficients(settings.rho_inf)
+    return beta * settings.time_step**2 * (1 - alpha_f) / (1 - alpha_m)
+
+
+def _residual(arm, model: ForceModel, frozen: AlphaCarry, t, settings, qdd):
+    """``M q_dd' + bias - f`` at the step's end for q_dd' (M not formed: inverse dynamics),
+    and (theta', v', state')."""
+    h = settings.time_step
+    theta, v, _ = _kinematics(frozen, qdd, h, coefficients(settings.rho_inf))
+    force, state = model.force(theta, v, t + h, frozen.friction)
+    lhs = inverse_dynamics(arm, theta, v, qdd, tool=settings.tool, backend=settings.backend)
+    return lhs - force, (theta, v, state)
+
+
+def _iterate(arm, model: ForceModel, frozen: AlphaCarry, t, settings, qdd, forced, previous, hinge):
+    """(residual, forced', classes, state) of what Newton iterates on: the residual, or where
+    `hinge` is not False (a traced flag: the retry's second try) that of the hinge force, which
+    keeps no hole while the flag is not set and is then the law's own
+    (`stick_slip.hinge_forces`)."""
+    if hinge is False:
+        r, (_, _, state) = _residual(arm, model, frozen, t, settings, qdd)
+        return r, forced, previous, state
+    h = settings.time_step
+    theta, v, _ = _kinematics(frozen, qdd, h, coefficients(settings.rho_inf))
+    force, classes, forced, state = model.hinge(
+        theta, v, t + h, frozen.friction, forced, previous, hinge
+    )
+    lhs = inverse_dynamics(arm, theta, v, qdd, tool=settings.tool, backend=settings.backend)
+    return lhs - force, forced, classes, state
+
+
+def _newton_start(model: ForceModel, frozen: AlphaCarry, lu) -> Newton:
+    """The iteration at the predictor q_dd' = q_dd with the matrix `lu`, nothing evaluated."""
+    q0 = frozen.acceleration
+    zero, no = jnp.asarray(0), jnp.asarray(False)
+    shape = frozen.friction.q.shape if model.hinge is not None else (0,)
+    forced, classes = jnp.zeros(shape, bool), jnp.zeros(shape, jnp.int8)
+    inf = jnp.asarray(jnp.inf)
+    return Newton(q0, q0 * 0, inf, lu, zero, zero, no, q0 * 0, forced, classes, frozen.friction)
+
+
+def _consistent(c: Newton) -> jax.Array:
+    """Every hinge hole inside its bound: the residual is the true one."""
+    return jnp.all(~c.forced | (c.classes == 0))
+
+
+def _unconverged(c: Newton, settings) -> jax.Array:
+    return (c.change > settings.newton_tol) | ~_consistent(c)
+
+
+def _running(c: Newton, settings) -> jax.Array:
+    return _unconverged(c, settings) & (c.evaluations < settings.newton_max_iter)
+
+
+def _newton_evaluate(arm, model, frozen, t, settings, c: Newton, at_predictor, hinge) -> Newton:
+    """One evaluation of modified Newton with the matrix ``c.lu`` held: at the iterate minus
+    the correction halved ``c.halvings`` times, accepted where the change there is smaller
+    (else the next evaluation halves once more, up to `_HALVINGS`); `renew` where an accepted
+    change shrank by less than 4x (the matrix is stale: a hole switched between sticking and
+    sliding or a cable went slack), after the first evaluation where `at_predictor`, and at
+    every evaluation of the hinge (full Newton)."""
+    trial = c.iterate - 0.5**c.halvings * c.correction
+    r, forced_t, classes_t, state_t = _iterate(
+        arm, model, frozen, t, settings, trial, c.forced, c.classes, hinge
+    )
+    dq_t = linalg.lu_solve(c.lu, r)
+    change_t = _angle_scale(settings) * jnp.max(jnp.abs(dq_t))
+    accept = (change_t < c.change) | (c.halvings >= _HALVINGS) | hinge
+    stale = (change_t > _STALE * c.change) | (at_predictor & (c.evaluations == 0)) | hinge
+    renew = accept & stale & (change_t > settings.newton_tol)
+
+    def pick(new, old):
+        return jax.tree.map(lambda a, b: jnp.where(accept, a, b), new, old)
+
+    return c._replace(
+        iterate=pick(trial, c.iterate),
+        correction=pick(dq_t, c.correction),
+        change=pick(change_t, c.change),
+        halvings=jnp.where(accept, 0, c.halvings + 1),
+        evaluations=c.evaluations + 1,
+        renew=renew,
+        residual=pick(r, c.residual),
+        forced=pick(forced_t, c.forced),
+        classes=pick(classes_t, c.classes),
+        state=pick(state_t, c.state),
+    )
+
+
+def _newton_refactor(arm, model, frozen, t, settings, c: Newton, hinge) -> Newton:
+    """The matrix refactored at the accepted iterate (K, D with the hinge's kept holes while
+    `hinge` is set), and the correction of the iterate's residual with it."""
+    kept = None if hinge is False else c.forced  # none kept while `hinge` is not set
+    lu = iteration_matrix(arm, model, frozen, t, settings, c.iterate, kept)
+    dq = linalg.lu_solve(lu, c.residual)
+    change = _angle_scale(settings) * jnp.max(jnp.abs(dq))
+    return c._replace(correction=dq, change=change, lu=lu, renew=jnp.asarray(False))
+
+
+def _tries_allowed(model: ForceModel) -> int:
+    """Solves a step may take: the first, the plain retry and, with a hinge, the hinge retry."""
+    return 2 if model.hinge is None else 3
+
+
+def _hinge_flag(model: ForceModel, tries):
+    """The `hinge` argument of the solve after `tries` solves: False without a hinge."""
+    return False if model.hinge is None else tries == 2
+
+
 def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refresh):
     """One generalized-alpha step from `carry` at time t with the factored matrix `lu`
     (refactored at the predictor when `refresh`, and at any iterate where the corrections
-    shrink by less than 4x: the matrix is stale, a hole switched between sticking and sliding
-    or a cable went slack). Each Newton correction is backtracked (halved up to `_HALVINGS`
-    times) until the scaled correction at the new iterate is smaller: plain Newton can cycle
-    at the kinks of the friction law. A step not converged in `newton_max_iter` evaluations is
-    retried once from the predictor with the matrix refactored there. The result is the
-    accepted iterate (its correction below `newton_tol`) with the state its evaluation gave.
+    shrink by less than 4x: `_newton_evaluate`). Each Newton correction is backtracked (halved
+    up to `_HALVINGS` times) until the scaled correction at the new iterate is smaller: plain
+    Newton can cycle at the kinks of the friction law. A step not converged in
+    `newton_max_iter` evaluations is retried once from the predictor with the matrix
+    refactored there. The result is the accepted iterate (its correction below `newton_tol`)
+    with the state its evaluation gave.
 
     Returns (theta', v', q_dd', a', state', evaluations, converged, kinetic energy [J], LU).
     """
     h = settings.time_step
     coef = coefficients(settings.rho_inf)
-    alpha_m, alpha_f, _, beta = coef
-    angle_scale = beta * h * h * (1 - alpha_f) / (1 - alpha_m)
-    chain = dict(tool=settings.tool, backend=settings.backend)
-    t_new = t + h
+    frozen = jax.tree.map(jax.lax.stop_gradient, carry)
 
-    def residual(c: AlphaCarry, qdd):  # M q_dd' + bias - f, M not formed (inverse dynamics)
-        theta, v, _ = _kinematics(c, qdd, h, coef)
-        force, state = model.force(theta, v, t_new, c.friction)
-        r = inverse_dynamics(arm, theta, v, qdd, **chain) - force
-        return r, (theta, v, state)
-
-    def iterate(c: AlphaCarry, qdd, forced, previous, hinge):  # what Newton iterates on
-        if hinge is False:
-            r, (_, _, state) = residual(c, qdd)
-            return r, forced, previous, state
-        # hinge: a traced flag (the retry's second try); not set, the hinge force keeps no hole
-        # and is the law's own (`stick_slip.hinge_forces`)
-        theta, v, _ = _kinematics(c, qdd, h, coef)
-        force, classes, forced, state = model.hinge(
-            theta, v, t_new, c.friction, forced, previous, hinge
-        )
-        return inverse_dynamics(arm, theta, v, qdd, **chain) - force, forced, classes, state
-
-    def consistent(c):  # every hinge hole inside its bound: the residual is the true one
-        return jnp.all(~c[8] | (c[9] == 0))
-
-    sg = jax.lax.stop_gradient
-    frozen = jax.tree.map(sg, carry)
-
-    def running(c):
-        change, evals = c[2], c[5]
-        busy = (change > settings.newton_tol) | ~consistent(c)
-        return busy & (evals < settings.newton_max_iter)
-
-    # Modified Newton with the matrix `lu_k` held: the inner loop stops when it converges, runs
-    # out of iterations or finds the matrix stale (`renew`, the accepted iterate's residual `r`
-    # kept); the outer loop refactors there and goes on. Two loops, not a `cond` in one: under
-    # vmap a `cond` on a per-rollout predicate runs both branches, that is a force Jacobian and
-    # an LU at every iteration of every rollout; here it runs once per refactoring round.
-    # hinge (the retry, where the model has `ForceModel.hinge`): full Newton (every correction
-    # taken, the matrix refactored at every iterate) on the hinge force, whose kept holes
-    # (c[8]) and hole classes (c[9]) the iterate carries; converged when the correction is
-    # below the tolerance and every kept hole lies inside its bound. c[10]: the force model's
-    # state at the accepted iterate (the step's result: no evaluation after).
+    # Modified Newton with the matrix held: the inner loop stops when it converges, runs out of
+    # iterations or finds the matrix stale (`renew`); the outer loop refactors there and goes
+    # on. Two loops, not a `cond` in one: under vmap a `cond` on a per-rollout predicate runs
+    # both branches, that is a force Jacobian and an LU at every iteration of every rollout;
+    # here it runs once per refactoring round. hinge (the retry, where the model has
+    # `ForceModel.hinge`): full Newton (every correction taken, the matrix refactored at every
+    # iterate) on the hinge force; converged when the correction is below the tolerance and
+    # every kept hole lies inside its bound.
     def solve(lu0, at_predictor, hinge=False):  # Newton from the predictor with `lu0`
-        def inner_body(c):
-            qdd, dq, change, lu_k, halvings, evals, _, r_keep, forced, classes, known = c
-            trial = qdd - 0.5**halvings * dq
-            r, forced_t, classes_t, known_t = iterate(frozen, trial, forced, classes, hinge)
-            dq_t = linalg.lu_solve(lu_k, r)
-            change_t = angle_scale * jnp.max(jnp.abs(dq_t))
-            accept = (change_t < change) | (halvings >= _HALVINGS) | hinge
-            stale = (change_t > _STALE * change) | (at_predictor & (evals == 0)) | hinge
-            renew = accept & stale & (change_t > settings.newton_tol)
-            return (
-                jnp.where(accept, trial, qdd),
-                jnp.where(accept, dq_t, dq),
-                jnp.where(accept, change_t, change),
-                lu_k,
-                jnp.where(accept, 0, halvings + 1),
-                evals + 1,
-                renew,
-                jnp.where(accept, r, r_keep),
-                jnp.where(accept, forced_t, forced),
-                jnp.where(accept, classes_t, classes),
-                jax.tree.map(lambda a, b: jnp.where(accept, a, b), known_t, known),
+        def inner(c):
+            return jax.lax.while_loop(
+                lambda c: _running(c, settings) & ~c.renew,
+                lambda c: _newton_evaluate(arm, model, frozen, t, settings, c, at_predictor, hinge),
+                c,
             )
 
-        def inner(c):
-            return jax.lax.while_loop(lambda c: running(c) & ~c[6], inner_body, c)
+        def refactor(c):
+            return inner(_newton_refactor(arm, model, frozen, t, settings, c, hinge))
 
-        def refactor(c):  # at the accepted iterate, whose residual is c[7]
-            qdd, _, _, _, halvings, evals, _, r, forced, classes, known = c
-            kept = None if hinge is False else forced  # none kept while `hinge` is not set
-            lu_new = iteration_matrix(arm, model, frozen, t, settings, qdd, kept)
-            dq_new = linalg.lu_solve(lu_new, r)
-            change = angle_scale * jnp.max(jnp.abs(dq_new))
-            no = jnp.asarray(False)
-            c = (qdd, dq_new, change, lu_new, halvings, evals, no, r, forced, classes, known)
-            return inner(c)
-
-        q0 = frozen.acceleration
-        zero, no = jnp.asarray(0), jnp.asarray(False)
-        shape = frozen.friction.q.shape if model.hinge is not None else (0,)
-        holes = (jnp.zeros(shape, bool), jnp.zeros(shape, jnp.int8))
-        start = (q0, jnp.zeros_like(q0), jnp.asarray(jnp.inf), lu0, zero, zero, no, q0 * 0)
-        known = frozen.friction  # replaced at the first evaluation
-        return jax.lax.while_loop(lambda c: c[6], refactor, inner(start + holes + (known,)))
+        start = inner(_newton_start(model, frozen, lu0))
+        return jax.lax.while_loop(lambda c: c.renew, refactor, start)
 
     # Started from an earlier step's matrix the refactored iterates can 2-cycle (each refreshed
     # matrix sends the iterate back to the other one: the elasto-plastic hole law at 2 ms,
@@ -329,23 +395,22 @@ def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refres
     # (docs/dynamics.md, session 7). The plain retry comes first: the hinge alone does not
     # converge the 0.342 s step (tests/test_stick_slip_tangent.py, session 8).
     first = solve(lu, refresh)
-    tries_allowed = 1 if model.hinge is None else 2
 
     def retry(a):
         c, tries, spent = a
-        hinge = False if model.hinge is None else tries == 1
-        c = solve(c[3], jnp.asarray(True), hinge=hinge)
-        return c, tries + 1, spent + c[5]
-
-    def unconverged(c):
-        return (c[2] > settings.newton_tol) | ~consistent(c)
+        c = solve(c.lu, jnp.asarray(True), hinge=_hinge_flag(model, tries))
+        return c, tries + 1, spent + c.evaluations
 
     def failed(a):
-        return unconverged(a[0]) & (a[1] < tries_allowed)
+        return _unconverged(a[0], settings) & (a[1] < _tries_allowed(model))
 
-    c, _, evaluations = jax.lax.while_loop(failed, retry, (first, jnp.asarray(0), first[5]))
+    start = (first, jnp.asarray(1), first.evaluations)
+    c, _, evaluations = jax.lax.while_loop(failed, retry, start)
     # the accepted iterate (its correction is below newton_tol) and what its evaluation gave
-    root, lu, known_state = c[0], c[3], c[10]
+    root, lu, known_state = c.iterate, c.lu, c.state
+
+    def residual(c, qdd):
+        return _residual(arm, model, c, t, settings, qdd)
 
     def tangent_solve(linear, b):  # the exact Jacobian dr/dq_dd at the root (2N linear calls)
         return linalg.solve(jax.jacfwd(linear)(b), b)
@@ -354,7 +419,7 @@ def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refres
     # closes over (arm, motor), with the exact Jacobian at the root (the iterations' matrix is
     # the predictor's or an iterate's, stale where a hole switched between stick and slip)
     qdd = jax.lax.custom_root(lambda q: residual(carry, q)[0], root, lambda _, x: x, tangent_solve)
-    converged = ~unconverged(c)
+    converged = ~_unconverged(c, settings)
     theta, v, a_new = _kinematics(carry, qdd, h, coef)
     state = _evaluated(lambda q: residual(carry, q)[1][2], known_state, qdd)
     energy = kinetic_energy(arm, theta, v, tool=settings.tool)
@@ -383,6 +448,32 @@ def _reuse_jvp(fn, primals, tangents):
     return value, tangent
 
 
+def commit(c: AlphaCarry, t, result, settings) -> AlphaCarry:
+    """The carry after the step from `c` at time t with `result` (`step`'s tuple): its end
+    where the checks pass (`settings.failure_code`), else `c` held with the failure's code and
+    time recorded (the first failure only)."""
+    theta, v, qdd, a, state, evaluations, converged, energy, lu = result
+    code = failure_code(theta, v, energy, settings, converged)
+    fresh = (c.failure == 0) & (code > 0)
+    good = (c.failure == 0) & (code == 0)
+
+    def keep(new, old):
+        return jax.tree.map(lambda a, b: jnp.where(good, a, b), new, old)
+
+    return AlphaCarry(
+        keep(theta, c.theta),
+        keep(v, c.theta_dot),
+        c.step + 1,
+        jnp.where(fresh, code, c.failure),
+        jnp.where(fresh, t + settings.time_step, c.failure_time),
+        keep(qdd, c.acceleration),
+        keep(a, c.auxiliary),
+        keep(state, c.friction),
+        evaluations,
+        lu,
+    )
+
+
 def advance(
     arm: Arm, model: ForceModel, carry: AlphaCarry, n_samples: int, settings, t0=0.0
 ) -> tuple[AlphaCarry, tuple[jax.Array, jax.Array, jax.Array]]:
@@ -397,28 +488,7 @@ def advance(
     def one(c: AlphaCarry, k):
         t = t0 + c.step * h
         refresh = k % reuse == 0
-        theta, v, qdd, a, state, its, ok, energy, lu = step(
-            arm, model, c, t, settings, c.lu, refresh
-        )
-        code = failure_code(theta, v, energy, settings, ok)
-        fresh = (c.failure == 0) & (code > 0)
-        good = (c.failure == 0) & (code == 0)
-
-        def keep(new, old):
-            return jax.tree.map(lambda a, b: jnp.where(good, a, b), new, old)
-
-        return AlphaCarry(
-            keep(theta, c.theta),
-            keep(v, c.theta_dot),
-            c.step + 1,
-            jnp.where(fresh, code, c.failure),
-            jnp.where(fresh, t + h, c.failure_time),
-            keep(qdd, c.acceleration),
-            keep(a, c.auxiliary),
-            keep(state, c.friction),
-            its,
-            lu,
-        )
+        return commit(c, t, step(arm, model, c, t, settings, c.lu, refresh), settings)
 
     def sample(c: AlphaCarry, k0):
         ks = k0 + jnp.arange(every)
