@@ -1,0 +1,187 @@
+"""Batched generalized-alpha rollouts whose Newton iterations do not wait for each other.
+
+Under `jax.vmap` the step of `integrators.advance` runs in lockstep: every step of the batch
+costs as many evaluations (and refactorings of the iteration matrix) as its slowest rollout
+needs in that step. With the sticking law that is far above the mean: in 16 rollouts of the
+paper trajectory (first 1.5 s, 2 ms) a rollout needs 5.0 evaluations per step on average,
+the batch pays 13.8 and 3.7 refactorings (docs/performance.md section 11).
+
+Here every rollout runs its own iteration of `integrators.step` as a state machine: one
+"tick" is one Newton evaluation of every rollout that has one to do. A rollout whose step
+converged commits it and starts its next step within the same tick, so rollouts drift apart
+in time, and the batch pays for the mean rollout instead of each step's slowest one. What
+cannot be spread like that is the refactoring (force Jacobians and LU, several evaluations'
+cost): a rollout whose matrix is stale waits, and all waiting rollouts are refactored
+together once `wait` of the live ones (or all that can go on) wait. Each rollout goes through
+exactly the iterates, matrices and retries of `integrators.step` (the same functions), so its
+result does not depend on the batch it runs in or on `wait`; rollouts that fail stop
+evaluating.
+
+The batch is the named `jax.vmap` axis `axis_name` (the loop conditions are `psum` over
+it); without one (None) it is a single rollout. No derivatives: the rollout is computed on
+stop-gradient values (use `integrators.advance` to differentiate).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from sccm_jax.model.arm import Arm
+from sccm_jax.model.chain import kinetic_energy
+from sccm_jax.sim.integrators import (
+    AlphaCarry,
+    ForceModel,
+    Newton,
+    _hinge_flag,
+    _kinematics,
+    _newton_evaluate,
+    _newton_refactor,
+    _newton_start,
+    _running,
+    _tries_allowed,
+    _unconverged,
+    coefficients,
+    commit,
+)
+
+
+class Rollout(NamedTuple):
+    """One rollout's place: carry (committed at the start of its current step), newton (the
+    step's iteration), tries (solves of the step so far, 1 = the first), at_predictor (the
+    solve refactors after its first evaluation), spent (evaluations of the step, all its
+    solves), steps (done in this call), failed_at (the step that failed, or -1), samples
+    (theta, theta_dot, state) after every `output_every` steps."""
+
+    carry: AlphaCarry
+    newton: Newton
+    tries: jax.Array
+    at_predictor: jax.Array
+    spent: jax.Array
+    steps: jax.Array
+    failed_at: jax.Array
+    samples: tuple
+
+
+def _total(x, axis_name):
+    """Sum over the batch (the named vmap axis; None: one rollout)."""
+    x = x.astype(jnp.int32)
+    return x if axis_name is None else jax.lax.psum(x, axis_name)
+
+
+def _where(mask, new, old):
+    return jax.tree.map(lambda a, b: jnp.where(mask, a, b), new, old)
+
+
+def advance(
+    arm: Arm,
+    model: ForceModel,
+    carry: AlphaCarry,
+    n_samples: int,
+    settings,
+    axis_name: str | None = None,
+    t0=0.0,
+    wait: float = 0.5,
+) -> tuple[AlphaCarry, tuple[jax.Array, jax.Array, jax.Array]]:
+    """`integrators.advance` (``n_samples * output_every`` steps, samples (theta, theta_dot,
+    state) after every `output_every`; same failures, codes and times) for a rollout of a
+    batch vmapped over `axis_name`, without lockstep (module docstring). wait: refactor the
+    waiting rollouts once this share of the live ones waits, in (0, 1]. The returned carry's
+    `newton` is the evaluations of the last step each rollout took."""
+    if not 0.0 < wait <= 1.0:
+        raise ValueError(f"wait: must lie in (0, 1], got {wait}")
+    h = settings.time_step
+    every, reuse = settings.output_every, settings.jacobian_every
+    n_steps = n_samples * every
+    coef = coefficients(settings.rho_inf)
+    carry = jax.tree.map(jax.lax.stop_gradient, carry)
+
+    def row(c: AlphaCarry):
+        return (c.theta, c.theta_dot, c.friction)
+
+    empty = jax.tree.map(lambda x: jnp.zeros((n_samples,) + jnp.shape(x), x.dtype), row(carry))
+    one, zero = jnp.asarray(1), jnp.asarray(0)
+    failed = carry.failure != 0  # held already: it stays so (its samples are its state)
+    steps, failed_at = jnp.where(failed, n_steps, 0), jnp.where(failed, 0, -1)
+    newton = _newton_start(model, carry, carry.lu)
+    start = Rollout(carry, newton, one, jnp.asarray(True), zero, steps, failed_at, empty)
+
+    def live(r: Rollout):
+        return r.steps < n_steps
+
+    def tick(r: Rollout) -> Rollout:
+        t = t0 + r.carry.step * h
+        hinge = _hinge_flag(model, r.tries)
+        ready = live(r) & ~r.newton.renew
+        runs = ready & _running(r.newton, settings)
+        evaluated = _newton_evaluate(
+            arm, model, r.carry, t, settings, r.newton, r.at_predictor, hinge
+        )
+        c = _where(runs, evaluated, r.newton)
+        spent = r.spent + runs
+        ended = ready & ~c.renew & ~_running(c, settings)
+        unconverged = _unconverged(c, settings)
+        retry = ended & unconverged & (r.tries < _tries_allowed(model))
+        finish = ended & ~retry
+
+        # the step's end (as `integrators.step` and `integrators.advance`)
+        theta, v, a_new = _kinematics(r.carry, c.iterate, h, coef)
+        energy = kinetic_energy(arm, theta, v, tool=settings.tool)
+        result = (theta, v, c.iterate, a_new, c.state, spent, ~unconverged, energy, c.lu)
+        old = r.carry
+        committed = commit(old, t, result, settings)
+        fresh = finish & (old.failure == 0) & (committed.failure != 0)
+        steps = r.steps + finish
+        # a rollout that failed holds its state from here on: it stops, and its later samples
+        # are filled after the loop
+        steps = jnp.where(fresh, n_steps, steps)
+        failed_at = jnp.where(fresh, r.steps, r.failed_at)
+        record = finish & ~fresh & (steps % every == 0)
+        index = jnp.maximum(steps // every - 1, 0)
+        samples = jax.tree.map(
+            lambda buf, x: buf.at[index].set(jnp.where(record, x, buf[index])),
+            r.samples,
+            row(committed),
+        )
+        carry_next = _where(finish, committed, old)
+        restart = _newton_start(model, carry_next, c.lu)
+        newton = _where(finish | retry, restart, c)
+        return Rollout(
+            carry_next,
+            newton,
+            jnp.where(finish, 1, r.tries + retry),
+            jnp.where(finish, steps % reuse == 0, r.at_predictor | retry),
+            jnp.where(finish, 0, spent),
+            steps,
+            failed_at,
+            samples,
+        )
+
+    def refactor(r: Rollout) -> Rollout:
+        t = t0 + r.carry.step * h
+        hinge = _hinge_flag(model, r.tries)
+        fresh = _newton_refactor(arm, model, r.carry, t, settings, r.newton, hinge)
+        return r._replace(newton=_where(live(r) & r.newton.renew, fresh, r.newton))
+
+    def evaluating(r: Rollout):
+        alive = _total(live(r), axis_name)
+        busy = _total(live(r) & ~r.newton.renew, axis_name)
+        waiting = alive - busy
+        return (busy > 0) & (waiting < wait * alive)
+
+    def round_(r: Rollout) -> Rollout:
+        return refactor(jax.lax.while_loop(evaluating, tick, r))
+
+    r = jax.lax.while_loop(lambda r: _total(live(r), axis_name) > 0, round_, start)
+    # samples after a failure: the held state, as `integrators.advance` records it
+    first = jnp.where(r.failed_at >= 0, (r.failed_at + every) // every - 1, n_samples)
+    held = jnp.arange(n_samples) >= first
+    samples = jax.tree.map(
+        lambda buf, x: jnp.where(held.reshape((-1,) + (1,) * x.ndim), x, buf),
+        r.samples,
+        row(r.carry),
+    )
+    final = r.carry._replace(step=carry.step + n_steps)
+    return final, samples

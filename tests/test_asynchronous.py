@@ -1,0 +1,109 @@
+"""sim.asynchronous: the same rollouts as integrators.advance, without lockstep."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from conftest import small_dict
+
+import sccm_jax as sj
+from sccm_jax.sim import asynchronous as asy
+from sccm_jax.sim import integrators as ig
+from sccm_jax.sim import rollout as dy
+from sccm_jax.sim.planning import Waypoint, plan_trajectory
+
+SCALES = (0.5, 1.0, 1.6, 2.2, 1.0)  # bend amplitudes of the batch
+HELD = jnp.array([False, False, False, False, True])  # failed in an earlier call
+
+
+@pytest.fixture(scope="module")
+def arm2():
+    return sj.arm_from_dict(small_dict(2, 2), source="small")
+
+
+def settings(**kw):
+    base = dict(friction_law="stick_slip", angle_limit=0.12, newton_tol=1e-10)
+    return dy.Settings("generalized_alpha", 2e-3, 5, **(base | kw))
+
+
+def plans(arm):
+    """(plan time, motor knots, start angles) of each rollout: a bend of SCALES times a fixed
+    one in 0.2 s, stacked."""
+    out = []
+    for scale in SCALES:
+        bent = scale * np.deg2rad([[10.0, 6.0], [-8.0, 5.0]])
+        plan = plan_trajectory(arm, [Waypoint(0.0, 0 * bent), Waypoint(0.2, bent, leg="joint")])
+        out.append((plan.time, plan.motor, plan.joint_angles[0]))
+    return jax.tree.map(lambda *x: jnp.stack(x), *out)
+
+
+def batch(arm, plan, held, s, n_samples, driver):
+    """One rollout of the batch (sticking law) from rest at the plan's start; `held`: it failed
+    in an earlier call (code 3) and stays held."""
+    time, motor, theta0 = plan
+    model = ig.cable_force_model(arm, time, motor, "stick_slip")
+    carry = ig.initial_carry(arm, model, theta0, None, s)
+    carry = carry._replace(failure=jnp.where(held, 3, 0))
+    return driver(arm, model, carry, n_samples, s)
+
+
+def run(arm, s, n_samples, driver):
+    def one(plan, h):
+        return batch(arm, plan, h, s, n_samples, driver)
+
+    fn = jax.vmap(one, axis_name="rollouts")
+    return jax.jit(fn)(plans(arm), HELD)
+
+
+def asynchronous(wait=0.5):
+    def driver(arm, model, carry, n, s):
+        return asy.advance(arm, model, carry, n, s, axis_name="rollouts", wait=wait)
+
+    return driver
+
+
+def assert_same(a, b, atol=1e-9):
+    (ca, sa), (cb, sb) = a, b
+    np.testing.assert_array_equal(ca.failure, cb.failure)
+    np.testing.assert_allclose(ca.failure_time, cb.failure_time, atol=1e-12)
+    np.testing.assert_array_equal(ca.step, cb.step)
+    for x, y in zip(sa[:2], sb[:2], strict=True):
+        np.testing.assert_allclose(x, y, rtol=0, atol=atol)
+    np.testing.assert_allclose(ca.theta, cb.theta, rtol=0, atol=atol)
+
+
+def test_rollouts_match_lockstep_advance_with_their_failures(arm2):
+    """Four bends of growing amplitude, the two largest passing the angle limit at different
+    steps, and one rollout held from an earlier call: every rollout, its samples, failure code
+    and time as `integrators.advance` gives them under vmap (the same iterates: to the float
+    rounding of the batched products), and they do not depend on `wait`."""
+    s = settings()
+    lockstep = run(arm2, s, 16, ig.advance)
+    codes = np.asarray(lockstep[0].failure)
+    assert list(codes) == [0, 0, 2, 2, 3]  # the test covers each case
+    t_fail = np.asarray(lockstep[0].failure_time)
+    assert t_fail[2] != t_fail[3]
+    out = run(arm2, s, 16, asynchronous())
+    assert_same(out, lockstep)
+    theta = np.asarray(out[1][0])
+    np.testing.assert_array_equal(theta[4], np.broadcast_to(theta[4, 0], theta[4].shape))
+    np.testing.assert_allclose(theta, run(arm2, s, 16, asynchronous(1.0))[1][0], atol=1e-12)
+
+
+def test_a_single_rollout_without_an_axis_is_integrators_advance(arm2):
+    s = settings()
+    plan = jax.tree.map(lambda x: x[1], plans(arm2))
+    no = jnp.asarray(False)
+
+    def single(driver):
+        return jax.tree.map(lambda x: x[None], batch(arm2, plan, no, s, 6, driver))
+
+    assert_same(
+        jax.jit(single, static_argnums=0)(asy.advance),
+        jax.jit(single, static_argnums=0)(ig.advance),
+    )
+
+
+def test_wait_outside_its_range_is_refused(arm2):
+    with pytest.raises(ValueError, match="wait: must lie in"):
+        run(arm2, settings(), 2, asynchronous(0.0))
