@@ -66,6 +66,10 @@ GPU_SUITE = [  # in priority order: a run cut short keeps the first rows
     (200, {"workload": "trajectory", "batches": [1024], "seconds": 2.0, "chunk_seconds": 0.5,
            "integrator": "generalized_alpha", "friction_law": "stick_slip",
            "newton_max_iter": 60, "time_step_ms": 4.0}),
+    # case 19: case 17 with rollouts that do not wait for each other (sim.asynchronous)
+    (200, {"workload": "trajectory", "batches": [1024], "seconds": 2.0, "chunk_seconds": 0.5,
+           "integrator": "generalized_alpha", "friction_law": "stick_slip",
+           "newton_max_iter": 60, "asynchronous": True}),
 ]  # fmt: skip
 
 QUICK_SUITE = [

@@ -31,6 +31,7 @@ from benchmarks import chain as chain_bench
 from benchmarks import stiffness as stiffness_bench
 from sccm_jax.config.scenario import load_scenario
 from sccm_jax.model import mjcf
+from sccm_jax.sim import asynchronous
 from sccm_jax.sim import rollout as dy
 
 CONFIG = "configs/paper.toml"
@@ -154,12 +155,14 @@ def _pretensions(arm, batch: int) -> jax.Array:
 
 
 def timed_chunks(one, batched, carry, n_chunks: int, deadline: float):
-    """Compile ``jit(vmap(one))(*batched, carry) -> carry`` (carry donated) and call it
+    """Compile ``jit(vmap(one))(*batched, carry) -> carry`` (carry donated; the vmap axis is
+    named "rollouts", for `sim.asynchronous`) and call it
     `n_chunks` times, each call timed. Returns (compile_s, wall_s, chunks_run, failures, note):
     stops early once the next chunk would end past `deadline` (a time.perf_counter() value)
     and says so in the note; the rate is then measured on the chunks run."""
     start = time.perf_counter()
-    exe = jax.jit(jax.vmap(one), donate_argnums=len(batched)).lower(*batched, carry).compile()
+    batched_one = jax.vmap(one, axis_name="rollouts")
+    exe = jax.jit(batched_one, donate_argnums=len(batched)).lower(*batched, carry).compile()
     compile_s = time.perf_counter() - start
     wall, done, note = 0.0, 0, ""
     for k in range(n_chunks):
@@ -177,7 +180,9 @@ def timed_chunks(one, batched, carry, n_chunks: int, deadline: float):
 
 def rollout_rows(workload, variant, arm, force_for, thetas, pretension, case, settings):
     """One row: vmap over rollouts (initial angles `thetas` (B, 2N), per-rollout pretension
-    (B,) or None) of `dy.advance` in chunks of ``case["chunk_seconds"]``."""
+    (B,) or None) of `dy.advance` in chunks of ``case["chunk_seconds"]``, or with
+    ``case["asynchronous"]`` of `asynchronous.advance` (generalized_alpha: rollouts that do not
+    wait for each other's Newton iterations)."""
     per_chunk = int(round(case["chunk_seconds"] / settings.output_dt))
     n_chunks = int(round(case["seconds"] / case["chunk_seconds"]))
     batched = () if pretension is None else (pretension,)
@@ -188,6 +193,10 @@ def rollout_rows(workload, variant, arm, force_for, thetas, pretension, case, se
     def one(*args):
         *f0, carry = args
         a = arm_of(f0)
+        if case.get("asynchronous"):
+            return asynchronous.advance(
+                a, force_for(a), carry, per_chunk, settings, axis_name="rollouts"
+            )[0]
         return dy.advance(a, force_for(a), carry, per_chunk, settings)[0]
 
     def start(*args):
@@ -232,8 +241,9 @@ def trajectory(case: dict) -> Iterator[dict]:
     the package default, issue 14's 1024-rollout target), friction_law (default
     "regularized", the law of the earlier rows; the scenario names "stick_slip" since session
     7), newton_max_iter (default: the scenario's) and time_step_ms (default: the scenario's
-    2 ms; when given, output and Jacobian refresh every 20 ms). Rate = rollouts x simulated
-    seconds per wall second; rollout i has its own pretension.
+    2 ms; when given, output and Jacobian refresh every 20 ms), asynchronous (default False:
+    `sim.asynchronous` instead of the lockstep vmap; generalized_alpha only). Rate = rollouts
+    x simulated seconds per wall second; rollout i has its own pretension.
     """
     arm = sj.load_arm(CONFIG)
     scenario = load_scenario(TRAJECTORY)
@@ -261,6 +271,8 @@ def trajectory(case: dict) -> Iterator[dict]:
             variant = f"{name} {1e3 * settings.time_step:g} ms, unroll {unroll}"
             if settings.friction_law != "regularized":
                 variant += f", {settings.friction_law}"
+            if case.get("asynchronous"):
+                variant += ", asynchronous"
 
             def force_for(a, settings=settings):
                 return dy.cable_force_model(a, plan.time, plan.motor, settings)
