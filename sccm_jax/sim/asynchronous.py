@@ -30,7 +30,6 @@ import jax
 import jax.numpy as jnp
 
 from sccm_jax.model.arm import Arm
-from sccm_jax.model.chain import kinetic_energy
 from sccm_jax.sim.integrators import (
     AlphaCarry,
     ForceModel,
@@ -128,8 +127,7 @@ def advance(
 
         # the step's end (as `integrators.step` and `integrators.advance`)
         theta, v, a_new = _kinematics(r.carry, c.iterate, h, coef)
-        energy = kinetic_energy(arm, theta, v, tool=settings.tool)
-        result = (theta, v, c.iterate, a_new, c.state, spent, ~unconverged, energy, c.lu)
+        result = (theta, v, c.iterate, a_new, c.state, spent, ~unconverged, c.energy, c.lu)
         old = r.carry
         committed = commit(old, t, result, settings)
         fresh = finish & (old.failure == 0) & (committed.failure != 0)

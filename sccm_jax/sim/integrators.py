@@ -51,7 +51,7 @@ import jax.numpy as jnp
 
 from sccm_jax.model import linalg
 from sccm_jax.model.arm import Arm
-from sccm_jax.model.chain import bias_forces, inverse_dynamics, kinetic_energy, mass_matrix
+from sccm_jax.model.chain import bias_forces, inverse_dynamics_and_energy, mass_matrix
 from sccm_jax.model.stick_slip import DEFAULT_HOLE_LAW
 from sccm_jax.sim.planning import motor_at
 from sccm_jax.sim.settings import failure_code
@@ -220,7 +220,8 @@ class Newton(NamedTuple):
     (the matrix in use), halvings (of the correction being tried), evaluations, renew (the
     matrix is stale: refactor at the iterate), residual (r at the iterate), forced and classes
     (the hinge's kept holes and hole classes, (W, N, 2); (0,) without a hinge) and state (the
-    force model's state at the iterate: the step's result, no evaluation after)."""
+    force model's state at the iterate: the step's result, no evaluation after), energy (the
+    kinetic energy there [J], for the step's checks)."""
 
     iterate: jax.Array
     correction: jax.Array
@@ -233,6 +234,7 @@ class Newton(NamedTuple):
     forced: jax.Array
     classes: jax.Array
     state: jax.Array
+    energy: jax.Array
 
 
 def _angle_scale(settings) -> float:
@@ -243,29 +245,36 @@ def _angle_scale(settings) -> float:
 
 def _residual(arm, model: ForceModel, frozen: AlphaCarry, t, settings, qdd):
     """``M q_dd' + bias - f`` at the step's end for q_dd' (M not formed: inverse dynamics),
-    and (theta', v', state')."""
+    and (theta', v', state', kinetic energy there [J])."""
     h = settings.time_step
     theta, v, _ = _kinematics(frozen, qdd, h, coefficients(settings.rho_inf))
     force, state = model.force(theta, v, t + h, frozen.friction)
-    lhs = inverse_dynamics(arm, theta, v, qdd, tool=settings.tool, backend=settings.backend)
-    return lhs - force, (theta, v, state)
+    lhs, energy = _left_side(arm, theta, v, qdd, settings)
+    return lhs - force, (theta, v, state, energy)
+
+
+def _left_side(arm, theta, v, qdd, settings):
+    """``M q_dd + bias`` (inverse dynamics) and the kinetic energy [J] at (theta, v)."""
+    chain = dict(tool=settings.tool, backend=settings.backend)
+    return inverse_dynamics_and_energy(arm, theta, v, qdd, **chain)
 
 
 def _iterate(arm, model: ForceModel, frozen: AlphaCarry, t, settings, qdd, forced, previous, hinge):
-    """(residual, forced', classes, state) of what Newton iterates on: the residual, or where
+    """(residual, forced', classes, state, energy) of what Newton iterates on: the residual, or
+    where
     `hinge` is not False (a traced flag: the retry's second try) that of the hinge force, which
     keeps no hole while the flag is not set and is then the law's own
     (`stick_slip.hinge_forces`)."""
     if hinge is False:
-        r, (_, _, state) = _residual(arm, model, frozen, t, settings, qdd)
-        return r, forced, previous, state
+        r, (_, _, state, energy) = _residual(arm, model, frozen, t, settings, qdd)
+        return r, forced, previous, state, energy
     h = settings.time_step
     theta, v, _ = _kinematics(frozen, qdd, h, coefficients(settings.rho_inf))
     force, classes, forced, state = model.hinge(
         theta, v, t + h, frozen.friction, forced, previous, hinge
     )
-    lhs = inverse_dynamics(arm, theta, v, qdd, tool=settings.tool, backend=settings.backend)
-    return lhs - force, forced, classes, state
+    lhs, energy = _left_side(arm, theta, v, qdd, settings)
+    return lhs - force, forced, classes, state, energy
 
 
 def _newton_start(model: ForceModel, frozen: AlphaCarry, lu) -> Newton:
@@ -275,7 +284,9 @@ def _newton_start(model: ForceModel, frozen: AlphaCarry, lu) -> Newton:
     shape = frozen.friction.q.shape if model.hinge is not None else (0,)
     forced, classes = jnp.zeros(shape, bool), jnp.zeros(shape, jnp.int8)
     inf = jnp.asarray(jnp.inf)
-    return Newton(q0, q0 * 0, inf, lu, zero, zero, no, q0 * 0, forced, classes, frozen.friction)
+    return Newton(
+        q0, q0 * 0, inf, lu, zero, zero, no, q0 * 0, forced, classes, frozen.friction, inf
+    )
 
 
 def _consistent(c: Newton) -> jax.Array:
@@ -299,7 +310,7 @@ def _newton_evaluate(arm, model, frozen, t, settings, c: Newton, at_predictor, h
     sliding or a cable went slack), after the first evaluation where `at_predictor`, and at
     every evaluation of the hinge (full Newton)."""
     trial = c.iterate - 0.5**c.halvings * c.correction
-    r, forced_t, classes_t, state_t = _iterate(
+    r, forced_t, classes_t, state_t, energy_t = _iterate(
         arm, model, frozen, t, settings, trial, c.forced, c.classes, hinge
     )
     dq_t = linalg.lu_solve(c.lu, r)
@@ -322,6 +333,7 @@ def _newton_evaluate(arm, model, frozen, t, settings, c: Newton, at_predictor, h
         forced=pick(forced_t, c.forced),
         classes=pick(classes_t, c.classes),
         state=pick(state_t, c.state),
+        energy=pick(energy_t, c.energy),
     )
 
 
@@ -407,7 +419,7 @@ def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refres
     start = (first, jnp.asarray(1), first.evaluations)
     c, _, evaluations = jax.lax.while_loop(failed, retry, start)
     # the accepted iterate (its correction is below newton_tol) and what its evaluation gave
-    root, lu, known_state = c.iterate, c.lu, c.state
+    root, lu, known_state, energy = c.iterate, c.lu, c.state, c.energy
 
     def residual(c, qdd):
         return _residual(arm, model, c, t, settings, qdd)
@@ -422,7 +434,6 @@ def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refres
     converged = ~_unconverged(c, settings)
     theta, v, a_new = _kinematics(carry, qdd, h, coef)
     state = _evaluated(lambda q: residual(carry, q)[1][2], known_state, qdd)
-    energy = kinetic_energy(arm, theta, v, tool=settings.tool)
     return theta, v, qdd, a_new, state, evaluations, converged, energy, lu
 
 

@@ -61,14 +61,23 @@ def inverse_dynamics(
     """(2N,) joint forces ``M(theta) theta_dd + bias_forces(theta, theta_dot)`` of Eq. 28
     [N m]: the left side of the equation of motion. "recursive": one Newton-Euler pass, M is not
     formed (the implicit integrators' residual); "mjx": ``M theta_dd + bias``."""
+    return inverse_dynamics_and_energy(arm, theta, theta_dot, theta_dd, tool, backend)[0]
+
+
+def inverse_dynamics_and_energy(
+    arm: Arm, theta, theta_dot, theta_dd, tool: bool = False, backend: str = "recursive"
+) -> tuple[jax.Array, jax.Array]:
+    """(`inverse_dynamics`, `kinetic_energy` [J]) at (theta, theta_dot): "recursive" from one
+    Newton-Euler pass (the energy from its link velocities and momenta)."""
     theta, theta_dot = _vector(arm, theta, "theta"), _vector(arm, theta_dot, "theta_dot")
     theta_dd = _vector(arm, theta_dd, "theta_dd")
     if backend == "recursive":
-        return recursive.inverse_dynamics(arm, theta, theta_dot, theta_dd, tool)
+        return recursive.inverse_dynamics_and_energy(arm, theta, theta_dot, theta_dd, tool)
     impl = _backend(backend)
-    return impl.mass_matrix(arm, theta, tool) @ theta_dd + impl.bias_forces(
+    lhs = impl.mass_matrix(arm, theta, tool) @ theta_dd + impl.bias_forces(
         arm, theta, theta_dot, tool
     )
+    return lhs, recursive.kinetic_energy(arm, theta, theta_dot, tool)
 
 
 def kinetic_energy(arm: Arm, theta, theta_dot, tool: bool = False) -> jax.Array:
@@ -87,6 +96,7 @@ __all__ = [
     "bias_forces",
     "gravity_potential",
     "inverse_dynamics",
+    "inverse_dynamics_and_energy",
     "kinetic_energy",
     "mass_matrix",
 ]

@@ -143,14 +143,22 @@ def _link_velocities(s: jax.Array, theta_dot: jax.Array):
 def inverse_dynamics(
     arm: Arm, theta: jax.Array, theta_dot: jax.Array, theta_dd: jax.Array, tool: bool = False
 ) -> jax.Array:
+    """(2N,) joint forces of Eq. 28 [N m]: `inverse_dynamics_and_energy` without the energy."""
+    return inverse_dynamics_and_energy(arm, theta, theta_dot, theta_dd, tool)[0]
+
+
+def inverse_dynamics_and_energy(
+    arm: Arm, theta: jax.Array, theta_dot: jax.Array, theta_dd: jax.Array, tool: bool = False
+) -> tuple[jax.Array, jax.Array]:
     """(2N,) joint forces ``M(theta) theta_dd + c(theta, theta_dot) + g(theta)`` of Eq. 28 [N m]
     in one recursive Newton-Euler pass, without forming M.
 
     Link velocities ``V_k = sum_(j <= k) S_j theta_dot_j``, accelerations ``A_k = [0; -g] +
     sum_(j <= k) (S_j theta_dd_j + (V_parent x S_j) theta_dot_j)``, link forces ``f_k = I_k A_k
     + V_k x* I_k V_k``, and ``tau_a = S_a^T sum_(k >= k(a)) f_k``. Each axis turns with the
-    frame that carries it: t2_j with link j-1, t1_j with the frame after t2_j.
-    """
+    frame that carries it: t2_j with link j-1, t1_j with the frame after t2_j. Also the
+    kinetic energy ``sum_k 0.5 V_k^T I_k V_k`` [J] (`kinetic_energy`) from the same V_k and
+    I_k V_k."""
     s = motion_subspaces(arm, theta)
     rate = jnp.reshape(theta_dot, (-1, 2))
     accel = jnp.reshape(theta_dd, (-1, 2))
@@ -161,9 +169,11 @@ def inverse_dynamics(
     base = jnp.concatenate([jnp.zeros(3, theta.dtype), -arm.gravity.astype(theta.dtype)])
     acc = base + jnp.cumsum(axis_rate, axis=0)
     inertia = link_inertias(arm, theta, tool)
-    force = inertia.apply(acc) + _force_cross(vel, inertia.apply(vel))
+    momentum = inertia.apply(vel)
+    force = inertia.apply(acc) + _force_cross(vel, momentum)
     transmitted = _reverse_cumsum(force)  # (N, 6)
-    return jnp.einsum("kia,ka->ki", s, transmitted).reshape(-1)
+    energy = 0.5 * jnp.sum(vel * momentum)
+    return jnp.einsum("kia,ka->ki", s, transmitted).reshape(-1), energy
 
 
 def bias_forces(arm: Arm, theta: jax.Array, theta_dot: jax.Array, tool: bool = False) -> jax.Array:
