@@ -70,6 +70,13 @@ GPU_SUITE = [  # in priority order: a run cut short keeps the first rows
     (200, {"workload": "trajectory", "batches": [1024], "seconds": 2.0, "chunk_seconds": 0.5,
            "integrator": "generalized_alpha", "friction_law": "stick_slip",
            "newton_max_iter": 60, "asynchronous": True}),
+    # cases 20, 21: the asynchronous driver over the whole 20 s, and at batch 4096
+    (320, {"workload": "trajectory", "batches": [1024], "seconds": 20.0, "chunk_seconds": 1.0,
+           "integrator": "generalized_alpha", "friction_law": "stick_slip",
+           "newton_max_iter": 60, "asynchronous": True}),
+    (200, {"workload": "trajectory", "batches": [4096], "seconds": 2.0, "chunk_seconds": 0.5,
+           "integrator": "generalized_alpha", "friction_law": "stick_slip",
+           "newton_max_iter": 60, "asynchronous": True}),
 ]  # fmt: skip
 
 QUICK_SUITE = [
@@ -304,6 +311,20 @@ def report(rows: list[dict], header: dict, device_flag: str) -> str:
     return md + f"- {TARGETS}\n"
 
 
+def pick_cases(suite: list, cases: str) -> list:
+    """The cases of `suite` that `cases` names: a slice "first:last" or indices "19,17" (run in
+    that order)."""
+    if ":" in cases:
+        first, _, last = cases.partition(":")
+        return suite[int(first) if first else None : int(last) if last else None]
+    picked = []
+    for index in (int(i) for i in cases.split(",")):
+        if not 0 <= index < len(suite):
+            raise IndexError(f"case {index} is not in the suite (0 to {len(suite) - 1})")
+        picked.append(suite[index])
+    return picked
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--device", choices=("cpu", "gpu"), default="cpu")
@@ -312,7 +333,8 @@ def main(argv=None) -> int:
     ap.add_argument("--only", default="", help="comma-separated workload names to keep")
     ap.add_argument("--budget", type=float, default=3600.0, help="total seconds for the suite")
     ap.add_argument("--out", default=None, help="output folder (default out/bench-<device>)")
-    ap.add_argument("--cases", default=":", help="slice of the suite to run, e.g. 0:5 or 5:")
+    ap.add_argument("--cases", default=":",
+                    help="a slice of the suite (0:5, 5:) or indices in order (19,17)")  # fmt: skip
     ap.add_argument(
         "--render", nargs="*", default=None, help="only write the table from these rows.jsonl files"
     )
@@ -340,8 +362,10 @@ def main(argv=None) -> int:
     unknown = only - {c["workload"] for _, c in GPU_SUITE + QUICK_SUITE}
     if unknown:
         ap.error(f"--only: unknown workload(s) {sorted(unknown)}")
-    first, _, last = args.cases.partition(":")
-    suite = suite[int(first) if first else None : int(last) if last else None]
+    try:
+        suite = pick_cases(suite, args.cases)
+    except (ValueError, IndexError) as err:
+        ap.error(f"--cases {args.cases!r}: {err}")
     suite = [(t, c) for t, c in suite if not only or c["workload"] in only]
     out = Path(args.out or ROOT / "out" / f"bench-{args.device}")
     out.mkdir(parents=True, exist_ok=True)
