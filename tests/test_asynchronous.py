@@ -7,6 +7,7 @@ import pytest
 from conftest import small_dict
 
 import sccm_jax as sj
+from sccm_jax.errors import InputError
 from sccm_jax.sim import asynchronous as asy
 from sccm_jax.sim import integrators as ig
 from sccm_jax.sim import rollout as dy
@@ -107,3 +108,18 @@ def test_a_single_rollout_without_an_axis_is_integrators_advance(arm2):
 def test_wait_outside_its_range_is_refused(arm2):
     with pytest.raises(ValueError, match="wait: must lie in"):
         run(arm2, settings(), 2, asynchronous(0.0))
+
+
+def test_differentiating_it_is_refused(arm2):
+    """Forward and reverse mode both raise, naming the function and the alternative."""
+    s = settings()
+    plan = jax.tree.map(lambda x: x[1], plans(arm2))
+    no = jnp.asarray(False)
+
+    def final_angle(pretension):
+        arm = arm2.replace(cable_pretension=jnp.full(arm2.n_cables, pretension))
+        return batch(arm, plan, no, s, 1, asy.advance)[0].theta[0]
+
+    for transform in (jax.grad, jax.jacfwd):  # under jit: refused while tracing
+        with pytest.raises(InputError, match="asynchronous.advance: has no derivatives"):
+            jax.jit(transform(final_angle))(30.0)

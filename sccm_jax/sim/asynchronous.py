@@ -19,7 +19,7 @@ evaluating.
 
 The batch is the named `jax.vmap` axis `axis_name` (the loop conditions are `psum` over
 it); without one (None) it is a single rollout. No derivatives: the rollout is computed on
-stop-gradient values (use `integrators.advance` to differentiate).
+stop-gradient values, and differentiating it raises `InputError` (use `integrators.advance`).
 """
 
 from __future__ import annotations
@@ -29,6 +29,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from sccm_jax.errors import InputError
 from sccm_jax.model.arm import Arm
 from sccm_jax.sim.integrators import (
     AlphaCarry,
@@ -90,7 +91,7 @@ def advance(
     waiting rollouts once this share of the live ones waits, in (0, 1]. The returned carry's
     `newton` is the evaluations of the last step each rollout took."""
     if not 0.0 < wait <= 1.0:
-        raise ValueError(f"wait: must lie in (0, 1], got {wait}")
+        raise InputError("wait", f"must lie in (0, 1], got {wait}")
     h = settings.time_step
     every, reuse = settings.output_every, settings.jacobian_every
     n_steps = n_samples * every
@@ -182,4 +183,21 @@ def advance(
         row(r.carry),
     )
     final = r.carry._replace(step=carry.step + n_steps)
-    return final, samples
+    return _no_derivatives((final, samples))
+
+
+@jax.custom_jvp
+def _no_derivatives(result):
+    """`result`, refusing to be differentiated: the iterations here carry no implicit-function
+    derivative (`integrators.step` has it), and a derivative of the loop itself would be
+    neither zero nor right."""
+    return result
+
+
+@_no_derivatives.defjvp
+def _refuse(primals, tangents):
+    raise InputError(
+        "asynchronous.advance",
+        "has no derivatives (its Newton iterations run on stop-gradient values); "
+        "differentiate integrators.advance (the same rollout, in lockstep) instead",
+    )
