@@ -77,6 +77,10 @@ GPU_SUITE = [  # in priority order: a run cut short keeps the first rows
     (200, {"workload": "trajectory", "batches": [4096], "seconds": 2.0, "chunk_seconds": 0.5,
            "integrator": "generalized_alpha", "friction_law": "stick_slip",
            "newton_max_iter": 60, "asynchronous": True}),
+    # case 22: case 19 refactoring once 3/4 of the rollouts wait (default 1/2)
+    (200, {"workload": "trajectory", "batches": [1024], "seconds": 2.0, "chunk_seconds": 0.5,
+           "integrator": "generalized_alpha", "friction_law": "stick_slip",
+           "newton_max_iter": 60, "asynchronous": True, "wait": 0.75}),
 ]  # fmt: skip
 
 QUICK_SUITE = [

@@ -194,8 +194,9 @@ def rollout_rows(workload, variant, arm, force_for, thetas, pretension, case, se
         *f0, carry = args
         a = arm_of(f0)
         if case.get("asynchronous"):
+            wait = case.get("wait", 0.5)
             return asynchronous.advance(
-                a, force_for(a), carry, per_chunk, settings, axis_name="rollouts"
+                a, force_for(a), carry, per_chunk, settings, axis_name="rollouts", wait=wait
             )[0]
         return dy.advance(a, force_for(a), carry, per_chunk, settings)[0]
 
@@ -242,7 +243,8 @@ def trajectory(case: dict) -> Iterator[dict]:
     "regularized", the law of the earlier rows; the scenario names "stick_slip" since session
     7), newton_max_iter (default: the scenario's) and time_step_ms (default: the scenario's
     2 ms; when given, output and Jacobian refresh every 20 ms), asynchronous (default False:
-    `sim.asynchronous` instead of the lockstep vmap; generalized_alpha only). Rate = rollouts
+    `sim.asynchronous` instead of the lockstep vmap; generalized_alpha only; its `wait`: case
+    "wait", default 0.5). Rate = rollouts
     x simulated seconds per wall second; rollout i has its own pretension.
     """
     arm = sj.load_arm(CONFIG)
@@ -272,7 +274,7 @@ def trajectory(case: dict) -> Iterator[dict]:
             if settings.friction_law != "regularized":
                 variant += f", {settings.friction_law}"
             if case.get("asynchronous"):
-                variant += ", asynchronous"
+                variant += f", asynchronous (wait {case.get('wait', 0.5):g})"
 
             def force_for(a, settings=settings):
                 return dy.cable_force_model(a, plan.time, plan.motor, settings)
