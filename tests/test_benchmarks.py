@@ -72,3 +72,11 @@ def test_kernel_case_measures_and_writes(tmp_path):
     err = float(r["notes"].split("max ")[1].split(",")[0])
     assert err < 1e-3  # float32 K_e within 0.1 % of float64 on the sampled configurations
     json.dumps(rows)  # rows are plain JSON
+
+
+def test_cases_by_slice_or_by_indices_in_order():
+    suite = [(1, {"workload": name}) for name in "abcde"]
+    assert [c["workload"] for _, c in run.pick_cases(suite, "3:")] == ["d", "e"]
+    assert [c["workload"] for _, c in run.pick_cases(suite, "4,0")] == ["e", "a"]
+    with pytest.raises(IndexError, match="case 5 is not in the suite"):
+        run.pick_cases(suite, "1,5")
