@@ -23,7 +23,7 @@ def arm2():
 
 
 def settings(**kw):
-    base = dict(friction_law="stick_slip", angle_limit=0.12, newton_tol=1e-10)
+    base = dict(friction_law="stick_slip", angle_limit=0.12, newton_tol=1e-10, newton_max_iter=12)
     return dy.Settings("generalized_alpha", 2e-3, 5, **(base | kw))
 
 
@@ -74,16 +74,18 @@ def assert_same(a, b, atol=1e-9):
 
 
 def test_rollouts_match_lockstep_advance_with_their_failures(arm2):
-    """Four bends of growing amplitude, the two largest passing the angle limit at different
-    steps, and one rollout held from an earlier call: every rollout, its samples, failure code
-    and time as `integrators.advance` gives them under vmap (the same iterates: to the float
-    rounding of the batched products), and they do not depend on `wait`."""
+    """Four bends of growing amplitude, two passing the angle limit at different steps, one
+    failing Newton (12 evaluations a solve: after every retry, the split-step guess of
+    `integrators._split_guess` included), and one rollout held from an earlier call: every
+    rollout, its samples, failure code and time as `integrators.advance` gives them under
+    vmap (the same iterates: to the float rounding of the batched products), and they do not
+    depend on `wait`."""
     s = settings()
     lockstep = run(arm2, s, 16, ig.advance)
     codes = np.asarray(lockstep[0].failure)
-    assert list(codes) == [0, 0, 2, 2, 3]  # the test covers each case
+    assert set(codes) == {0, 2, 3, 4} and codes[-1] == 3  # the test covers each case
     t_fail = np.asarray(lockstep[0].failure_time)
-    assert t_fail[2] != t_fail[3]
+    assert len(set(t_fail[codes == 2])) == 2
     out = run(arm2, s, 16, asynchronous())
     assert_same(out, lockstep)
     theta = np.asarray(out[1][0])

@@ -1,11 +1,13 @@
 """Generalized-alpha (sccm_jax.sim.integrators): coefficients, order, energy, dissipation, failure
 reporting, gradients through a friction rollout, holding with sticking friction."""
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import small_dict
+from conftest import PAPER, ROOT, small_dict
 
 import sccm_jax as sj
 from sccm_jax.model import cables, chain
@@ -296,3 +298,66 @@ def test_evaluated_returns_the_known_value_with_the_function_derivatives():
     np.testing.assert_allclose(grad_s, want_s, rtol=1e-14)
     _, tangent = jax.jvp(outer, (x, scale), (jnp.ones(2), jnp.asarray(0.5)))
     np.testing.assert_allclose(tangent, jnp.sum(want_x) + 0.5 * want_s, rtol=1e-14)
+
+
+@pytest.mark.slow  # three compiled steps of the 2 x 2 arm: ~2 minutes
+def test_split_guess_is_two_half_steps_and_lands_on_the_full_step(arm2):
+    """`integrators._split_guess` (the last try of a failed step): its end acceleration gives
+    the angles of two `step`s of h / 2 (to rounding), and those lie within the two schemes'
+    difference of the full step's own root, in the middle of a bend: under 1 % of the step's
+    angle change (measured: 7.9e-6 rad; the sticking law is of first order in h,
+    docs/dynamics.md)."""
+    bent = np.deg2rad([[10.0, 6.0], [-8.0, 5.0]])
+    plan = plan_trajectory(arm2, [Waypoint(0.0, 0 * bent), Waypoint(0.2, bent, leg="joint")])
+    s = dy.Settings("generalized_alpha", 2e-3, 5, friction_law="stick_slip", newton_tol=1e-11)
+    half = dataclasses.replace(s, time_step=1e-3, output_every=1)
+    model = ig.cable_force_model(arm2, plan.time, plan.motor, "stick_slip")
+    coef = ig.coefficients(s.rho_inf)
+
+    @jax.jit
+    def run():
+        carry = ig.initial_carry(arm2, model, plan.joint_angles[0], None, s)
+        carry, _ = ig.advance(arm2, model, carry, 8, s)  # 80 ms into the bend
+        t = carry.step * s.time_step
+        root = ig.step(arm2, model, carry, t, s, carry.lu, True)[2]
+        guess, _ = ig._split_guess(arm2, model, carry, t, s, carry.lu)
+        halves = carry
+        for k in range(2):
+            tk = t + k * half.time_step
+            result = ig.step(arm2, model, halves, tk, half, halves.lu, True)
+            halves = ig.commit(halves, tk, result, half)
+        end = [ig._kinematics(carry, q, s.time_step, coef)[0] for q in (root, guess)]
+        return end, halves.theta, halves.failure, carry.theta
+
+    (full, guessed), halves, failure, start = run()
+    assert int(failure) == 0
+    np.testing.assert_allclose(guessed, halves, rtol=0, atol=1e-12)
+    gap = float(jnp.max(jnp.abs(guessed - full)))
+    assert 0 < gap < 1e-2 * float(jnp.max(jnp.abs(full - start))), gap
+
+
+@pytest.mark.slow  # the paper arm, 1.32 s of the trajectory: ~2 minutes
+def test_the_split_guess_completes_a_step_every_solve_from_the_predictor_fails():
+    """The paper trajectory at pretension 27.01 N (sticking law, 2 ms, 60 evaluations a solve)
+    stopped at 1.320 s after the plain and the hinge retry (docs/dynamics.md, session 9): that
+    step now takes more than three solves' budget and converges, from the guess of two half
+    steps."""
+    from sccm_jax.config.scenario import load_scenario
+
+    scenario = load_scenario(ROOT / "sccm_jax" / "configs" / "scenarios" / "paper_trajectory.toml")
+    arm = scenario.arm_for(sj.load_arm(PAPER))
+    arm = arm.replace(cable_pretension=jnp.full(arm.n_cables, 27.01))
+    plan = dy.plan_scenario(arm, scenario)
+    s = dataclasses.replace(scenario.settings, output_every=1, newton_max_iter=60)
+    model = dy.cable_force_model(arm, plan.time, plan.motor, s)
+
+    @jax.jit
+    def run():
+        carry = ig.initial_carry(arm, model, plan.joint_angles[0], None, s)
+        carry, _ = ig.advance(arm, model, carry, 659, s)
+        out = ig.step(arm, model, carry, carry.step * s.time_step, s, carry.lu, False)
+        return carry.failure, out[5], out[6]
+
+    failure, evaluations, converged = run()
+    assert int(failure) == 0 and bool(converged)
+    assert int(evaluations) > 3 * s.newton_max_iter

@@ -41,6 +41,7 @@ from sccm_jax.sim.integrators import (
     _newton_refactor,
     _newton_start,
     _running,
+    _split_guess,
     _tries_allowed,
     _unconverged,
     coefficients,
@@ -53,7 +54,8 @@ class Rollout(NamedTuple):
     step's iteration), tries (solves of the step so far, 1 = the first), at_predictor (the
     solve refactors after its first evaluation), spent (evaluations of the step, all its
     solves), steps (done in this call), failed_at (the step that failed, or -1), samples
-    (theta, theta_dot, state) after every `output_every` steps."""
+    (theta, theta_dot, state) after every `output_every` steps, rescue (every solve from the
+    predictor failed: it waits for the guess of two half steps, `integrators._split_guess`)."""
 
     carry: AlphaCarry
     newton: Newton
@@ -63,6 +65,7 @@ class Rollout(NamedTuple):
     steps: jax.Array
     failed_at: jax.Array
     samples: tuple
+    rescue: jax.Array
 
 
 def _total(x, axis_name):
@@ -106,7 +109,8 @@ def advance(
     failed = carry.failure != 0  # held already: it stays so (its samples are its state)
     steps, failed_at = jnp.where(failed, n_steps, 0), jnp.where(failed, 0, -1)
     newton = _newton_start(model, carry, carry.lu)
-    start = Rollout(carry, newton, one, jnp.asarray(True), zero, steps, failed_at, empty)
+    no = jnp.asarray(False)
+    start = Rollout(carry, newton, one, jnp.asarray(True), zero, steps, failed_at, empty, no)
 
     def live(r: Rollout):
         return r.steps < n_steps
@@ -114,7 +118,7 @@ def advance(
     def tick(r: Rollout) -> Rollout:
         t = t0 + r.carry.step * h
         hinge = _hinge_flag(model, r.tries)
-        ready = live(r) & ~r.newton.renew
+        ready = live(r) & ~r.newton.renew & ~r.rescue
         runs = ready & _running(r.newton, settings)
         evaluated = _newton_evaluate(
             arm, model, r.carry, t, settings, r.newton, r.at_predictor, hinge
@@ -124,7 +128,8 @@ def advance(
         ended = ready & ~c.renew & ~_running(c, settings)
         unconverged = _unconverged(c, settings)
         retry = ended & unconverged & (r.tries < _tries_allowed(model))
-        finish = ended & ~retry
+        rescue = r.rescue | (ended & unconverged & (r.tries == _tries_allowed(model)))
+        finish = ended & ~retry & ~rescue
 
         # the step's end (as `integrators.step` and `integrators.advance`)
         theta, v, a_new = _kinematics(r.carry, c.iterate, h, coef)
@@ -156,6 +161,7 @@ def advance(
             steps,
             failed_at,
             samples,
+            rescue,
         )
 
     def refactor(r: Rollout) -> Rollout:
@@ -164,14 +170,29 @@ def advance(
         fresh = _newton_refactor(arm, model, r.carry, t, settings, r.newton, hinge)
         return r._replace(newton=_where(live(r) & r.newton.renew, fresh, r.newton))
 
+    def split(r: Rollout) -> Rollout:  # as the rescue of `integrators.step`
+        t = t0 + r.carry.step * h
+        guess, evaluations = _split_guess(arm, model, r.carry, t, settings, r.newton.lu)
+        m = live(r) & r.rescue
+        restart = _newton_start(model, r.carry, r.newton.lu, guess)
+        return r._replace(
+            newton=_where(m, restart, r.newton),
+            tries=r.tries + m,
+            at_predictor=r.at_predictor | m,
+            spent=r.spent + jnp.where(m, evaluations, 0),
+            rescue=jnp.asarray(False),
+        )
+
     def evaluating(r: Rollout):
         alive = _total(live(r), axis_name)
-        busy = _total(live(r) & ~r.newton.renew, axis_name)
+        busy = _total(live(r) & ~r.newton.renew & ~r.rescue, axis_name)
         waiting = alive - busy
         return (busy > 0) & (waiting < wait * alive)
 
     def round_(r: Rollout) -> Rollout:
-        return refactor(jax.lax.while_loop(evaluating, tick, r))
+        r = refactor(jax.lax.while_loop(evaluating, tick, r))
+        # the half steps only in rounds where some rollout needs them (psum: one branch runs)
+        return jax.lax.cond(_total(r.rescue, axis_name) > 0, split, lambda r: r, r)
 
     r = jax.lax.while_loop(lambda r: _total(live(r), axis_name) > 0, round_, start)
     # samples after a failure: the held state, as `integrators.advance` records it

@@ -25,13 +25,14 @@ likewise beta'; K = -df/dtheta, D = -df/dtheta_dot at the predictor: `ForceModel
 closed form for the sticking law, else forward-mode autodiff), LU-factored once and reused over
 the iterations and over `Settings.jacobian_every` steps (modified Newton). The iterations stop
 when the angle correction ``beta' h^2 |A^-1 r|`` is below `Settings.newton_tol` [rad], and the
-step's result is that iterate with the force-model state its evaluation gave (no
-evaluation after the loop; `_evaluated` gives the state its derivatives); a step
-that needs more than `Settings.newton_max_iter` is retried once from the predictor with the
-matrix refactored there (for the elasto-plastic sticking law, if that fails too, once more by
-full Newton on the hinge force of `stick_slip.hinge_forces`), and if that fails it is a failure
-(code 4, "Newton did not converge"), as are the checks of `rollout.advance` (non-finite state,
-angle limit, kinetic-energy limit). Derivatives (forward and reverse mode): the iterations run on
+step's result is that iterate with the force-model state its evaluation gave (no evaluation
+after the loop; `_evaluated` gives the state its derivatives); a step that needs more than
+`Settings.newton_max_iter` is retried once from the predictor with the matrix refactored there
+(for the elasto-plastic sticking law, if that fails too, once more by full Newton on the hinge
+force of `stick_slip.hinge_forces`), then from the end acceleration that two steps of h / 2 give
+(`_split_guess`: the step stays the full step's root), and if that fails it is a failure (code
+4, "Newton did not converge"), as are the checks of `rollout.advance` (non-finite state, angle
+limit, kinetic-energy limit). Derivatives (forward and reverse mode): the iterations run on
 stop-gradient values; `jax.lax.custom_root` differentiates the converged ``r(q_dd') = 0`` by the
 implicit function theorem, ``dq_dd' = -(dr/dq_dd')^-1 dr``, with the exact Jacobian of the whole
 residual at the root (M(theta'), bias and the friction update's consistent tangent included; 2N
@@ -42,6 +43,7 @@ sliding within the step (8 % gradient error, docs/dynamics.md).
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from functools import partial
 from typing import NamedTuple
@@ -277,9 +279,10 @@ def _iterate(arm, model: ForceModel, frozen: AlphaCarry, t, settings, qdd, force
     return lhs - force, forced, classes, state, energy
 
 
-def _newton_start(model: ForceModel, frozen: AlphaCarry, lu) -> Newton:
-    """The iteration at the predictor q_dd' = q_dd with the matrix `lu`, nothing evaluated."""
-    q0 = frozen.acceleration
+def _newton_start(model: ForceModel, frozen: AlphaCarry, lu, iterate=None) -> Newton:
+    """The iteration at the predictor q_dd' = q_dd (or at `iterate`) with the matrix `lu`,
+    nothing evaluated."""
+    q0 = frozen.acceleration if iterate is None else iterate
     zero, no = jnp.asarray(0), jnp.asarray(False)
     shape = frozen.friction.q.shape if model.hinge is not None else (0,)
     forced, classes = jnp.zeros(shape, bool), jnp.zeros(shape, jnp.int8)
@@ -357,6 +360,65 @@ def _hinge_flag(model: ForceModel, tries):
     return False if model.hinge is None else tries == 2
 
 
+def _solve(arm, model, frozen, t, settings, lu0, at_predictor, hinge=False, start=None) -> Newton:
+    """Modified Newton from the predictor (or from the iterate `start`) with the matrix `lu0`
+    held: the inner loop stops when it converges, runs out of iterations or finds the matrix
+    stale (`renew`); the outer loop refactors there and goes on. Two loops, not a `cond` in
+    one: under vmap a `cond` on a per-rollout predicate runs both branches, that is a force
+    Jacobian and an LU at every iteration of every rollout; here it runs once per refactoring
+    round. hinge (`ForceModel.hinge`): full Newton (every correction taken, the matrix
+    refactored at every iterate) on the hinge force; converged when the correction is below
+    the tolerance and every kept hole lies inside its bound."""
+
+    def inner(c):
+        return jax.lax.while_loop(
+            lambda c: _running(c, settings) & ~c.renew,
+            lambda c: _newton_evaluate(arm, model, frozen, t, settings, c, at_predictor, hinge),
+            c,
+        )
+
+    def refactor(c):
+        return inner(_newton_refactor(arm, model, frozen, t, settings, c, hinge))
+
+    first = inner(_newton_start(model, frozen, lu0, start))
+    return jax.lax.while_loop(lambda c: c.renew, refactor, first)
+
+
+def _acceleration_for(carry: AlphaCarry, theta_end, h, coef):
+    """The end acceleration q_dd' whose step from `carry` ends at the angles `theta_end`
+    (`_kinematics` solved for q_dd')."""
+    alpha_m, alpha_f, _, beta = coef
+    a = carry.auxiliary
+    drift = carry.theta + h * carry.theta_dot + h * h * (0.5 - beta) * a
+    a_new = (theta_end - drift) / (h * h * beta)
+    return ((1 - alpha_m) * a_new + alpha_m * a - alpha_f * carry.acceleration) / (1 - alpha_f)
+
+
+def _split_guess(arm, model, frozen: AlphaCarry, t, settings, lu):
+    """(q_dd', evaluations): a start for the step's Newton from two steps of h / 2 (each from
+    its predictor, the matrix `lu` refactored there): the end acceleration of the full step
+    that ends at their angles. Where the solves of the full step from its predictor fail (a cycle
+    of the sticking law's hole classes), the same step converges from there (the paper arm at
+    pretension 27.01 N, 1.318 s: 180 evaluations without converging from the predictor, then
+    3 + 5 for the halves and 2 from their guess, 8e-9 rad from the halves' angles)."""
+    h = settings.time_step
+    half = dataclasses.replace(settings, time_step=h / 2)
+    coef_half = coefficients(half.rho_inf)
+
+    def one(c, k):
+        tk = t + k * half.time_step
+        n = _solve(arm, model, c, tk, half, c.lu, jnp.asarray(True))
+        theta, v, a_new = _kinematics(c, n.iterate, half.time_step, coef_half)
+        moved = c._replace(
+            theta=theta, theta_dot=v, acceleration=n.iterate, auxiliary=a_new, friction=n.state
+        )
+        return moved._replace(lu=n.lu), n.evaluations
+
+    end, evaluations = jax.lax.scan(one, frozen._replace(lu=lu), jnp.arange(2))
+    guess = _acceleration_for(frozen, end.theta, h, coefficients(settings.rho_inf))
+    return guess, jnp.sum(evaluations)
+
+
 def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refresh):
     """One generalized-alpha step from `carry` at time t with the factored matrix `lu`
     (refactored at the predictor when `refresh`, and at any iterate where the corrections
@@ -364,8 +426,9 @@ def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refres
     up to `_HALVINGS` times) until the scaled correction at the new iterate is smaller: plain
     Newton can cycle at the kinks of the friction law. A step not converged in
     `newton_max_iter` evaluations is retried once from the predictor with the matrix
-    refactored there. The result is the accepted iterate (its correction below `newton_tol`)
-    with the state its evaluation gave.
+    refactored there (and, with a hinge, once more on the hinge force), and where that fails
+    too once more from the guess of two half steps (`_split_guess`). The result is the
+    accepted iterate (its correction below `newton_tol`) with the state its evaluation gave.
 
     Returns (theta', v', q_dd', a', state', evaluations, converged, kinetic energy [J], LU).
     """
@@ -373,27 +436,8 @@ def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refres
     coef = coefficients(settings.rho_inf)
     frozen = jax.tree.map(jax.lax.stop_gradient, carry)
 
-    # Modified Newton with the matrix held: the inner loop stops when it converges, runs out of
-    # iterations or finds the matrix stale (`renew`); the outer loop refactors there and goes
-    # on. Two loops, not a `cond` in one: under vmap a `cond` on a per-rollout predicate runs
-    # both branches, that is a force Jacobian and an LU at every iteration of every rollout;
-    # here it runs once per refactoring round. hinge (the retry, where the model has
-    # `ForceModel.hinge`): full Newton (every correction taken, the matrix refactored at every
-    # iterate) on the hinge force; converged when the correction is below the tolerance and
-    # every kept hole lies inside its bound.
-    def solve(lu0, at_predictor, hinge=False):  # Newton from the predictor with `lu0`
-        def inner(c):
-            return jax.lax.while_loop(
-                lambda c: _running(c, settings) & ~c.renew,
-                lambda c: _newton_evaluate(arm, model, frozen, t, settings, c, at_predictor, hinge),
-                c,
-            )
-
-        def refactor(c):
-            return inner(_newton_refactor(arm, model, frozen, t, settings, c, hinge))
-
-        start = inner(_newton_start(model, frozen, lu0))
-        return jax.lax.while_loop(lambda c: c.renew, refactor, start)
+    def solve(lu0, at_predictor, hinge=False, start=None):
+        return _solve(arm, model, frozen, t, settings, lu0, at_predictor, hinge, start)
 
     # Started from an earlier step's matrix the refactored iterates can 2-cycle (each refreshed
     # matrix sends the iterate back to the other one: the elasto-plastic hole law at 2 ms,
@@ -417,7 +461,22 @@ def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refres
         return _unconverged(a[0], settings) & (a[1] < _tries_allowed(model))
 
     start = (first, jnp.asarray(1), first.evaluations)
-    c, _, evaluations = jax.lax.while_loop(failed, retry, start)
+    tried = jax.lax.while_loop(failed, retry, start)
+
+    # Where every solve from the predictor failed, once more from the guess of two half steps
+    # (`_split_guess`): the step stays the full step's root, its derivative unchanged.
+    def rescue(a):
+        c, tries, spent = a
+        # the loop's own matrix as an argument: the guess depends on the loop state, so XLA
+        # does not hoist it out of the loop as an invariant (and run it at every step)
+        guess, half_evaluations = _split_guess(arm, model, frozen, t, settings, c.lu)
+        c = solve(c.lu, jnp.asarray(True), start=guess)
+        return c, tries + 1, spent + half_evaluations + c.evaluations
+
+    def rescuing(a):
+        return _unconverged(a[0], settings) & (a[1] == _tries_allowed(model))
+
+    c, _, evaluations = jax.lax.while_loop(rescuing, rescue, tried)
     # the accepted iterate (its correction is below newton_tol) and what its evaluation gave
     root, lu, known_state, energy = c.iterate, c.lu, c.state, c.energy
 
