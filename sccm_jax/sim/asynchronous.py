@@ -115,8 +115,11 @@ def advance(
     def live(r: Rollout):
         return r.steps < n_steps
 
+    def now(r: Rollout):  # the start of the rollout's current step [s]
+        return t0 + r.carry.step * h
+
     def tick(r: Rollout) -> Rollout:
-        t = t0 + r.carry.step * h
+        t = now(r)
         hinge = _hinge_flag(model, r.tries)
         ready = live(r) & ~r.newton.renew & ~r.rescue
         runs = ready & _running(r.newton, settings)
@@ -165,13 +168,13 @@ def advance(
         )
 
     def refactor(r: Rollout) -> Rollout:
-        t = t0 + r.carry.step * h
+        t = now(r)
         hinge = _hinge_flag(model, r.tries)
         fresh = _newton_refactor(arm, model, r.carry, t, settings, r.newton, hinge)
         return r._replace(newton=_where(live(r) & r.newton.renew, fresh, r.newton))
 
     def split(r: Rollout) -> Rollout:  # as the rescue of `integrators.step`
-        t = t0 + r.carry.step * h
+        t = now(r)
         guess, evaluations = _split_guess(arm, model, r.carry, t, settings, r.newton.lu)
         m = live(r) & r.rescue
         restart = _newton_start(model, r.carry, r.newton.lu, guess)

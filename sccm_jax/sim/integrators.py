@@ -262,10 +262,9 @@ def _left_side(arm, theta, v, qdd, settings):
 
 
 def _iterate(arm, model: ForceModel, frozen: AlphaCarry, t, settings, qdd, forced, previous, hinge):
-    """(residual, forced', classes, state, energy) of what Newton iterates on: the residual, or
-    where
-    `hinge` is not False (a traced flag: the retry's second try) that of the hinge force, which
-    keeps no hole while the flag is not set and is then the law's own
+    """(residual, forced', classes, state, energy) of what Newton iterates on: the residual,
+    or where `hinge` is not False (a traced flag: the retry's second try) that of the hinge
+    force, which keeps no hole while the flag is not set and is then the law's own
     (`stick_slip.hinge_forces`)."""
     if hinge is False:
         r, (_, _, state, energy) = _residual(arm, model, frozen, t, settings, qdd)
@@ -403,20 +402,23 @@ def _split_guess(arm, model, frozen: AlphaCarry, t, settings, lu):
     3 + 5 for the halves and 2 from their guess, 8e-9 rad from the halves' angles)."""
     h = settings.time_step
     half = dataclasses.replace(settings, time_step=h / 2)
-    coef_half = coefficients(half.rho_inf)
+    coef = coefficients(settings.rho_inf)
 
     def one(c, k):
-        tk = t + k * half.time_step
-        n = _solve(arm, model, c, tk, half, c.lu, jnp.asarray(True))
-        theta, v, a_new = _kinematics(c, n.iterate, half.time_step, coef_half)
+        n = _solve(arm, model, c, t + k * h / 2, half, c.lu, jnp.asarray(True))
+        theta, v, a_new = _kinematics(c, n.iterate, h / 2, coef)
         moved = c._replace(
-            theta=theta, theta_dot=v, acceleration=n.iterate, auxiliary=a_new, friction=n.state
+            theta=theta,
+            theta_dot=v,
+            acceleration=n.iterate,
+            auxiliary=a_new,
+            friction=n.state,
+            lu=n.lu,
         )
-        return moved._replace(lu=n.lu), n.evaluations
+        return moved, n.evaluations
 
     end, evaluations = jax.lax.scan(one, frozen._replace(lu=lu), jnp.arange(2))
-    guess = _acceleration_for(frozen, end.theta, h, coefficients(settings.rho_inf))
-    return guess, jnp.sum(evaluations)
+    return _acceleration_for(frozen, end.theta, h, coef), jnp.sum(evaluations)
 
 
 def step(arm: Arm, model: ForceModel, carry: AlphaCarry, t, settings, lu, refresh):
