@@ -99,7 +99,8 @@ def _chunked(exe, arm, thetas, tensions, chunk: int):
 def kernel(case: dict) -> Iterator[dict]:
     """Batched `cartesian_stiffness` or `natural_frequencies` (jit(vmap), chunks of `chunk`).
 
-    case: kernel, batches, chunk, dtype ("float64" or "float32"), repeats. float32 casts the
+    case: kernel, batches, chunk, dtype ("float64" or "float32"), repeats, trace (a profiler
+    trace of one more call of each batch, `benchmarks.trace`). float32 casts the
     arm and the inputs and reports ``max_samples max|K32 - K64| / max|K64|`` on 1024 samples.
     """
     name, dtype = case["kernel"], case.get("dtype", "float64")
@@ -128,6 +129,12 @@ def kernel(case: dict) -> Iterator[dict]:
         exe = exes[chunk]
         _block(_chunked(exe, arm, thetas, tensions, chunk))  # warm
         wall = _best(case.get("repeats", 3), _chunked, exe, arm, thetas, tensions, chunk)
+        if case.get("trace"):  # the device kernels of one more call ($OUT/trace_kernel)
+            from benchmarks import trace as trace_tools
+
+            where = os.path.join(os.environ.get("OUT", "/tmp"), "trace_kernel")
+            trace_tools.capture(where, _chunked, exe, arm, thetas, tensions, chunk)
+            print(trace_tools.render(trace_tools.summarize(where)), flush=True)
         yield row(
             name,
             f"jit(vmap), chunk {chunk}",
@@ -584,6 +591,13 @@ def profile(case: dict) -> Iterator[dict]:
         )
 
 
+def async_profile(case: dict) -> Iterator[dict]:
+    """`benchmarks.async_profile` (imported here: it builds on this module)."""
+    from benchmarks.async_profile import async_profile as profile_rollouts
+
+    yield from profile_rollouts(case)
+
+
 WORKLOADS = {
     "kernel": kernel,
     "trajectory": trajectory,
@@ -592,4 +606,5 @@ WORKLOADS = {
     "mjx_rollout": mjx_rollout,
     "montecarlo": montecarlo,
     "profile": profile,
+    "async_profile": async_profile,
 }

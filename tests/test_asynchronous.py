@@ -22,9 +22,9 @@ def arm2():
     return sj.arm_from_dict(small_dict(2, 2), source="small")
 
 
-def settings(**kw):
+def settings(output_every=5, **kw):
     base = dict(friction_law="stick_slip", angle_limit=0.12, newton_tol=1e-10, newton_max_iter=12)
-    return dy.Settings("generalized_alpha", 2e-3, 5, **(base | kw))
+    return dy.Settings("generalized_alpha", 2e-3, output_every, **(base | kw))
 
 
 def plans(arm):
@@ -125,3 +125,25 @@ def test_differentiating_it_is_refused(arm2):
     for transform in (jax.grad, jax.jacfwd):  # under jit: refused while tracing
         with pytest.raises(InputError, match="asynchronous.advance: has no derivatives"):
             jax.jit(transform(final_angle))(30.0)
+
+
+def test_counts_of_a_single_rollout_are_its_evaluations(arm2):
+    """`advance_counted` of one rollout: a tick is one Newton evaluation of it, so the ticks are
+    the evaluations that `integrators.step` spends on the same steps (summed here step by
+    step), and every step refactors at least once (jacobian_every 1: at the predictor)."""
+    s = settings(output_every=1)
+    plan = jax.tree.map(lambda x: x[2], plans(arm2))
+    time, motor, theta0 = plan
+    model = ig.cable_force_model(arm2, time, motor, "stick_slip")
+    carry = ig.initial_carry(arm2, model, theta0, None, s)
+    n = 6
+    final, _, counts = jax.jit(lambda c: asy.advance_counted(arm2, model, c, n, s))(carry)
+    one = jax.jit(lambda c: ig.advance(arm2, model, c, 1, s, t0=0.0)[0])
+    spent, c = 0, carry
+    for _ in range(n):
+        c = one(c)
+        spent += int(c.newton)
+    assert int(final.failure) == 0 and int(c.failure) == 0
+    assert int(counts.ticks) == spent > n
+    assert n <= int(counts.rounds) < int(counts.ticks) and int(counts.splits) == 0
+    np.testing.assert_allclose(final.theta, c.theta, rtol=0, atol=1e-12)

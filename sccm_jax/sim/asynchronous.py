@@ -68,6 +68,16 @@ class Rollout(NamedTuple):
     rescue: jax.Array
 
 
+class Counts(NamedTuple):
+    """What the batch ran in one call (the same for every rollout): ticks (batched Newton
+    evaluations), rounds (batched refactorings of the iteration matrix) and splits (rounds
+    that ran the two half steps of `integrators._split_guess`)."""
+
+    ticks: jax.Array
+    rounds: jax.Array
+    splits: jax.Array
+
+
 def _total(x, axis_name):
     """Sum over the batch (the named vmap axis; None: one rollout)."""
     x = x.astype(jnp.int32)
@@ -93,6 +103,21 @@ def advance(
     batch vmapped over `axis_name`, without lockstep (module docstring). wait: refactor the
     waiting rollouts once this share of the live ones waits, in (0, 1]. The returned carry's
     `newton` is the evaluations of the last step each rollout took."""
+    final, samples, _ = advance_counted(arm, model, carry, n_samples, settings, axis_name, t0, wait)
+    return final, samples
+
+
+def advance_counted(
+    arm: Arm,
+    model: ForceModel,
+    carry: AlphaCarry,
+    n_samples: int,
+    settings,
+    axis_name: str | None = None,
+    t0=0.0,
+    wait: float = 0.5,
+) -> tuple[AlphaCarry, tuple[jax.Array, jax.Array, jax.Array], Counts]:
+    """`advance` and the `Counts` of the call (ticks, refactoring rounds, half-step rounds)."""
     if not 0.0 < wait <= 1.0:
         raise InputError("wait", f"must lie in (0, 1], got {wait}")
     h = settings.time_step
@@ -192,12 +217,22 @@ def advance(
         waiting = alive - busy
         return (busy > 0) & (waiting < wait * alive)
 
-    def round_(r: Rollout) -> Rollout:
-        r = refactor(jax.lax.while_loop(evaluating, tick, r))
-        # the half steps only in rounds where some rollout needs them (psum: one branch runs)
-        return jax.lax.cond(_total(r.rescue, axis_name) > 0, split, lambda r: r, r)
+    def counted_tick(a):
+        r, n = a
+        return tick(r), n._replace(ticks=n.ticks + 1)
 
-    r = jax.lax.while_loop(lambda r: _total(live(r), axis_name) > 0, round_, start)
+    def round_(a):
+        r, n = jax.lax.while_loop(lambda a: evaluating(a[0]), counted_tick, a)
+        r = refactor(r)
+        # the half steps only in rounds where some rollout needs them (psum: one branch runs)
+        needed = _total(r.rescue, axis_name) > 0
+        r = jax.lax.cond(needed, split, lambda r: r, r)
+        return r, Counts(n.ticks, n.rounds + 1, n.splits + needed)
+
+    counts = Counts(zero, zero, zero)
+    r, counts = jax.lax.while_loop(
+        lambda a: _total(live(a[0]), axis_name) > 0, round_, (start, counts)
+    )
     # samples after a failure: the held state, as `integrators.advance` records it
     first = jnp.where(r.failed_at >= 0, (r.failed_at + every) // every - 1, n_samples)
     held = jnp.arange(n_samples) >= first
@@ -207,7 +242,7 @@ def advance(
         row(r.carry),
     )
     final = r.carry._replace(step=carry.step + n_steps)
-    return _no_derivatives((final, samples))
+    return _no_derivatives((final, samples, counts))
 
 
 @jax.custom_jvp
