@@ -224,3 +224,19 @@ def test_bad_inputs_name_the_argument(small_arm, kwargs, field):
     args.update(kwargs)
     with pytest.raises(InputError, match=field):  # eager call: values are checked too
         sj.cable_forces(arm, args["theta"], args["theta_dot"], args["motor"])
+
+
+def test_linkage_torques_gathered_equal_the_scatter_add(paper_arm, rng):
+    """`generalized_force` gathers each joint's pair torques (fixed indices, no scatter): +T
+    on the first joint of a pair, -T on the second, as ``.at[].add`` does."""
+    from sccm_jax.model.cables import generalized_force
+
+    arm, pairs = paper_arm, paper_arm.linkage_pairs
+    tension = jnp.asarray(rng.uniform(0.0, 50.0, (len(pairs), 2, 2)))
+    radius = jnp.asarray(rng.uniform(1e-3, 2e-2, (len(pairs), 2)))
+    zero = jnp.zeros((arm.n_cables, arm.n_joints))
+    tau = generalized_force(arm, zero, zero[..., None], tension, radius).reshape(-1, 2)
+    torque = -radius * (tension[..., 0] - tension[..., 1])
+    expected = jnp.zeros((arm.n_joints, 2)).at[pairs[:, 0]].add(torque)
+    expected = expected.at[pairs[:, 1]].add(-torque)
+    np.testing.assert_allclose(tau, expected, rtol=0, atol=1e-13)

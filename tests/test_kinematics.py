@@ -246,3 +246,30 @@ def test_direct_per_joint_derivatives_equal_the_jacobian_blocks(small_arm, rng):
     assert np.abs(dwrap).max() > 0.1  # the wrap angles do move with their joint
     jw[:, own, :, own] = 0.0
     assert np.all(jw == 0.0)
+
+
+def test_prefix_products_every_formulation_equals_the_loop(paper_arm, rng):
+    """The GPU's doubling steps (`kinematics._doubling`, not run on the CPU by `link_frames`)
+    and the CPU's associative scan both give R_j = L_0 ... L_j, and `small_matmul` is `@`."""
+    theta = jnp.asarray(rng.uniform(-0.3, 0.3, 2 * paper_arm.n_joints))
+    t1, t2 = kin.joint_pairs(paper_arm, theta)
+    local = jax.vmap(lambda a, b: kin.rot_x(b) @ kin.rot_y(a))(t1, t2)
+    loop = [local[0]]
+    for m in local[1:]:
+        loop.append(loop[-1] @ m)
+    loop = jnp.stack(loop)
+    for n in (1, 2, 5, paper_arm.n_joints):  # powers of two and not
+        np.testing.assert_allclose(kin._doubling(local[:n]), loop[:n], rtol=0, atol=1e-14)
+    np.testing.assert_allclose(kin.prefix_products(local), loop, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(kin.link_frames(paper_arm, theta)[1], loop, rtol=0, atol=1e-14)
+    # derivatives and vmap through the barriers, as on the GPU
+    scan = lambda m: jax.lax.associative_scan(jnp.matmul, m)  # noqa: E731
+    w = jnp.asarray(rng.normal(size=local.shape))
+    grad_doubling = jax.grad(lambda m: jnp.sum(w * kin._doubling(m)))(local)
+    grad_scan = jax.grad(lambda m: jnp.sum(w * scan(m)))(local)
+    np.testing.assert_allclose(grad_doubling, grad_scan, rtol=0, atol=1e-13)
+    stacked = jnp.stack([local, local[::-1]])
+    batched = jax.vmap(kin._doubling)(stacked)
+    np.testing.assert_allclose(batched, jax.vmap(scan)(stacked), rtol=0, atol=1e-14)
+    a, b = jnp.asarray(rng.normal(size=(4, 3, 2))), jnp.asarray(rng.normal(size=(4, 2, 5)))
+    np.testing.assert_allclose(kin.small_matmul(a, b), a @ b, rtol=1e-14, atol=1e-14)

@@ -232,6 +232,17 @@ def cable_forces(
     return generalized_force(arm, state.driving_tension, grads, state.linkage_tension, radius)
 
 
+def _pair_of_joint(arm: Arm) -> tuple[np.ndarray, np.ndarray]:
+    """(N,) the linkage pair whose first joint is j, and (N,) whose second joint is j; P (the
+    number of pairs) where there is none."""
+    pairs = arm.linkage_pairs
+    first = np.full(arm.n_joints, len(pairs))
+    second = np.full(arm.n_joints, len(pairs))
+    first[pairs[:, 0]] = np.arange(len(pairs))
+    second[pairs[:, 1]] = np.arange(len(pairs))
+    return first, second
+
+
 def generalized_force(
     arm: Arm,
     driving_tension: jax.Array,
@@ -244,9 +255,13 @@ def generalized_force(
     radii (P, 2) (`cable_forces`; `stick_slip` with its own crossing tensions)."""
     driving = -jnp.einsum("wn,wnk->nk", driving_tension, crossing_gradient)
     pair_torque = -linkage_radius * (linkage_tension[..., 0] - linkage_tension[..., 1])
-    pairs = arm.linkage_pairs
-    linkage = jnp.zeros((arm.n_joints, 2)).at[pairs[:, 0]].add(pair_torque)
-    linkage = linkage.at[pairs[:, 1]].add(-pair_torque)
+    # +torque on joint j, -torque on j + 1 of each pair, gathered with fixed indices (a joint
+    # is first in at most one pair and second in at most one; P: no pair, a zero row): a
+    # scatter-add here is two scatter kernels per tangent of the force Jacobian on a GPU (~150
+    # us per refactoring at batch 1024, docs/performance.md section 12)
+    first, second = _pair_of_joint(arm)
+    padded = jnp.concatenate([pair_torque, jnp.zeros((1, 2), pair_torque.dtype)])
+    linkage = padded[first] - padded[second]
     return jnp.reshape(driving + linkage, (2 * arm.n_joints,))
 
 

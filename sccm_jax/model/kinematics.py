@@ -20,6 +20,39 @@ from sccm_jax.model.arm import Arm
 from sccm_jax.model.checks import check_theta, vector
 
 
+def small_matmul(a: jax.Array, b: jax.Array) -> jax.Array:
+    """``a @ b`` of small matrices (..., n, k) and (..., k, m) (leading axes broadcast) as
+    products and a sum over k: XLA fuses it with its neighbours, where a dot of 3 x 3 matrices
+    becomes a GEMM kernel of its own (about 40 us for 1024 x 30 of them on an H100,
+    docs/performance.md section 12)."""
+    return jnp.sum(a[..., :, :, None] * b[..., None, :, :], axis=-2)
+
+
+def prefix_products(local: jax.Array) -> jax.Array:
+    """``R_j = L_0 L_1 ... L_j`` of (N, 3, 3) matrices, log2 N deep. On the CPU
+    `lax.associative_scan` of `jnp.matmul` (fastest there: 3.3 against 11.5 ms at batch 1024,
+    `benchmarks/prefix_products.py`); elsewhere `_doubling`, where the scan's 3 x 3 dots are
+    one GEMM kernel each (docs/performance.md section 12)."""
+    return jax.lax.platform_dependent(
+        local, cpu=lambda m: jax.lax.associative_scan(jnp.matmul, m), default=_doubling
+    )
+
+
+def _doubling(local: jax.Array) -> jax.Array:
+    """`prefix_products` in ceil(log2 N) doubling steps (Hillis-Steele: ``R_j <- R_(j - d)
+    R_j`` for d = 1, 2, 4, ...), each step one `small_matmul` behind an optimization barrier:
+    fused across the steps, the products of each step would be recomputed in every later one
+    (an associative scan of `small_matmul` took minutes to compile for the GPU)."""
+    n = local.shape[0]
+    out, d = local, 1
+    while d < n:
+        eye = jnp.broadcast_to(jnp.eye(3, dtype=local.dtype), (d, 3, 3))
+        shifted = jnp.concatenate([eye, out[:-d]], axis=0)
+        out = jax.lax.optimization_barrier(small_matmul(shifted, out))
+        d *= 2
+    return out
+
+
 def rot_x(angle: jax.Array) -> jax.Array:
     """Rotation matrix about x by `angle` [rad]."""
     c, s = jnp.cos(angle), jnp.sin(angle)
@@ -202,14 +235,13 @@ def link_frames(arm: Arm, theta: jax.Array) -> tuple[jax.Array, jax.Array]:
     """Joint centres and link orientations (Eq. 7-9, spec conventions).
 
     Returns ``positions`` (N + 1, 3) = P_0 .. P_N and ``rotations`` (N, 3, 3) = R_0 .. R_(N-1),
-    world frame [m]. ``R_j`` is a prefix product of the joint rotations (`lax.associative_scan`,
+    world frame [m]. ``R_j`` is a prefix product of the joint rotations (`prefix_products`,
     log N depth: compile time barely grows with N, and it runs in parallel on a GPU) and
     ``P_(j+1) = sum_(i <= j) a_i R_i z`` a prefix sum.
     """
     theta = check_theta(arm, theta)
     t1, t2 = joint_pairs(arm, theta)
-    local = jax.vmap(lambda a1, a2: rot_x(a2) @ rot_y(a1))(t1, t2)
-    rots = jax.lax.associative_scan(jnp.matmul, local)
+    rots = prefix_products(small_matmul(jax.vmap(rot_x)(t2), jax.vmap(rot_y)(t1)))
     steps = rots[:, :, 2] * arm.link_length.astype(theta.dtype)[:, None]
     pos = jnp.concatenate([jnp.zeros((1, 3), theta.dtype), jnp.cumsum(steps, axis=0)], axis=0)
     return pos, rots
@@ -231,7 +263,7 @@ def joint_axes(arm: Arm, theta: jax.Array) -> tuple[jax.Array, jax.Array]:
     pos, rots = link_frames(arm, theta)
     prev = jnp.concatenate([jnp.eye(3, dtype=theta.dtype)[None], rots[:-1]], axis=0)
     axis_t2 = prev[:, :, 0]
-    axis_t1 = (prev @ jax.vmap(rot_x)(t2))[:, :, 1]
+    axis_t1 = prev[:, :, 1] * jnp.cos(t2)[:, None] + prev[:, :, 2] * jnp.sin(t2)[:, None]
     axes = jnp.stack([axis_t1, axis_t2], axis=1).reshape(-1, 3)
     pivots = jnp.repeat(pos[:-1], 2, axis=0)
     return axes, pivots

@@ -159,10 +159,12 @@ def advance_counted(
         rescue = r.rescue | (ended & unconverged & (r.tries == _tries_allowed(model)))
         finish = ended & ~retry & ~rescue
 
-        # the step's end (as `integrators.step` and `integrators.advance`)
+        # the step's end (as `integrators.step` and `integrators.advance`); the matrix in use
+        # is the iteration's (`newton.lu`), the carry's own is set after the loop: a select of
+        # the factors at every tick would move 60 MB at batch 1024 (docs/performance.md 12)
         theta, v, a_new = _kinematics(r.carry, c.iterate, h, coef)
-        result = (theta, v, c.iterate, a_new, c.state, spent, ~unconverged, c.energy, c.lu)
         old = r.carry
+        result = (theta, v, c.iterate, a_new, c.state, spent, ~unconverged, c.energy, old.lu)
         committed = commit(old, t, result, settings)
         fresh = finish & (old.failure == 0) & (committed.failure != 0)
         steps = r.steps + finish
@@ -241,7 +243,7 @@ def advance_counted(
         r.samples,
         row(r.carry),
     )
-    final = r.carry._replace(step=carry.step + n_steps)
+    final = r.carry._replace(step=carry.step + n_steps, lu=r.newton.lu)
     return _no_derivatives((final, samples, counts))
 
 

@@ -29,7 +29,7 @@ import jax
 import jax.numpy as jnp
 
 from sccm_jax.model.arm import Arm
-from sccm_jax.model.kinematics import joint_axes, link_frames
+from sccm_jax.model.kinematics import joint_axes, link_frames, small_matmul
 
 
 def _motion_cross(vel: jax.Array, motion: jax.Array) -> jax.Array:
@@ -63,7 +63,7 @@ class SpatialInertia(NamedTuple):
         """Inertia times a motion vector ``[omega; v]``: ``[J omega + h x v; m v - h x omega]``."""
         w, v = motion[..., :3], motion[..., 3:]
         h = self.first_moment
-        moment = jnp.einsum("...ab,...b->...a", self.rotational, w) + jnp.cross(h, v)
+        moment = jnp.sum(self.rotational * w[..., None, :], axis=-1) + jnp.cross(h, v)
         return jnp.concatenate([moment, self.mass[..., None] * v - jnp.cross(h, w)], axis=-1)
 
 
@@ -93,7 +93,7 @@ def _bodies(arm: Arm, theta: jax.Array, tool: bool):
         rots_b = jnp.concatenate([rots, rots[-1:]], axis=0)
     else:
         rots_b = rots
-    inertia = rots_b @ (principal[:, :, None] * jnp.swapaxes(rots_b, -1, -2))
+    inertia = small_matmul(rots_b, principal[:, :, None] * jnp.swapaxes(rots_b, -1, -2))
     return mass, com, inertia, (pos, rots)
 
 
@@ -173,7 +173,7 @@ def inverse_dynamics_and_energy(
     force = inertia.apply(acc) + _force_cross(vel, momentum)
     transmitted = _reverse_cumsum(force)  # (N, 6)
     energy = 0.5 * jnp.sum(vel * momentum)
-    return jnp.einsum("kia,ka->ki", s, transmitted).reshape(-1), energy
+    return jnp.sum(s * transmitted[:, None, :], axis=-1).reshape(-1), energy
 
 
 def bias_forces(arm: Arm, theta: jax.Array, theta_dot: jax.Array, tool: bool = False) -> jax.Array:
