@@ -23,7 +23,7 @@ import jax.numpy as jnp
 
 import sccm_jax as sj
 from benchmarks import trace as trace_tools
-from benchmarks.workloads import CONFIG, TRAJECTORY, _best, _block, _pretensions, row
+from benchmarks.workloads import CONFIG, TRAJECTORY, _block, _pretensions, row, timed_part
 from sccm_jax.config.scenario import load_scenario
 from sccm_jax.model import linalg
 from sccm_jax.model.chain import inverse_dynamics_and_energy, mass_matrix
@@ -173,20 +173,5 @@ def _parts(arm_of, model_of, pretension, carry, settings, repeats) -> Iterator[d
         ("piece: mass matrix + LU factor", factor),
         ("piece: LU solve", solve),
     ]
-    batch = pretension.shape[0]
     for name, fn in parts:
-        begin = time.perf_counter()
-        exe = jax.jit(jax.vmap(fn)).lower(pretension, carry).compile()
-        compile_s = time.perf_counter() - begin
-        _block(exe(pretension, carry))
-        wall = _best(repeats, exe, pretension, carry)
-        yield row(
-            "async profile",
-            name,
-            batch,
-            compile_s=compile_s,
-            rate=1.0 / wall,
-            unit="calls/s",
-            wall_s=wall,
-            notes=f"{1e6 * wall:.1f} us per batched call",
-        )
+        yield timed_part("async profile", name, fn, (pretension, carry), repeats, counts=False)

@@ -81,6 +81,10 @@ GPU_SUITE = [  # in priority order: a run cut short keeps the first rows
     (200, {"workload": "trajectory", "batches": [1024], "seconds": 2.0, "chunk_seconds": 0.5,
            "integrator": "generalized_alpha", "friction_law": "stick_slip",
            "newton_max_iter": 60, "asynchronous": True, "wait": 0.75}),
+    # case 23: where case 19's device time goes (docs/performance.md section 12): chunks of
+    # 0.1 s with their tick and round counts, one traced ($OUT/trace), the parts timed alone
+    (200, {"workload": "async_profile", "batch": 1024, "seconds": 1.2, "chunk_seconds": 0.1,
+           "trace": True, "trace_chunk": 5}),
 ]  # fmt: skip
 
 QUICK_SUITE = [

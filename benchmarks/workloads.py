@@ -574,21 +574,29 @@ def profile(case: dict) -> Iterator[dict]:
         ("K_e: cartesian_stiffness", cartesian, tension),
     ]
     for name, fn, third in parts:
-        start = time.perf_counter()
-        exe = jax.jit(jax.vmap(fn)).lower(theta, theta_dot, third).compile()
-        compile_s = time.perf_counter() - start
-        _block(exe(theta, theta_dot, third))
-        wall = _best(20, exe, theta, theta_dot, third)
-        yield row(
-            "profile",
-            name,
-            batch,
-            compile_s=compile_s,
-            rate=1.0 / wall,
-            unit="calls/s",
-            wall_s=wall,
-            notes=f"{1e6 * wall:.1f} us per batched call; {_hlo_counts(exe)}",
-        )
+        yield timed_part("profile", name, fn, (theta, theta_dot, third), 20)
+
+
+def timed_part(workload: str, name: str, fn, args: tuple, repeats: int, counts=True) -> dict:
+    """A row of ``jit(vmap(fn))(*args)`` (the batch: the leading axis of args[0]):
+    microseconds per batched call (rate = calls/s), compile apart, best of `repeats`, and the
+    optimized program's kernel counts (`_hlo_counts`) unless not `counts`."""
+    start = time.perf_counter()
+    exe = jax.jit(jax.vmap(fn)).lower(*args).compile()
+    compile_s = time.perf_counter() - start
+    _block(exe(*args))
+    wall = _best(repeats, exe, *args)
+    notes = f"{1e6 * wall:.1f} us per batched call" + (f"; {_hlo_counts(exe)}" if counts else "")
+    return row(
+        workload,
+        name,
+        args[0].shape[0],
+        compile_s=compile_s,
+        rate=1.0 / wall,
+        unit="calls/s",
+        wall_s=wall,
+        notes=notes,
+    )
 
 
 def async_profile(case: dict) -> Iterator[dict]:

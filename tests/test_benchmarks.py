@@ -80,3 +80,39 @@ def test_cases_by_slice_or_by_indices_in_order():
     assert [c["workload"] for _, c in run.pick_cases(suite, "4,0")] == ["e", "a"]
     with pytest.raises(IndexError, match="case 5 is not in the suite"):
         run.pick_cases(suite, "1,5")
+
+
+def test_trace_summary_sums_device_kernels_by_name_and_family(tmp_path):
+    """`benchmarks.trace.summarize` of a Perfetto trace: only the device process counts, kernels
+    summed by name and by family (the name without its number), the busy share of the span."""
+    import gzip
+
+    from benchmarks import trace
+
+    def kernel(name, ts, dur, pid=1):
+        return {"ph": "X", "pid": pid, "tid": 7, "ts": ts, "dur": dur, "name": name}
+
+    events = [
+        {"ph": "M", "pid": 1, "name": "process_name", "args": {"name": "/device:GPU:0"}},
+        {"ph": "M", "pid": 9, "name": "process_name", "args": {"name": "/host:CPU"}},
+        kernel("loop_fusion_3", 0.0, 10.0),
+        kernel("loop_fusion_4", 20.0, 30.0),
+        kernel("getrf_panel", 50.0, 40.0),
+        kernel("loop_fusion_3", 100.0, 10.0),
+        kernel("PjitFunction(step)", 0.0, 500.0, pid=9),  # host: not a kernel
+    ]
+    folder = tmp_path / "plugins" / "profile" / "run"
+    folder.mkdir(parents=True)
+    with gzip.open(folder / "perfetto_trace.json.gz", "wt") as f:
+        json.dump({"traceEvents": events}, f)
+    out = trace.summarize(str(tmp_path))
+    assert out["kernels"] == 4 and out["busy_us"] == 90.0 and out["span_us"] == 110.0
+    assert out["busy_share"] == pytest.approx(90.0 / 110.0)
+    names = {r["name"]: (r["count"], r["total_us"]) for r in out["by_name"]}
+    expected = {"loop_fusion_3": (2, 20.0), "loop_fusion_4": (1, 30.0), "getrf_panel": (1, 40.0)}
+    assert names == expected
+    families = {r["name"]: r["count"] for r in out["by_family"]}
+    assert families == {"loop_fusion": 3, "getrf_panel": 1}
+    assert "4 kernels" in trace.render(out)
+    with pytest.raises(FileNotFoundError, match="no perfetto_trace"):
+        trace.summarize(str(tmp_path / "plugins" / "profile" / "run" / "none"))
