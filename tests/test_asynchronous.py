@@ -147,3 +147,24 @@ def test_counts_of_a_single_rollout_are_its_evaluations(arm2):
     assert int(counts.ticks) == spent > n
     assert n <= int(counts.rounds) < int(counts.ticks) and int(counts.splits) == 0
     np.testing.assert_allclose(final.theta, c.theta, rtol=0, atol=1e-12)
+
+
+def test_the_refactoring_threshold_moves_the_cost_not_the_answer(arm2, monkeypatch):
+    """`integrators._STALE` (refactor where a correction shrinks by less than 1 / _STALE) is a
+    cost knob: at 0.5 the sticking-law bend takes fewer refactorings than at 0.25 (the
+    package's) and ends at the same angles to the Newton tolerance band (1e-10 rad a step
+    here, 100 steps). (At 0.7 the same bend fails Newton at 0.13 s, even after the split-step
+    guess: a stale matrix held that long can stop converging.)"""
+    s = settings(newton_max_iter=60)
+    time, motor, theta0 = jax.tree.map(lambda x: x[1], plans(arm2))
+    model = ig.cable_force_model(arm2, time, motor, "stick_slip")
+    carry = ig.initial_carry(arm2, model, theta0, None, s)
+    out = {}
+    for stale in (0.25, 0.5):
+        monkeypatch.setattr(ig, "_STALE", stale)
+        fn = jax.jit(lambda c: asy.advance_counted(arm2, model, c, 20, s))  # traced anew
+        final, _, counts = fn(carry)
+        assert int(final.failure) == 0
+        out[stale] = (np.asarray(final.theta), int(counts.rounds))
+    assert out[0.5][1] < out[0.25][1]
+    np.testing.assert_allclose(out[0.5][0], out[0.25][0], rtol=0, atol=1e-8)
