@@ -116,7 +116,7 @@ def _parts(arm_of, model_of, pretension, carry, settings, repeats) -> Iterator[d
     h = settings.time_step
     coef = integrators.coefficients(settings.rho_inf)
 
-    def end(a, c):  # the step end at the predictor, and its time
+    def end(c):  # the step end at the predictor, and its time
         t = c.step * h
         theta, v, _ = integrators._kinematics(c, c.acceleration, h, coef)
         return theta, v, t + h
@@ -135,28 +135,28 @@ def _parts(arm_of, model_of, pretension, carry, settings, repeats) -> Iterator[d
 
     def force(f0, c):
         a = arm_of(f0)
-        theta, v, t = end(a, c)
+        theta, v, t = end(c)
         return model_of(a).force(theta, v, t, c.friction)
 
     def jacobians(f0, c):
         a = arm_of(f0)
-        theta, v, t = end(a, c)
+        theta, v, t = end(c)
         return model_of(a).jacobians(theta, v, t, c.friction)
 
     def mass(f0, c):
         a = arm_of(f0)
-        theta, _, _ = end(a, c)
+        theta, _, _ = end(c)
         return mass_matrix(a, theta, tool=settings.tool, backend=settings.backend)
 
     def inverse(f0, c):
         a = arm_of(f0)
-        theta, v, _ = end(a, c)
+        theta, v, _ = end(c)
         chain = dict(tool=settings.tool, backend=settings.backend)
         return inverse_dynamics_and_energy(a, theta, v, c.acceleration, **chain)
 
     def factor(f0, c):
         a = arm_of(f0)
-        theta, _, _ = end(a, c)
+        theta, _, _ = end(c)
         m = mass_matrix(a, theta, tool=settings.tool, backend=settings.backend)
         return linalg.lu_factor(m)
 
