@@ -269,8 +269,12 @@ def test_hinge_retry_completes_the_steps_plain_newton_cycles_on(monkeypatch):
         return int(carry.failure), float(carry.failure_time)
 
     assert run() == (0, float("inf"))
-    # the same rollout without the hinge: the plain retry
+    # the same rollout without the hinge and without the split-step guess (its last solve then
+    # starts from the predictor again): the plain retry alone. (With the split-step guess this
+    # step can complete or not by the rounding of the chain's products: it did not in session
+    # 10, it does since session 11.)
     monkeypatch.setattr(ig, "cable_force_model", lambda *a, **k: kept(*a, **k)._replace(hinge=None))
+    monkeypatch.setattr(ig, "_split_guess", lambda *a: (a[2].acceleration, jnp.asarray(0)))
     failure, when = run()
     assert dy.FAILURES[failure] == "Newton did not converge"
     assert when == pytest.approx(1.32, abs=0.01)
