@@ -2,11 +2,10 @@
 
 `capture(directory, fn, *args)` runs ``fn(*args)`` under `jax.profiler.trace` with a
 Perfetto trace (the JSON that jaxlib writes itself, no TensorBoard needed); `summarize(path)`
-reads the
-``perfetto_trace.json.gz`` under it and sums the complete ('X') events of the device
-processes (names holding "GPU" or "TPU", or "/device:" in general) by kernel name: count,
-total and mean duration [us], the share of the device's busy time, and the busy share of the
-traced span (a low one means the card waits for launches or for the host).
+reads the ``perfetto_trace.json.gz`` under it and sums the complete ('X') events of the device
+processes (names holding "/device:") by kernel name: count, total and mean duration [us], the
+share of the device's busy time, and the busy share of the traced span (a low one means the
+card waits for launches or for the host).
 
     python -m benchmarks.trace DIRECTORY [--top 30]
 """
@@ -52,7 +51,7 @@ def summarize(directory: str, top: int = 30) -> dict:
         for e in events
         if e.get("ph") == "M" and e.get("name") == "process_name"
     }
-    device = {p for p, n in names.items() if "GPU" in n or "TPU" in n or "/device:" in n}
+    device = {p for p, n in names.items() if "/device:" in n}
     kernels = [e for e in events if e.get("ph") == "X" and e.get("pid") in device]
     if not kernels:
         return {"device_processes": sorted(names.values()), "kernels": 0}
