@@ -240,3 +240,30 @@ def test_linkage_torques_gathered_equal_the_scatter_add(paper_arm, rng):
     expected = jnp.zeros((arm.n_joints, 2)).at[pairs[:, 0]].add(torque)
     expected = expected.at[pairs[:, 1]].add(-torque)
     np.testing.assert_allclose(tau, expected, rtol=0, atol=1e-13)
+
+
+def test_linkage_jacobians_are_those_of_autodiff(paper_arm, rng):
+    """Closed-form K and D of the linkage cables (`cables.linkage_jacobians`) = `jax.jacfwd` of
+    `cables.linkage_force`, at angles where some sides are slack, some taut and some inside the
+    clamp's transition (spread 3 mrad against slack limits of 3-5 mrad)."""
+    from sccm_jax.model.cables import linkage_force, linkage_jacobians
+
+    arm = paper_arm.replace(linkage_damping=jnp.asarray(0.3))  # D nonzero and unlike K
+    jac = jax.jit(lambda t, v: linkage_jacobians(arm, t, v))
+    ref = jax.jit(
+        lambda t, v: (
+            -jax.jacfwd(linkage_force, argnums=1)(arm, t, v),
+            -jax.jacfwd(linkage_force, argnums=2)(arm, t, v),
+        )
+    )
+    slack = []
+    for _ in range(4):
+        theta, theta_dot, motor = _random_state(arm, rng, spread=3e-3)
+        (k, d), (k_ref, d_ref) = jac(theta, theta_dot), ref(theta, theta_dot)
+        for got, want in ((k, k_ref), (d, d_ref)):
+            scale = np.abs(want).max()
+            np.testing.assert_allclose(got, want, rtol=0, atol=1e-13 * scale)
+        assert np.count_nonzero(np.asarray(k_ref)) > 4 * arm.n_joints  # the coupling is there
+        slack.append(np.asarray(cable_state(arm, theta, theta_dot, motor).linkage_slack))
+    slack = np.stack(slack)
+    assert slack.any() and not slack.all()

@@ -272,6 +272,36 @@ def linkage_force(arm: Arm, theta: jax.Array, theta_dot: jax.Array) -> jax.Array
     return generalized_force(arm, zero, zero[..., None], smooth_tension(arm, force), radius)
 
 
+def linkage_jacobians(
+    arm: Arm, theta: jax.Array, theta_dot: jax.Array
+) -> tuple[jax.Array, jax.Array]:
+    """``K = -d tau / d theta`` [N m/rad] and ``D = -d tau / d theta_dot`` [N m s/rad], (2N, 2N),
+    of `linkage_force` (Eq. 29 with the clamp of Eq. 31) in closed form.
+
+    A pair (j, j + 1) and bending axis a pulls with ``tau_j = -tau_(j+1) = -r (c(F+) - c(F-))``,
+    ``F+- = F0 +- (EA/l) r (t_ja - t_(j+1)a) +- d r (t_ja - t_(j+1)a)_dot`` (d = damping / 2 r^2),
+    so its stiffness is ``s = r^2 (EA/l) (c'(F+) + c'(F-))`` on the joint difference: ``+s`` at
+    (ja, ja) and ((j+1)a, (j+1)a), ``-s`` between them; the damping is the same with d for
+    EA/l. One pass of the clamp's derivative instead of the 2 x 2N tangents of `jax.jacfwd`
+    (same values to rounding, tests/test_cables.py).
+    """
+    force, radius, axial = _linkage_forces(arm, theta, theta_dot)
+    ones = jnp.ones_like(force)
+    slope = jnp.sum(jax.jvp(lambda f: smooth_tension(arm, f), (force,), (ones,))[1], axis=-1)
+    damping = arm.linkage_damping / (2 * radius**2)
+    n2 = 2 * arm.n_joints
+    first, second = _pair_of_joint(arm)  # gathers, not scatter-adds (see `generalized_force`)
+    shift = np.eye(n2, k=2)  # (i, i + 2): the same axis of the next joint
+
+    def assembled(per_pair):  # (P, 2) pair stiffnesses -> (2N, 2N)
+        padded = jnp.concatenate([per_pair, jnp.zeros((1, 2), per_pair.dtype)])
+        diagonal = jnp.reshape(padded[first] + padded[second], (n2,))
+        coupling = jnp.reshape(padded[first], (n2,))  # joint j to j + 1
+        return np.eye(n2) * diagonal - shift * coupling[:, None] - shift.T * coupling[None, :]
+
+    return assembled(radius**2 * axial * slope), assembled(radius**2 * damping * slope)
+
+
 def cable_energy(arm: Arm, theta: jax.Array, motor: jax.Array) -> jax.Array:
     """Elastic energy of all driving and linkage cables [J] (smooth clamp integrated exactly).
 

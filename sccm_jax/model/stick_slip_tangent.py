@@ -22,7 +22,7 @@ two forward passes of its joint-local function (`kinematics.per_joint`), the res
 k < j (no (W, N, N) tensor: 4x cheaper on the CPU than the batched einsum over it,
 docs/performance.md optimization 8): a few force evaluations instead of the 2N tangents of
 `jax.jacfwd`.
-Linkage cables: `jax.jacfwd` of `cables.linkage_force` alone (no geometry). The driving force
+Linkage cables: `cables.linkage_jacobians` (closed form, Eq. 29). The driving force
 does not depend on theta_dot (the hole state carries the friction), so D is the linkage
 damping. Same values as `jax.jacfwd` of `stick_slip.stick_slip_forces` to rounding
 (tests/test_stick_slip.py).
@@ -35,7 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from sccm_jax.model.arm import Arm
-from sccm_jax.model.cables import linkage_force, smooth_tension
+from sccm_jax.model.cables import linkage_jacobians, smooth_tension
 from sccm_jax.model.friction import hole_mask, hole_wrap_angle_derivatives
 from sccm_jax.model.kinematics import crossing_hessians
 from sccm_jax.model.stick_slip import (
@@ -118,6 +118,5 @@ def stick_slip_jacobians(
     diagonal = jnp.eye(n)[:, None, :, None] * local[:, :, None, :]  # blocks delta_jk (T H)_j
     driving = driving + diagonal.reshape(2 * n, 2 * n)
 
-    k_link = -jax.jacfwd(linkage_force, argnums=1)(arm, theta, theta_dot)
-    d_link = -jax.jacfwd(linkage_force, argnums=2)(arm, theta, theta_dot)
+    k_link, d_link = linkage_jacobians(arm, theta, theta_dot)
     return driving + k_link, d_link
