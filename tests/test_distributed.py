@@ -278,6 +278,9 @@ def test_montecarlo_on_two_processes_equals_one(tmp_path):
     assert a["inputs"]["devices"]["process_count"] == 1
     assert b["inputs"]["devices"]["process_count"] == 2
     assert b["inputs"]["devices"]["device_count"] == 4
+    # the layout differs by design: 3 vmaps of 2 (6 computed) against one chunk of 8
+    assert a["results"]["sizes"].pop("samples_computed") == 6
+    assert b["results"]["sizes"].pop("samples_computed") == 8
     _assert_same(a["results"], b["results"])
     assert b["results"]["samples"] == 5 and b["results"]["simulated"] == 5
     # the equilibrium residual is round-off itself (~1e-13 N m): compared absolutely
