@@ -227,3 +227,23 @@ def test_sticking_crossing_converges_in_the_time_step(hole_law, steps):
     assert t4 == t2 == t1
     assert abs(c2 - c1) < abs(c4 - c2) and abs(d2 - d1) < abs(d4 - d2)
     assert abs(c2 - c1) < 1e-5 and abs(d2 - d1) < 1e-5
+
+
+def test_start_equilibrium_derivative_is_the_implicit_functions(small_crossing):
+    """`start_equilibrium` carries ``d theta / dp = -A^-1 dr/dp`` (A held): equal to central
+    differences of the equilibrium solve itself, in the pretension and in the motor take-up."""
+    arm, _, cr = small_crossing
+    theta, motor = cr.theta_plan[0], cr.motor[0] + 2e-4  # a bend, away from the plan's start
+
+    def start(pretension, scale):
+        a = arm.replace(cable_pretension=arm.cable_pretension * pretension)
+        return S.start_equilibrium(a, theta, scale * motor)[0]
+
+    jac = jax.jit(jax.jacrev(start, argnums=(0, 1)))(1.0, 1.0)
+    solve = jax.jit(start)
+    for k, (step, analytic) in enumerate(zip((1e-4, 1e-4), jac, strict=True)):
+        up = solve(1.0 + step, 1.0) if k == 0 else solve(1.0, 1.0 + step)
+        down = solve(1.0 - step, 1.0) if k == 0 else solve(1.0, 1.0 - step)
+        central = (up - down) / (2 * step)
+        assert np.abs(np.asarray(central)).max() > 1e-3  # the start does move
+        np.testing.assert_allclose(analytic, central, rtol=0, atol=1e-6 * np.abs(central).max())

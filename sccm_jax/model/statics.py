@@ -207,6 +207,19 @@ class HoldingTensions(NamedTuple):
     joint_residual: jax.Array
 
 
+def implicit_root(residual, root: jax.Array) -> jax.Array:
+    """A root of ``residual(theta) = 0`` found by an iteration (`equilibrium`), differentiable in
+    what `residual` closes over (arm, motor, ...): one Newton step from it with the Jacobian
+    held, ``root - A^-1 r(root)``, ``A = dr/dtheta`` at the root (a constant). Its value is the
+    root to within the residual left; its derivative ``-A^-1 dr/dp`` is the implicit function
+    theorem's. (Differentiating A too would add ``-d(A^-1)/dp r(root)``, of the size of the
+    residual, at the cost of second derivatives of the cable network in every derivative pass:
+    docs/performance.md section 13.)"""
+    root = jax.lax.stop_gradient(root)
+    held = jax.lax.stop_gradient(jax.jacfwd(residual)(root))
+    return root - linalg.solve(held, residual(root))
+
+
 def _tension_to_elongation(arm: Arm, tension: jax.Array) -> jax.Array:
     """Inverse of the smooth clamp: elongation [m] whose motor-end tension is `tension` (> 0)."""
     s = arm.slack_sharpness

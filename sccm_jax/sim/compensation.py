@@ -54,7 +54,13 @@ from sccm_jax.model.chain import bias_forces, mass_matrix
 from sccm_jax.model.clearance import tool_centre
 from sccm_jax.model.friction import hole_sliding_velocity, sliding_direction
 from sccm_jax.model.kinematics import crossing_gradients, end_pose
-from sccm_jax.model.statics import Equilibrium, equilibrium, holding_tensions, static_residual
+from sccm_jax.model.statics import (
+    Equilibrium,
+    equilibrium,
+    holding_tensions,
+    implicit_root,
+    static_residual,
+)
 
 
 class Feedforward(NamedTuple):
@@ -141,10 +147,9 @@ def _correct_sample(arm, theta_plan, kappa, load, motor, common, iterations, eq_
         )
 
     def residual(motor, theta_eq):
-        # theta*(motor) to first order about the converged theta_eq (implicit function theorem)
-        th0 = jax.lax.stop_gradient(theta_eq)
+        # theta*(motor) about the converged theta_eq (implicit function theorem)
         r = lambda th: static_residual(arm, th, motor, sliding=kappa, joint_load=load)  # noqa: E731
-        theta = th0 - linalg.solve(jax.jacfwd(r)(th0), r(th0))
+        theta = implicit_root(r, theta_eq)
         tension = cable_state(arm, theta, None, motor, sliding=kappa).motor_tension
         return jnp.concatenate([tool_pose(arm, theta) - target, means @ tension - common])
 

@@ -13,7 +13,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from sccm_jax.errors import ConfigError, InputError, PhysicalFailure
-from sccm_jax.model import linalg
 from sccm_jax.model.arm import Arm
 from sccm_jax.model.clearance import (
     Slit,
@@ -24,7 +23,7 @@ from sccm_jax.model.clearance import (
     trajectory_clearances,
 )
 from sccm_jax.model.kinematics import end_pose, joint_angles
-from sccm_jax.model.statics import equilibrium, static_residual
+from sccm_jax.model.statics import equilibrium, implicit_root, static_residual
 from sccm_jax.sim.linear_implicit import motor_rollout
 from sccm_jax.sim.planning import Waypoint, aligned_posture, motor_at, plan_trajectory
 from sccm_jax.sim.settings import Settings
@@ -141,18 +140,12 @@ def prepare_crossing(arm: Arm, scenario: SlitScenario, tolerance: float = 1e-4) 
 def start_equilibrium(arm: Arm, theta: jax.Array, motor: jax.Array):
     """Rest posture under the motor take-up `motor` (W,), near `theta`, differentiable.
 
-    `statics.equilibrium` (damped Newton, frictionless at rest) finds it; one more Newton step
-    from that solution, ``theta* - (dr/dtheta)^-1 r(theta*)``, carries the derivatives
-    (implicit function theorem: exact first order, as r(theta*) = 0). Returns theta (2N,) [rad]
-    and the force imbalance left, max |r| [N m].
+    `statics.equilibrium` (damped Newton, frictionless at rest) finds it; `statics.implicit_root`
+    carries its derivatives (the implicit function theorem's). Returns theta (2N,) [rad] and the
+    force imbalance left, max |r| [N m].
     """
     eq = equilibrium(arm, motor, theta0=theta)
-    theta0 = jax.lax.stop_gradient(eq.theta)
-
-    def residual(th):
-        return static_residual(arm, th, motor)
-
-    theta = theta0 - linalg.solve(jax.jacfwd(residual)(theta0), residual(theta0))
+    theta = implicit_root(lambda th: static_residual(arm, th, motor), eq.theta)
     return theta, eq.residual_norm
 
 
