@@ -27,9 +27,9 @@ quick slit crossing). The feedforward inverts the statics sample by sample:
    motor-end tension of segment s's own cables [N]) is driven to zero by minimum-norm steps
    ``dl_m = -pinv(dR/dl_m) R`` from the holding take-up. dtheta*/dl_m comes from the implicit
    function theorem (``-(dr/dtheta)^-1 dr/dl_m``, forward-mode autodiff through one Newton step
-   at the converged equilibrium with dr/dtheta held, `statics.implicit_root`). 5 pose + S tension conditions against W = 3 S take-ups: the
-   pose is met exactly (the steps are minimum-norm, so no weight is involved) where the arm can
-   reach it.
+   at the converged equilibrium with dr/dtheta held, `statics.implicit_root`). 5 pose + S
+   tension conditions against W = 3 S take-ups: the pose is met exactly (the steps are
+   minimum-norm, so no weight is involved) where the arm can reach it.
 
 The friction law enters only through `cables.cable_forces` / `statics.static_residual` with the
 kappa of step 1 imposed: the method is the same for any law that maps sliding to kappa in [-1, 1]
