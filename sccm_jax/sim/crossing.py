@@ -140,11 +140,13 @@ def prepare_crossing(arm: Arm, scenario: SlitScenario, tolerance: float = 1e-4) 
 def start_equilibrium(arm: Arm, theta: jax.Array, motor: jax.Array):
     """Rest posture under the motor take-up `motor` (W,), near `theta`, differentiable.
 
-    `statics.equilibrium` (damped Newton, frictionless at rest) finds it; `statics.implicit_root`
-    carries its derivatives (the implicit function theorem's). Returns theta (2N,) [rad] and the
-    force imbalance left, max |r| [N m].
+    `statics.equilibrium` (damped Newton, frictionless at rest) finds it on stop-gradient inputs
+    (no derivative is traced through its iterations); `statics.implicit_root` carries the
+    derivatives (the implicit function theorem's). Returns theta (2N,) [rad] and the force
+    imbalance left, max |r| [N m].
     """
-    eq = equilibrium(arm, motor, theta0=theta)
+    held = jax.lax.stop_gradient((arm, motor, theta))
+    eq = equilibrium(held[0], held[1], theta0=held[2])
     theta = implicit_root(lambda th: static_residual(arm, th, motor), eq.theta)
     return theta, eq.residual_norm
 
