@@ -240,10 +240,8 @@ def test_start_equilibrium_derivative_is_the_implicit_functions(small_crossing):
         return S.start_equilibrium(a, theta, scale * motor)[0]
 
     jac = jax.jit(jax.jacrev(start, argnums=(0, 1)))(1.0, 1.0)
-    solve = jax.jit(start)
-    for k, (step, analytic) in enumerate(zip((1e-4, 1e-4), jac, strict=True)):
-        up = solve(1.0 + step, 1.0) if k == 0 else solve(1.0, 1.0 + step)
-        down = solve(1.0 - step, 1.0) if k == 0 else solve(1.0, 1.0 - step)
-        central = (up - down) / (2 * step)
+    solve, step = jax.jit(start), 1e-4
+    for unit, analytic in zip(np.eye(2), jac, strict=True):
+        central = (solve(*(1.0 + step * unit)) - solve(*(1.0 - step * unit))) / (2 * step)
         assert np.abs(np.asarray(central)).max() > 1e-3  # the start does move
         np.testing.assert_allclose(analytic, central, rtol=0, atol=1e-6 * np.abs(central).max())

@@ -145,8 +145,8 @@ def start_equilibrium(arm: Arm, theta: jax.Array, motor: jax.Array):
     derivatives (the implicit function theorem's). Returns theta (2N,) [rad] and the force
     imbalance left, max |r| [N m].
     """
-    held = jax.lax.stop_gradient((arm, motor, theta))
-    eq = equilibrium(held[0], held[1], theta0=held[2])
+    fixed_arm, fixed_motor, start = jax.lax.stop_gradient((arm, motor, theta))
+    eq = equilibrium(fixed_arm, fixed_motor, theta0=start)
     theta = implicit_root(lambda th: static_residual(arm, th, motor), eq.theta)
     return theta, eq.residual_norm
 
