@@ -32,6 +32,17 @@ from sccm_jax.errors import InputError
 
 AXIS = "samples"
 
+# A process setting, as jax's compilation cache: where `map_samples` keeps its traced programs
+# (`app.program_store`, set by `app.compile_cache.setup`); None: every run traces them.
+_program_store: Callable | None = None
+
+
+def set_program_store(store: Callable | None) -> None:
+    """Keep `map_samples`' programs in `store` (``store(program, fn, static, batch, batched,
+    mesh)`` -> the callable to run instead; `app.program_store.ProgramStore`), or None."""
+    global _program_store
+    _program_store = store
+
 
 def sample_mesh(devices: Sequence[jax.Device] | None = None) -> Mesh:
     """One-axis mesh named ``"samples"`` over `devices` (default: every visible device)."""
@@ -116,6 +127,8 @@ def map_samples(
     mesh = sample_mesh() if mesh is None else mesh
     size = chunk_size(min(chunk, n), batch, mesh.devices.size)
     run = sharded_batch(fn, static, mesh, batch, batched)
+    if _program_store is not None:
+        run = _program_store(run, fn, static, batch, batched, mesh)
     parts = []
     for start in range(0, n, size):
         parts.append(_to_host(run(data, _indices(mesh, start, size))))

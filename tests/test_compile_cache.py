@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import tomli_w
 from conftest import small_dict
 
@@ -74,3 +75,43 @@ def test_commands_fill_the_cache_unless_turned_off(tmp_path):
     runs = [_kinematics(tmp_path, flag, "--no-cache"), _kinematics(tmp_path, env, env_off=True)]
     assert [_results(r) for r in runs] == [first, first]
     assert _entries(flag) == [] and _entries(env) == []
+
+
+def _programs(cache_home: Path) -> list[Path]:
+    folder = cache_home / "sccm_jax" / "programs"
+    return sorted(folder.iterdir()) if folder.exists() else []
+
+
+def test_second_sweep_loads_its_traced_programs(tmp_path):
+    """`sccm sweep` keeps its batched programs (`app.program_store`) beside the compiled ones:
+    the second run finds both, stores nothing new and writes the same numbers."""
+    study = tmp_path / "tiny.toml"
+    study.write_text(
+        'name = "tiny"\nseed = 3\nchunk_size = 3\n[tension]\nvalues_n = [0.0, 700.0]\n'
+        "[configurations]\npaper_eq33 = true\nrandom_count = 1\nrandom_max_deg = 10.0\n"
+        "[modal]\nmodes = 2\n"
+    )
+    cache = tmp_path / "cache"
+    env = {k: v for k, v in os.environ.items() if k != "SCCM_NO_CACHE"}
+    env |= {"PYTHONPATH": str(ROOT), "XDG_CACHE_HOME": str(cache), "JAX_PLATFORMS": "cpu"}
+    results, stored = [], []
+    for run in ("first", "second"):
+        out = tmp_path / run
+        argv = ["sweep", "--study", str(study), "--out", str(out), "--quiet"]
+        proc = subprocess.run(
+            [sys.executable, "-m", "sccm_jax.cli", *argv],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=600,
+        )
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        assert "not stored" not in proc.stderr and "not used" not in proc.stderr
+        with np.load(out / "results.npz") as z:
+            results.append({k: z[k] for k in z.files})
+        stored.append((_programs(cache), _entries(cache)))
+    assert stored[0][0], "no traced program was stored"
+    assert stored[1] == stored[0]
+    assert results[1].keys() == results[0].keys()
+    for k in results[0]:
+        np.testing.assert_array_equal(results[1][k], results[0][k], err_msg=k)

@@ -13,6 +13,9 @@ program that takes at least `MIN_COMPILE_SECONDS` to compile is stored (jax's de
 is 1 s; most of a command's start-up is many programs of 0.1-1 s each). Nothing evicts entries
 (jax's size limit needs the `filelock` package): delete the folder to empty it. Numbers of first
 and second runs: docs/performance.md.
+
+With the cache, the traced programs of the batched studies are kept too, next to it in
+``.../sccm_jax/programs`` (`app.program_store`: a second run skips their tracing as well).
 """
 
 from __future__ import annotations
@@ -35,6 +38,11 @@ def cache_dir(env: Mapping[str, str] | None = None) -> Path:
     return Path(base) / "sccm_jax" / "jax"
 
 
+def programs_dir(env: Mapping[str, str] | None = None) -> Path:
+    """The folder of the stored programs (`app.program_store`), beside `cache_dir`."""
+    return cache_dir(env).parent / "programs"
+
+
 def disabled_by_env(env: Mapping[str, str] | None = None) -> bool:
     """True when ``SCCM_NO_CACHE`` is set to anything but '', '0', 'false' or 'no'."""
     env = os.environ if env is None else env
@@ -55,13 +63,19 @@ def enable(path: Path | str | None = None) -> Path:
 
 
 def setup(no_cache: bool = False) -> Path | None:
-    """The `sccm` commands' policy: `enable` the cache unless `no_cache` or ``SCCM_NO_CACHE``;
-    returns the folder in use (None: off). A folder that cannot be created leaves the cache
-    off with a warning (the command still runs)."""
+    """The `sccm` commands' policy: `enable` the cache (and the program store) unless
+    `no_cache` or ``SCCM_NO_CACHE``; returns the cache folder in use (None: off). A folder
+    that cannot be created leaves the cache off with a warning (the command still runs)."""
+    from sccm_jax import batch
+    from sccm_jax.app.program_store import ProgramStore
+
+    batch.set_program_store(None)
     if no_cache or disabled_by_env():
         return None
     try:
-        return enable()
+        path = enable()
     except OSError as e:
         warnings.warn(f"compilation cache off: {e}", stacklevel=2)
         return None
+    batch.set_program_store(ProgramStore(programs_dir()))
+    return path
