@@ -93,20 +93,6 @@ def test_rollouts_match_lockstep_advance_with_their_failures(arm2):
     np.testing.assert_allclose(theta, run(arm2, s, 16, asynchronous(1.0))[1][0], atol=1e-12)
 
 
-def test_a_single_rollout_without_an_axis_is_integrators_advance(arm2):
-    s = settings()
-    plan = jax.tree.map(lambda x: x[1], plans(arm2))
-    no = jnp.asarray(False)
-
-    def single(driver):
-        return jax.tree.map(lambda x: x[None], batch(arm2, plan, no, s, 6, driver))
-
-    assert_same(
-        jax.jit(single, static_argnums=0)(asy.advance),
-        jax.jit(single, static_argnums=0)(ig.advance),
-    )
-
-
 def test_wait_outside_its_range_is_refused(arm2):
     with pytest.raises(ValueError, match="wait: must lie in"):
         run(arm2, settings(), 2, asynchronous(0.0))
@@ -127,26 +113,33 @@ def test_differentiating_it_is_refused(arm2):
             jax.jit(transform(final_angle))(30.0)
 
 
-def test_counts_of_a_single_rollout_are_its_evaluations(arm2):
-    """`advance_counted` of one rollout: a tick is one Newton evaluation of it, so the ticks are
-    the evaluations that `integrators.step` spends on the same steps (summed here step by
-    step), and every step refactors at least once (jacobian_every 1: at the predictor)."""
+def test_single_rollout_is_integrators_advance_and_counts_its_evaluations(arm2):
+    """`advance_counted` of one rollout, no vmap axis: its samples (one per step) and final
+    state are those of `integrators.advance` taken step by step, and a tick is one Newton
+    evaluation of it, so the ticks are the evaluations that `integrators.step` spends on the
+    same steps; every step refactors at least once (jacobian_every 1: at the predictor)."""
     s = settings(output_every=1)
     plan = jax.tree.map(lambda x: x[2], plans(arm2))
     time, motor, theta0 = plan
     model = ig.cable_force_model(arm2, time, motor, "stick_slip")
     carry = ig.initial_carry(arm2, model, theta0, None, s)
     n = 6
-    final, _, counts = jax.jit(lambda c: asy.advance_counted(arm2, model, c, n, s))(carry)
-    one = jax.jit(lambda c: ig.advance(arm2, model, c, 1, s, t0=0.0)[0])
-    spent, c = 0, carry
+    final, samples, counts = jax.jit(lambda c: asy.advance_counted(arm2, model, c, n, s))(carry)
+    one = jax.jit(lambda c: ig.advance(arm2, model, c, 1, s, t0=0.0))
+    spent, c, steps = 0, carry, []
     for _ in range(n):
-        c = one(c)
+        c, sample = one(c)
         spent += int(c.newton)
+        steps.append(sample)
     assert int(final.failure) == 0 and int(c.failure) == 0
+    assert int(final.step) == int(c.step) == n
+    np.testing.assert_allclose(final.failure_time, c.failure_time, atol=1e-12)
+    for name, k in (("theta", 0), ("theta_dot", 1)):  # one sample per step
+        by_step = np.concatenate([np.asarray(sample[k]) for sample in steps])
+        np.testing.assert_allclose(samples[k], by_step, rtol=0, atol=1e-9, err_msg=name)
+    np.testing.assert_allclose(final.theta, c.theta, rtol=0, atol=1e-12)
     assert int(counts.ticks) == spent > n
     assert n <= int(counts.rounds) < int(counts.ticks) and int(counts.splits) == 0
-    np.testing.assert_allclose(final.theta, c.theta, rtol=0, atol=1e-12)
 
 
 def test_the_refactoring_threshold_moves_the_cost_not_the_answer(arm2, monkeypatch):

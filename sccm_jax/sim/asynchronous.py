@@ -124,6 +124,8 @@ def advance_counted(
     every, reuse = settings.output_every, settings.jacobian_every
     n_steps = n_samples * every
     coef = coefficients(settings.rho_inf)
+    # refused at once where the arm is differentiated (not after tracing the loop's tangents)
+    arm = _no_derivatives(arm)
     carry = jax.tree.map(jax.lax.stop_gradient, carry)
 
     def row(c: AlphaCarry):
