@@ -298,3 +298,45 @@ def test_distributions_reaching_absurd_values_are_config_errors(case):
     ]:
         with pytest.raises(ConfigError, match=rf"parameters\.{param}\.\w*{key}"):
             MC.study_from_dict(_study_dict(parameters={param: table}), arm)
+
+
+def _stored_programs(tmp_path, run):
+    """`run()` exporting its programs into a fresh store at tmp_path, then again from a second
+    store of the same folder (a later process: nothing traced); both results."""
+    from sccm_jax import batch
+    from sccm_jax.app.program_store import ProgramStore
+
+    exported = []
+    original = jax.export.export
+    try:
+        batch.set_program_store(ProgramStore(tmp_path))
+        first = run()
+        jax.export.export = lambda *a, **k: exported.append(1) or original(*a, **k)
+        batch.set_program_store(ProgramStore(tmp_path))
+        second = run()
+    finally:
+        jax.export.export = original
+        batch.set_program_store(None)
+    assert exported == [] and len(list(tmp_path.iterdir())) == 1
+    return first, second
+
+
+def test_samples_through_stored_programs_equal_the_traced_ones(case, chunked, tmp_path):
+    """`app.program_store` (on in every `sccm` run with the cache): the Monte-Carlo sample
+    program exported, then loaded, gives the traced program's numbers bit for bit."""
+    _, _, study, setup = case
+    runs = _stored_programs(tmp_path, lambda: MC.run_samples(study, setup, N_SAMPLES, chunk=2))
+    for res in runs:
+        for key, value in chunked.items():
+            np.testing.assert_array_equal(res[key], value, err_msg=key)
+
+
+@pytest.mark.slow
+def test_sensitivities_through_stored_programs_equal_the_traced_ones(case, tmp_path):
+    _, _, study, setup = case
+    plain = MC.run_sensitivities(study, setup, 2, 2)
+    runs = _stored_programs(tmp_path, lambda: MC.run_sensitivities(study, setup, 2, 2))
+    for res, grads in runs:
+        np.testing.assert_array_equal(grads, plain[1])
+        for key, value in plain[0].items():
+            np.testing.assert_array_equal(res[key], value, err_msg=key)

@@ -72,6 +72,21 @@ def _aval(x) -> tuple:
     return (tuple(jax.numpy.shape(x)), str(jax.numpy.result_type(x)))
 
 
+def _symbol(prefix: str, name: str) -> str:
+    """A program name for jax's logs: prefix and the study function's name, [A-Za-z0-9_]."""
+    return prefix + "_" + "".join(c if c.isalnum() else "_" for c in name.rsplit(".", 1)[-1])
+
+
+def _calling(exported, name: str) -> Callable:
+    """jit of the exported program's call, named after the study function in jax's logs."""
+
+    def call(*args):
+        return exported.call(*args)
+
+    call.__name__ = call.__qualname__ = _symbol("stored", name)
+    return jax.jit(call)
+
+
 class ProgramStore:
     """Exported programs in `folder` (module docstring). ``store(program, fn, static, batch,
     batched, mesh)`` returns the callable that `batch.map_samples` runs in place of
@@ -132,7 +147,7 @@ class ProgramStore:
                 if stored["format"] != FORMAT:
                     raise ValueError(f"format {stored['format']!r}")
                 exported = jax.export.deserialize(stored["exported"])
-                return jax.jit(exported.call), stored["out_tree"]
+                return _calling(exported, name), stored["out_tree"]
             except Exception as e:  # noqa: BLE001 - an unreadable file is exported again
                 warnings.warn(
                     f"stored program {path} not used ({e}); exporting it again", stacklevel=2
@@ -140,7 +155,7 @@ class ProgramStore:
         leaves, tree = jax.tree.flatten(data)
         out_trees = []
 
-        def flat(*args):
+        def flat(*args):  # leaves in, leaves out: the stored trees need no registration
             out = program(jax.tree.unflatten(tree, args[:-1]), args[-1])
             out_leaves, out_tree = jax.tree.flatten(out)
             out_trees.append(out_tree)
@@ -149,13 +164,14 @@ class ProgramStore:
         replicated, split = NamedSharding(mesh, P()), NamedSharding(mesh, P(AXIS))
         shardings = (replicated,) * len(leaves) + (split,)
         try:
+            flat.__name__ = flat.__qualname__ = _symbol("exporting", name)  # jax's logs
             exported = jax.export.export(jax.jit(flat, in_shardings=shardings))(*leaves, indices)
             blob = exported.serialize()
         except Exception as e:  # noqa: BLE001 - the plain program still runs
             warnings.warn(f"program of {name} not stored ({e}); traced every run", stacklevel=2)
             return None, None
         self._write(path, {"format": FORMAT, "out_tree": out_trees[0], "exported": blob})
-        return jax.jit(jax.export.deserialize(blob).call), out_trees[0]
+        return _calling(jax.export.deserialize(blob), name), out_trees[0]
 
     def _write(self, path: Path, stored: dict) -> None:
         """`stored` into `path` whole (a temporary file, then renamed), or a warning."""
