@@ -71,12 +71,19 @@ def test_second_store_loads_without_tracing(store, monkeypatch):
     np.testing.assert_array_equal(other, _run(data=(jnp.asarray(0.4), jnp.asarray(-0.1))))
 
 
-def test_key_follows_static_shapes_and_dtypes(store):
+def test_key_follows_static_shapes_dtypes_and_trace_flags(store):
     _run()
     _run(static=0.25)
     _run(data=(jnp.asarray(0.3), jnp.ones(3)))
     _run(data=(jnp.asarray(0.3, jnp.float32), jnp.asarray(0.2)))
     assert len(_stored(store)) == 4
+    precision = jax.config.jax_default_matmul_precision
+    try:  # a jax setting that changes the trace (TRACE_FLAGS)
+        jax.config.update("jax_default_matmul_precision", "highest")
+        _run()
+    finally:
+        jax.config.update("jax_default_matmul_precision", precision)
+    assert len(_stored(store)) == 5
 
 
 def test_unreadable_file_is_exported_again(store):

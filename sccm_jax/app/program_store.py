@@ -16,7 +16,8 @@ it compiles is the one later runs look up.
 The key is a SHA-256 of everything the trace depends on: the source of every module of the
 sccm_jax package, the jax and jaxlib versions, the study function's name and its static
 argument, the batch, the mesh's devices, the structure, shapes, dtypes and shardings of the
-arguments, and jax's x64 and matmul-precision settings. A change of any of them stores a new
+arguments, and the jax settings that change a trace (`TRACE_FLAGS`: x64, matmul precision,
+random-number implementation, dtype promotion). A change of any of them stores a new
 program; nothing is evicted (delete the folder to empty it). It is on and off with the
 compilation cache (``--no-cache``, ``SCCM_NO_CACHE``). Traced as usual, without the store:
 runs over several processes, static arguments without a stable name (a lambda, an object
@@ -45,6 +46,14 @@ from sccm_jax.batch import AXIS
 
 FORMAT = "sccm_jax programs 1"
 SUFFIX = ".jaxexport"
+# jax settings that change what a trace gives (dtypes, products, random draws, promotion)
+TRACE_FLAGS = (
+    "jax_enable_x64",
+    "jax_default_matmul_precision",
+    "jax_default_prng_impl",
+    "jax_threefry_partitionable",
+    "jax_numpy_dtype_promotion",
+)
 
 
 @functools.lru_cache(maxsize=1)
@@ -131,8 +140,7 @@ class ProgramStore:
             [_aval(x) for x in leaves],
             _aval(indices),
             str(indices.sharding),
-            bool(jax.config.jax_enable_x64),
-            str(jax.config.jax_default_matmul_precision),
+            [str(getattr(jax.config, flag)) for flag in TRACE_FLAGS],
         )
         return hashlib.sha256(repr(parts).encode()).hexdigest()
 
