@@ -5,7 +5,6 @@
     python benchmarks/friction.py sigma          # Dahl presliding length: quick slit crossing
     python benchmarks/friction.py vs             # v_s of tanh(v / v_s): quick slit crossing
     python benchmarks/friction.py hysteresis     # loop against the rate (benchmarks/hysteresis.py)
-    python benchmarks/friction.py matrix [end_s] # iteration matrix float64 vs float32
 
 Speed: compile and wall time of the compiled 20 s rollout (`dynamics.motor_rollout`, one
 `lax.scan`), the stick-slip law with generalized-alpha against the regularized law (tanh(v / v_s))
@@ -118,40 +117,6 @@ def speed(end="20", before="1"):
         diff = np.abs(tracks[names[0]] - tracks[names[1]]).max()
         print(f"stick_slip closed-form vs jacfwd iteration matrix: max |d theta| {diff:.2e} rad")
     print(f"load average at the end {os.getloadavg()[0]:.1f}")
-
-
-def matrix(end="20"):
-    """The sticking-law rollout (as `speed`) with the generalized-alpha iteration matrix
-    factored in float64 and in float32 (`Settings.iteration_matrix`), one process, float64
-    first: compile, wall, failure, and how far the two rollouts are apart (joint angles and
-    tool centre) against how far the float64 rollout is from the plan."""
-    arm, _, plan = setup()
-    end, out = float(end), {}
-    for dtype in ("float64", "float32"):
-        s = dy.Settings(
-            "generalized_alpha",
-            2e-3,
-            5,
-            25,
-            friction_law="stick_slip",
-            newton_max_iter=60,
-            iteration_matrix=dtype,
-        )
-        theta, carry, c, w, steps = run(arm, plan, s, end)
-        out[dtype] = theta
-        print(
-            f"iteration matrix {dtype}: compile {c:6.1f} s, wall {w:7.2f} s "
-            f"({w / steps * 1e3:.3f} ms/step), failure {dy.FAILURES[int(carry.failure)]} "
-            f"(t = {float(carry.failure_time):g} s)",
-            flush=True,
-        )
-    a, b = out["float64"], out["float32"]
-    dev = np.abs(a - np.asarray(plan.joint_angles[1 : a.shape[0] + 1])).max()
-    tool = np.abs(tool_track(arm, a) - tool_track(arm, b)).max()
-    print(
-        f"float32 vs float64 matrix over {end:g} s: max |d theta| {np.abs(a - b).max():.2e} rad, "
-        f"max |d tool| {1e3 * tool:.2e} mm (float64: max |theta - plan| {dev:.2e} rad)"
-    )
 
 
 def convergence(law="stick_slip", integrator="generalized_alpha"):
@@ -335,5 +300,4 @@ if __name__ == "__main__":
         "hysteresis": hysteresis,
         "sigma": sigma,
         "vs": vs,
-        "matrix": matrix,
     }[what](*sys.argv[2:])

@@ -85,14 +85,10 @@ GPU_SUITE = [  # in priority order: a run cut short keeps the first rows
     # 0.1 s with their tick and round counts, one traced ($OUT/trace), the parts timed alone
     (200, {"workload": "async_profile", "batch": 1024, "seconds": 1.2, "chunk_seconds": 0.1,
            "trace": True, "trace_chunk": 5}),
-    # cases 24, 25: case 20 (1024 x 20 s, asynchronous) in one chunk, with the iteration
-    # matrix in float64 and in float32 (Settings.iteration_matrix)
+    # case 24: case 20 (1024 x 20 s, asynchronous) in one chunk
     (200, {"workload": "trajectory", "batches": [1024], "seconds": 20.0, "chunk_seconds": 20.0,
            "integrator": "generalized_alpha", "friction_law": "stick_slip",
            "newton_max_iter": 60, "asynchronous": True}),
-    (200, {"workload": "trajectory", "batches": [1024], "seconds": 20.0, "chunk_seconds": 20.0,
-           "integrator": "generalized_alpha", "friction_law": "stick_slip",
-           "newton_max_iter": 60, "asynchronous": True, "iteration_matrix": "float32"}),
 ]  # fmt: skip
 
 QUICK_SUITE = [

@@ -251,8 +251,8 @@ def trajectory(case: dict) -> Iterator[dict]:
     7), newton_max_iter (default: the scenario's) and time_step_ms (default: the scenario's
     2 ms; when given, output and Jacobian refresh every 20 ms), asynchronous (default False:
     `sim.asynchronous` instead of the lockstep vmap; generalized_alpha only; its `wait`: case
-    "wait", default 0.5), iteration_matrix (default "float64"; `Settings.iteration_matrix`).
-    Rate = rollouts x simulated seconds per wall second; rollout i has its own pretension.
+    "wait", default 0.5). Rate = rollouts
+    x simulated seconds per wall second; rollout i has its own pretension.
     """
     arm = sj.load_arm(CONFIG)
     scenario = load_scenario(TRAJECTORY)
@@ -269,7 +269,6 @@ def trajectory(case: dict) -> Iterator[dict]:
                 unroll=unroll,
                 friction_law=case.get("friction_law", "regularized"),
                 newton_max_iter=case.get("newton_max_iter", scenario.settings.newton_max_iter),
-                iteration_matrix=case.get("iteration_matrix", "float64"),
             )
             if "time_step_ms" in case:
                 h = 1e-3 * case["time_step_ms"]
@@ -283,8 +282,6 @@ def trajectory(case: dict) -> Iterator[dict]:
                 variant += f", {settings.friction_law}"
             if case.get("asynchronous"):
                 variant += f", asynchronous (wait {case.get('wait', 0.5):g})"
-            if settings.iteration_matrix != "float64":
-                variant += f", {settings.iteration_matrix} iteration matrix"
 
             def force_for(a, settings=settings):
                 return dy.cable_force_model(a, plan.time, plan.motor, settings)

@@ -378,11 +378,6 @@ def test_active_rollout_holds_after_and_keeps_the_derivative(arm2):
         ({"simulation": {"newton_tol_rad": 0.0}}, "simulation.newton_tol_rad"),
         ({"simulation": {"newton_max_iter": 2.5}}, "simulation.newton_max_iter"),
         ({"simulation": {"hole_law": "coulomb"}}, "simulation.hole_law"),
-        ({"simulation": {"iteration_matrix": "float16"}}, "simulation.iteration_matrix"),
-        (
-            {"simulation": {"integrator": "linear_implicit_euler", "iteration_matrix": "float32"}},
-            "simulation.iteration_matrix",
-        ),
         ({"plan": {"sample_dt_s": -1}}, "plan.sample_dt_s"),
     ],
 )
@@ -405,19 +400,17 @@ def test_scenario_sets_the_newton_iteration():
 
     data = tomllib.loads(resolve_path(SMALL_SCENARIO).read_text())
     data["simulation"].update(newton_tol_rad=1e-11, newton_max_iter=60, hole_law="dahl")
-    data["simulation"].update(integrator="generalized_alpha", iteration_matrix="float32")
     settings = scenario_from_dict(data, "test").settings
     assert (settings.newton_tol, settings.newton_max_iter) == (1e-11, 60)
-    assert (settings.hole_law, settings.iteration_matrix) == ("dahl", "float32")
-    for key in ("newton_tol_rad", "newton_max_iter", "hole_law", "iteration_matrix"):
+    assert settings.hole_law == "dahl"
+    for key in ("newton_tol_rad", "newton_max_iter", "hole_law"):
         del data["simulation"][key]
     default = scenario_from_dict(data, "test").settings
-    assert (
-        default.newton_tol,
-        default.newton_max_iter,
-        default.hole_law,
-        default.iteration_matrix,
-    ) == (1e-9, 30, "elastoplastic", "float64")
+    assert (default.newton_tol, default.newton_max_iter, default.hole_law) == (
+        1e-9,
+        30,
+        "elastoplastic",
+    )
 
 
 def test_settings_validation():

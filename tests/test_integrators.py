@@ -243,35 +243,6 @@ def test_sticking_friction_holds_the_pose(arm2, seconds):
     assert np.abs(held.theta[-1] - free.theta[-1]).max() > 1e-5  # friction holds it elsewhere
 
 
-@pytest.mark.slow  # two compiles of the sticking-law rollout: ~2 minutes
-def test_float32_iteration_matrix_converges_to_the_same_steps(arm2):
-    """`Settings.iteration_matrix = "float32"`: the matrix only sets the Newton iterations'
-    rate (the residual and the test stay float64), so the bend of `hold_run` (sticking law,
-    slack and sliding holes) ends in the same steps to the Newton tolerance band: 1e-11 rad a
-    step here, 300 steps, against the ~0.2 rad the joints move."""
-    bent = np.deg2rad([[12.0, 0.0], [0.0, 0.0]])
-    legs = [Waypoint(0.0, np.zeros((2, 2))), Waypoint(0.5, bent, leg="joint")]
-    plan = plan_trajectory(arm2, legs)
-    out = {}
-    for dtype in ("float64", "float32"):
-        s = dy.Settings(
-            "generalized_alpha",
-            2e-3,
-            5,
-            jacobian_every=5,
-            friction_law="stick_slip",
-            newton_tol=1e-11,
-            newton_max_iter=60,
-            iteration_matrix=dtype,
-        )
-        sim = dy.simulate_plan(arm2, plan, s, end_time=0.6)
-        assert sim.failure == "none", (dtype, sim.failure)
-        out[dtype] = np.asarray(sim.theta)
-    moved = np.abs(out["float64"] - out["float64"][0]).max()
-    assert moved > 0.1
-    np.testing.assert_allclose(out["float32"], out["float64"], rtol=0, atol=300 * 1e-11)
-
-
 @pytest.mark.slow  # 1.5 s of the paper arm's sticking-law rollout, twice: ~2 minutes
 def test_hinge_retry_completes_the_steps_plain_newton_cycles_on(monkeypatch):
     """The paper trajectory with a 27 N pretension (shipped scenario: sticking law,

@@ -16,7 +16,7 @@ from sccm_jax.model.chain import BACKENDS
 from sccm_jax.model.stick_slip import HOLE_LAWS
 from sccm_jax.sim.planning import Waypoint
 from sccm_jax.sim.scenario import Scenario
-from sccm_jax.sim.settings import ITERATION_MATRIX_DTYPES, Settings
+from sccm_jax.sim.settings import Settings
 
 _SCENARIO_KEYS = {
     "": {"name", "description", "plan", "simulation"},
@@ -47,7 +47,6 @@ _SCENARIO_KEYS = {
         "newton_tol_rad",
         "newton_max_iter",
         "hole_law",
-        "iteration_matrix",
     },
 }
 # Settings keyword -> scenario key (for an InputError raised by Settings.__post_init__)
@@ -64,12 +63,11 @@ _SETTINGS_KEYS = {
     "newton_tol": "newton_tol_rad",
     "newton_max_iter": "newton_max_iter",
     "hole_law": "hole_law",
-    "iteration_matrix": "iteration_matrix",
 }
 # [simulation] keys of the implicit solvers' Newton iteration (generalized_alpha,
 # energy_midpoint) and of the sticking law's hole update, read by `solver_options` for the
 # scenario and the slit readers alike
-SOLVER_KEYS = ("newton_tol_rad", "newton_max_iter", "hole_law", "iteration_matrix")
+SOLVER_KEYS = ("newton_tol_rad", "newton_max_iter", "hole_law")
 
 
 def solver_options(sim: Fields) -> dict:
@@ -82,8 +80,6 @@ def solver_options(sim: Fields) -> dict:
         out["newton_tol"] = sim.number("newton_tol_rad", above=0.0)
     if sim.has("newton_max_iter"):
         out["newton_max_iter"] = sim.number("newton_max_iter", lo=1, integer=True)
-    if sim.has("iteration_matrix"):
-        out["iteration_matrix"] = sim.string("iteration_matrix", None, ITERATION_MATRIX_DTYPES)
     return out
 
 

@@ -213,13 +213,7 @@ def iteration_matrix(arm, model: ForceModel, carry: AlphaCarry, t, settings, qdd
     ratio = (1 - alpha_f) / (1 - alpha_m)
     mass = mass_matrix(arm, theta, tool=settings.tool, backend=settings.backend)
     lhs = mass + ratio * gamma * h * damping + ratio * beta * h * h * stiffness
-    # one LAPACK call per matrix under vmap (deadlock-free on CPU); in Settings.iteration_matrix
-    return linalg.lu_factor(lhs.astype(settings.iteration_matrix))
-
-
-def _correction(lu: linalg.LUFactors, r: jax.Array) -> jax.Array:
-    """``A^-1 r`` with the factored matrix, in r's dtype (the solve in the factors' dtype)."""
-    return linalg.lu_solve(lu, r.astype(lu.lu.dtype)).astype(r.dtype)
+    return linalg.lu_factor(lhs)  # one LAPACK call per matrix under vmap (deadlock-free on CPU)
 
 
 class Newton(NamedTuple):
@@ -321,7 +315,7 @@ def _newton_evaluate(arm, model, frozen, t, settings, c: Newton, at_predictor, h
     r, forced_t, classes_t, state_t, energy_t = _iterate(
         arm, model, frozen, t, settings, trial, c.forced, c.classes, hinge
     )
-    dq_t = _correction(c.lu, r)
+    dq_t = linalg.lu_solve(c.lu, r)
     change_t = _angle_scale(settings) * jnp.max(jnp.abs(dq_t))
     accept = (change_t < c.change) | (c.halvings >= _HALVINGS) | hinge
     stale = (change_t > _STALE * c.change) | (at_predictor & (c.evaluations == 0)) | hinge
@@ -350,7 +344,7 @@ def _newton_refactor(arm, model, frozen, t, settings, c: Newton, hinge) -> Newto
     `hinge` is set), and the correction of the iterate's residual with it."""
     kept = None if hinge is False else c.forced  # none kept while `hinge` is not set
     lu = iteration_matrix(arm, model, frozen, t, settings, c.iterate, kept)
-    dq = _correction(lu, c.residual)
+    dq = linalg.lu_solve(lu, c.residual)
     change = _angle_scale(settings) * jnp.max(jnp.abs(dq))
     return c._replace(correction=dq, change=change, lu=lu, renew=jnp.asarray(False))
 

@@ -28,9 +28,6 @@ INTEGRATORS: dict[str, float | None] = {
 # (rho_inf 0.8 damps only the unresolved cable modes); the implicit Euler removes 98.8 % of a
 # resolved vibration's energy in 1 s at 2 ms
 DEFAULT_INTEGRATOR = "generalized_alpha"
-# dtypes of the generalized-alpha iteration matrix's LU (float32: an explicit choice, the
-# residual stays float64; docs/dynamics.md "Iteration matrix in float32")
-ITERATION_MATRIX_DTYPES = ("float64", "float32")
 FRICTION_LAWS = ("stick_slip", "regularized")  # model.stick_slip / cables.cable_forces
 # the friction law when none is named, for every integrator (stick_slip: ~40x slower per step,
 # docs/dynamics.md "Defaults")
@@ -74,10 +71,7 @@ class Settings:
     mapping onto it; no creep: docs/dynamics.md "Elasto-plastic hole law") or "dahl" (Dahl's
     law, relaxes a sticking hole under vibration); breakaway: share z in [0, 1] of the bound
     below which an "elastoplastic" hole is purely elastic (Dahl's approach beyond; 1: the pure
-    return mapping, no smoothing); iteration_matrix: dtype of the generalized-alpha Newton
-    matrix's LU, "float64" or "float32" (the residual, the iterates and the convergence test
-    stay float64, so the step converges to the same tolerance; measured 1.12x faster on an
-    H100, docs/dynamics.md).
+    return mapping, no smoothing).
     """
 
     integrator: str = DEFAULT_INTEGRATOR
@@ -97,7 +91,6 @@ class Settings:
     presliding_length: float = 0.0
     hole_law: str = DEFAULT_HOLE_LAW
     breakaway: float = 1.0
-    iteration_matrix: str = "float64"
 
     def __post_init__(self):
         if self.integrator not in INTEGRATORS:
@@ -118,17 +111,6 @@ class Settings:
             )
         if not 0.0 <= self.rho_inf <= 1.0:
             raise InputError("rho_inf", f"must lie in [0, 1], got {self.rho_inf}")
-        if self.iteration_matrix not in ITERATION_MATRIX_DTYPES:
-            raise InputError(
-                "iteration_matrix",
-                f"must be one of {list(ITERATION_MATRIX_DTYPES)}, got {self.iteration_matrix!r}",
-            )
-        if self.iteration_matrix != "float64" and self.integrator != "generalized_alpha":
-            raise InputError(
-                "iteration_matrix",
-                f"'{self.iteration_matrix}' needs the generalized_alpha integrator (its Newton "
-                f"iterations converge on a float64 residual; got {self.integrator!r})",
-            )
         if not (np.isfinite(self.presliding_length) and self.presliding_length >= 0):
             raise InputError(
                 "presliding_length", f"must be a length >= 0 [m], got {self.presliding_length}"
