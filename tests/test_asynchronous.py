@@ -78,8 +78,7 @@ def test_rollouts_match_lockstep_advance_with_their_failures(arm2):
     failing Newton (12 evaluations a solve: after every retry, the split-step guess of
     `integrators._split_guess` included), and one rollout held from an earlier call: every
     rollout, its samples, failure code and time as `integrators.advance` gives them under
-    vmap (the same iterates: to the float rounding of the batched products), and they do not
-    depend on `wait`."""
+    vmap (the same iterates: to the float rounding of the batched products)."""
     s = settings()
     lockstep = run(arm2, s, 16, ig.advance)
     codes = np.asarray(lockstep[0].failure)
@@ -90,7 +89,15 @@ def test_rollouts_match_lockstep_advance_with_their_failures(arm2):
     assert_same(out, lockstep)
     theta = np.asarray(out[1][0])
     np.testing.assert_array_equal(theta[4], np.broadcast_to(theta[4, 0], theta[4].shape))
-    np.testing.assert_allclose(theta, run(arm2, s, 16, asynchronous(1.0))[1][0], atol=1e-12)
+
+
+@pytest.mark.slow  # two compiles of the batch (~1 min of the default run, session 13)
+def test_rollouts_do_not_depend_on_wait(arm2):
+    """The same batch refactored once half (the default) or all of the live rollouts wait:
+    the same rollouts, to the float rounding of the batched products."""
+    s = settings()
+    half = run(arm2, s, 16, asynchronous())[1][0]
+    np.testing.assert_allclose(half, run(arm2, s, 16, asynchronous(1.0))[1][0], atol=1e-12)
 
 
 def test_wait_outside_its_range_is_refused(arm2):
@@ -142,6 +149,7 @@ def test_single_rollout_is_integrators_advance_and_counts_its_evaluations(arm2):
     assert n <= int(counts.rounds) < int(counts.ticks) and int(counts.splits) == 0
 
 
+@pytest.mark.slow  # a cost knob's study: two compiles (27-52 s of the default run, session 13)
 def test_the_refactoring_threshold_moves_the_cost_not_the_answer(arm2, monkeypatch):
     """`integrators._STALE` (refactor where a correction shrinks by less than 1 / _STALE) is a
     cost knob: at 0.5 the sticking-law bend takes fewer refactorings than at 0.25 (the
