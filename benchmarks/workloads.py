@@ -496,7 +496,7 @@ def profile(case: dict) -> Iterator[dict]:
     as its own jit(vmap) at `batch`: microseconds per batched call (rate = calls/s)."""
     from jax.scipy.linalg import cho_solve
 
-    from sccm_jax.model import chain, kinematics, stiffness
+    from sccm_jax.model import chain, kinematics, linalg, stiffness
     from sccm_jax.model.cables import cable_forces
     from sccm_jax.model.friction import hole_wrap_angles
 
@@ -533,6 +533,26 @@ def profile(case: dict) -> Iterator[dict]:
         k = jnp.eye(th.shape[0]) * 50.0
         return dy.step(arm, f, th, td, 0.0, settings, (k, 0.1 * k))
 
+    h = settings.time_step
+
+    def step_matrix(th, td):  # the matrix of `step_given`'s step (K = 50, D = 5 N m s/rad)
+        mass = chain.mass_matrix(arm, th + h * td, tool=True)
+        return mass + h * 5.0 * jnp.eye(th.shape[0]) + h * h * 50.0 * jnp.eye(th.shape[0])
+
+    # X of a window (`dy.window_matrices`) formed a little way back
+    window_inverse = jax.jit(
+        jax.vmap(lambda th, td: jnp.linalg.inv(step_matrix(th - 0.01 * td, td)))
+    )
+    inverse = window_inverse(theta, theta_dot)
+
+    def refined(th, td, x):
+        return linalg.refined_solve(step_matrix(th, td), x, td)
+
+    def step_window(th, td, x):
+        f = dy.cable_force_fn(arm, plan_time, jnp.zeros((2, arm.n_cables)))
+        k = jnp.eye(th.shape[0]) * 50.0
+        return dy.step(arm, f, th, td, 0.0, settings, (k, 0.1 * k, x))
+
     def step_fresh(th, td, m):
         motors = jnp.stack([m, m])
         f = dy.cable_force_fn(arm, plan_time, motors)
@@ -565,7 +585,9 @@ def profile(case: dict) -> Iterator[dict]:
         ("step: force_jacobians (K, D)", jac, motor),
         ("step: mass_matrix + bias_forces", chain_terms, motor),
         ("step: 60 x 60 solve", solve, motor),
+        ("step: 60 x 60 solve from a window's inverse (refined)", refined, inverse),
         ("step: whole, Jacobians given", step_given, motor),
+        ("step: whole, Jacobians and window inverse given", step_window, inverse),
         ("step: whole, Jacobians fresh", step_fresh, motor),
         ("K_e: joint_stiffness", k_theta, tension),
         ("K_e: end_jacobian", end_jac, tension),

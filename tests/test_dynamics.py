@@ -322,6 +322,61 @@ def test_gradients_match_finite_differences(arm2):
     np.testing.assert_allclose(grad, fd, rtol=1e-4)
 
 
+def test_window_inverse_gives_the_rollout_of_an_lu_per_step(arm2, monkeypatch):
+    """Steps that share a Jacobian window solve their matrix from the inverse of the window's
+    first one (`linear_implicit.window_matrices`, `linalg.refined_solve`): the rollout is
+    that of an LU of every step's matrix (the reference: the window without its inverse). The
+    derivative: the slow test below."""
+    from sccm_jax.sim import linear_implicit
+
+    bent = np.deg2rad([[8.0, 5.0], [-6.0, 4.0]])
+    plan = plan_trajectory(arm2, [Waypoint(0.0, bent), Waypoint(0.2, 1.5 * bent, leg="joint")])
+
+    def run(settings):
+        start = plan.joint_angles[0] + 1e-3
+        rollout = lambda: dy.motor_rollout(arm2, plan.time, plan.motor, start, None, 20, settings)  # noqa: E731
+        return np.asarray(jax.jit(rollout)()[1][0])
+
+    settings = dy.Settings("linear_implicit_euler", 1e-3, output_every=5, jacobian_every=10)
+    theta = run(settings)
+    monkeypatch.setattr(
+        linear_implicit,
+        "window_matrices",
+        lambda arm, f, th, td, t, s: linear_implicit.force_jacobians(f, th, td, t),
+    )
+    theta_lu = run(settings)
+    assert np.max(np.abs(theta - plan.joint_angles[0])) > 1e-3  # the arm moves
+    np.testing.assert_allclose(theta, theta_lu, rtol=0, atol=1e-13)
+
+
+@pytest.mark.slow
+def test_window_inverse_gives_the_gradient_of_an_lu_per_step(arm2, monkeypatch):
+    """The reverse-mode derivative in the pretension of a rollout whose windows solve from
+    their first matrix's inverse equals that of an LU of every step's matrix (the rollout
+    of the test above; the solve's own derivatives: tests/test_linalg.py)."""
+    from sccm_jax.sim import linear_implicit
+
+    bent = np.deg2rad([[8.0, 5.0], [-6.0, 4.0]])
+    plan = plan_trajectory(arm2, [Waypoint(0.0, bent), Waypoint(0.2, 1.5 * bent, leg="joint")])
+    settings = dy.Settings("linear_implicit_euler", 1e-3, output_every=5, jacobian_every=10)
+
+    def loss(pretension):
+        arm = arm2.replace(cable_pretension=jnp.full(arm2.n_cables, pretension))
+        start = plan.joint_angles[0] + 1e-3
+        _, (theta, _) = dy.motor_rollout(arm, plan.time, plan.motor, start, None, 20, settings)
+        return jnp.sum(jnp.sin(50.0 * theta))
+
+    grad = jax.jit(jax.grad(loss))(30.0)
+    monkeypatch.setattr(
+        linear_implicit,
+        "window_matrices",
+        lambda arm, f, th, td, t, s: linear_implicit.force_jacobians(f, th, td, t),
+    )
+    grad_lu = jax.jit(jax.grad(loss))(30.0)
+    assert abs(float(grad_lu)) > 1e-3
+    np.testing.assert_allclose(grad, grad_lu, rtol=1e-9)
+
+
 @pytest.mark.slow
 def test_active_rollout_holds_after_and_keeps_the_derivative(arm2):
     """`advance(active=k)` runs the first k loop iterations exactly as the full rollout, then

@@ -263,3 +263,62 @@ def test_lu_factor_solve_pair_reuses_one_factorization():
     calls = _lapack_batch_dims(jax.vmap(three_solves), a, b)
     assert all(dims == "0" for _, dims in calls), calls
     assert sum(target == "lapack_dgetrf_ffi" for target, _ in calls) == 1, calls
+
+
+def _near_inverses(a, size):
+    noise = jax.random.normal(jax.random.PRNGKey(7), a.shape)
+    return jnp.linalg.inv(a + size * noise)
+
+
+def test_refined_solve_is_the_direct_solve_with_its_derivatives():
+    """From the inverse of a nearby matrix (the window's first step, `sim.linear_implicit`):
+    the values and derivatives of jnp.linalg.solve, for vector and matrix right sides; from an
+    inverse too far for the refinement to converge (members 0 and 3: a scaled identity), the
+    direct LU, also inside a vmap whose other members converge."""
+    a, _, b, m = _data()
+    near = _near_inverses(a, 1e-3)
+    mixed = near.at[0].set(0.1 * jnp.eye(6)).at[3].set(0.1 * jnp.eye(6))
+    for inverse in (near, mixed):
+        for rhs in (b, m):
+            ref = jax.vmap(jnp.linalg.solve)(a, rhs)
+            ours = jax.jit(jax.vmap(linalg.refined_solve))(a, inverse, rhs)
+            np.testing.assert_allclose(ours, ref, rtol=1e-12, atol=1e-13)
+        # unbatched, the far member alone
+        np.testing.assert_allclose(
+            linalg.refined_solve(a[0], mixed[0], b[0]), jnp.linalg.solve(a[0], b[0]), rtol=1e-12
+        )
+
+        def refined(x, y, inverse=inverse):
+            return jnp.sum(jnp.sin(jax.vmap(linalg.refined_solve)(x, inverse, y)))
+
+        def direct(x, y):
+            return jnp.sum(jnp.sin(jax.vmap(jnp.linalg.solve)(x, y)))
+
+        grads = zip(jax.grad(refined, (0, 1))(a, b), jax.grad(direct, (0, 1))(a, b), strict=True)
+        for g_ours, g_ref in grads:
+            np.testing.assert_allclose(g_ours, g_ref, rtol=1e-10, atol=1e-12)
+        fwd = jax.jacfwd(lambda x, i=inverse: jax.vmap(linalg.refined_solve)(x, i, b))(a)
+        fwd_ref = jax.jacfwd(lambda x: jax.vmap(jnp.linalg.solve)(x, b))(a)
+        np.testing.assert_allclose(fwd, fwd_ref, rtol=1e-10, atol=1e-12)
+
+
+def test_refined_solve_factors_only_inside_its_fallback():
+    """The direct LU of `refined_solve` sits in the body of its fallback loop in the compiled
+    program, not hoisted out of it (XLA moves loop-invariant code out of loops: the LU would
+    then run in every solve, and the refinement would cost more than the LU it replaces).
+    Under vmap on the CPU the LU is itself a loop over the batch (`per_matrix`): neither the
+    LU nor that loop may be in the entry computation."""
+    a, _, b, _ = _data()
+    near = _near_inverses(a, 1e-3)
+    text = jax.jit(jax.vmap(linalg.refined_solve)).lower(a, near, b).compile().as_text()
+    computation, holders, calls = None, set(), {}
+    for line in text.splitlines():
+        if line and not line.startswith(" ") and "{" in line:
+            computation = line.split("(")[0].split()[-1]
+        if "dgetrf" in line:
+            holders.add(computation)
+        for body in re.findall(r"body=(%[\w.\-]+)", line):
+            calls.setdefault(computation, set()).add(body)
+    entry = next(c for c in calls if text.count(f"ENTRY {c}"))
+    assert holders, "no LU in the program: the check would be empty"
+    assert entry not in holders and not holders & calls[entry], "the fallback LU was hoisted"

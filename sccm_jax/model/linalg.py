@@ -183,6 +183,59 @@ def inv(a):
     return solve(a, jnp.broadcast_to(jnp.eye(a.shape[-1], dtype=a.dtype), a.shape))
 
 
+# corrections of `refined_solve` before its test, and the test's relative size of the last one
+REFINEMENTS = 5
+REFINE_TOL = 1e-10
+
+
+def _refine(matrix, inverse, b):
+    """`refined_solve` of one system: the corrections, then the direct LU where the last one
+    is not below ``REFINE_TOL |x|``. The fallback is a `while_loop` of at most one pass, so that
+    under `vmap` it runs once for the whole batch when any member needs it (a `lax.cond`
+    would become a select that factors every matrix every time)."""
+    x = inverse @ b
+    for _ in range(REFINEMENTS):
+        dx = inverse @ (b - matrix @ x)
+        x = x + dx
+    done = jnp.linalg.norm(dx) <= REFINE_TOL * jnp.linalg.norm(x)
+
+    def direct(carry):
+        # the barrier ties the factorization to the loop's carry: loop-invariant, XLA would
+        # hoist it out of the loop and factor every time
+        held, _ = lax.optimization_barrier((matrix, carry[0]))
+        lu, _, perm = _lu(held)
+        return _lu_solve(lu, perm, b), jnp.asarray(True)
+
+    return lax.while_loop(lambda c: ~c[1], direct, (x, done))[0]
+
+
+def refined_solve(a, inverse, b):
+    """x with ``a x = b`` from ``inverse``, the inverse X of a nearby matrix (a (n, n) changed
+    a little since X was formed), by iterative refinement (Newton's method on ``a x = b`` with
+    the held matrix X^-1)::
+
+        x_0 = X b,   x_(k+1) = x_k + X (b - a x_k),   k < REFINEMENTS,
+
+    whose error shrinks per correction by the spectral radius of ``I - X a``. Where the last
+    correction is larger than ``REFINE_TOL |x|`` (2-norm), x is solved directly (one LU of a),
+    so the answer never rests on how close a is to X^-1: it equals `solve`'s to ~REFINE_TOL
+    relative. Costs 2 REFINEMENTS + 1 matrix-vector products instead of an O(n^3)
+    factorization. b (n,) or (n, k); a, X (n, n) (vmap for batches).
+
+    Differentiable in a and b as `solve` (`lax.custom_linear_solve`: the derivatives are
+    solves with a and a^T, done the same way with X and X^T); X is held constant.
+    """
+    a, b = jnp.asarray(a), jnp.asarray(b)
+    inverse = lax.stop_gradient(jnp.asarray(inverse))
+    held = lax.stop_gradient(a)
+    return lax.custom_linear_solve(
+        lambda x: a @ x,
+        b,
+        solve=lambda _, x: _refine(held, inverse, x),
+        transpose_solve=lambda _, x: _refine(held.T, inverse.T, x),
+    )
+
+
 def _solve_triangular(t, b, lower: bool):
     tri = jnp.tril(t) if lower else jnp.triu(t)
     fixed = lax.stop_gradient(t)

@@ -27,7 +27,11 @@ Integrators (one step of size h from (theta, v) = (theta_n, theta_dot_n); ``g = 
   friction its stiff sliding mode is not damped and chatters (docs/dynamics.md). M and the
   bias are evaluated at the rule's predicted point ``theta + gamma h v`` with velocity v. The
   Jacobians may be reused for `Settings.jacobian_every` steps (a W-method: still consistent
-  and stable while K and D change slowly; they cost most of a step).
+  and stable while K and D change slowly; they cost most of a step). Over such a window the
+  step's matrix changes only through M, so it is inverted once, at the window's first step
+  (`window_matrices`), and every step solves its own matrix from that inverse by iterative
+  refinement (`linalg.refined_solve`: the same dv as an LU of the step's matrix, to ~1e-10
+  relative, and an LU wherever the refinement would not get there).
 
 * ``"generalized_alpha"`` (`sim.integrators`): Chung-Hulbert generalized-alpha, second
   order, numerical dissipation set by `Settings.rho_inf`, Newton iterations to
@@ -93,6 +97,22 @@ def force_jacobians(
     return -df_dx, -df_dv
 
 
+def window_matrices(
+    arm: Arm, force_fn: ForceFn, theta: jax.Array, theta_dot: jax.Array, t, settings: Settings
+) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """(K, D, X) of a Jacobian window that starts at (theta, theta_dot, t): the force Jacobians
+    (`force_jacobians`) and X, the inverse of the first step's matrix
+    ``M(theta + gamma h theta_dot) + gamma h D + gamma^2 h^2 K`` (module docstring), from
+    which every step of the window solves its own (`linalg.refined_solve`)."""
+    h, gamma = settings.time_step, INTEGRATORS[settings.integrator]
+    stiffness, damping = force_jacobians(force_fn, theta, theta_dot, t)
+    mass = mass_matrix(
+        arm, theta + gamma * h * theta_dot, tool=settings.tool, backend=settings.backend
+    )
+    lhs = mass + gamma * h * damping + (gamma * h) ** 2 * stiffness
+    return stiffness, damping, linalg.inv(lhs)
+
+
 def step(
     arm: Arm,
     force_fn: ForceFn,
@@ -100,12 +120,14 @@ def step(
     theta_dot: jax.Array,
     t: jax.Array,
     settings: Settings,
-    jacobians: tuple[jax.Array, jax.Array] | None = None,
+    jacobians: tuple[jax.Array, ...] | None = None,
 ) -> tuple[jax.Array, jax.Array, jax.Array]:
     """One step of Eq. 28 (module docstring). Returns theta', theta_dot' and the kinetic energy
     ``0.5 v'^T M v'`` [J] (M as used in the step).
 
-    jacobians: (K, D) to use in the implicit schemes (default: `force_jacobians` at this state).
+    jacobians: (K, D) to use in the implicit schemes, the step's matrix solved by an LU; or
+    (K, D, X) of `window_matrices`, the step's matrix solved from X by refinement (default:
+    `force_jacobians` at this state).
     """
     h = settings.time_step
     gamma = INTEGRATORS[settings.integrator]
@@ -123,10 +145,10 @@ def step(
         bias = bias_forces(arm, theta_rule, theta_dot, **chain_args)
         if jacobians is None:
             jacobians = force_jacobians(force_fn, theta, theta_dot, t)
-        stiffness, damping = jacobians
+        stiffness, damping, *inverse = jacobians
         lhs = mass + gamma * h * damping + (gamma * h) ** 2 * stiffness
         rhs = h * (force - bias - gamma * h * stiffness @ theta_dot)
-        dv = linalg.solve(lhs, rhs)
+        dv = linalg.refined_solve(lhs, *inverse, rhs) if inverse else linalg.solve(lhs, rhs)
         theta_dot_new = theta_dot + dv
         theta_new = theta + h * (theta_dot + gamma * dv)
     energy = 0.5 * theta_dot_new @ mass @ theta_dot_new
@@ -191,12 +213,16 @@ def advance(
         body = lambda c, _: (one(c, jacobians), None)  # noqa: E731
         return jax.lax.scan(body, carry, None, length=n, unroll=min(settings.unroll, n))[0]
 
+    every, reuse = settings.output_every, settings.jacobian_every
+
     def jacobians_at(carry: Carry):
         if not implicit:
             return None
-        return force_jacobians(force_fn, carry.theta, carry.theta_dot, t0 + carry.step * h)
+        t = t0 + carry.step * h
+        if reuse == 1:  # one step per window: an LU of its matrix, not an inverse
+            return force_jacobians(force_fn, carry.theta, carry.theta_dot, t)
+        return window_matrices(arm, force_fn, carry.theta, carry.theta_dot, t, settings)
 
-    every, reuse = settings.output_every, settings.jacobian_every
     if reuse <= every:  # samples of (every / reuse) Jacobian windows
 
         def window(carry: Carry, _):
