@@ -497,7 +497,8 @@ def profile(case: dict) -> Iterator[dict]:
     from jax.scipy.linalg import cho_solve
 
     from sccm_jax.model import chain, kinematics, linalg, stiffness
-    from sccm_jax.model.cables import cable_forces
+    from sccm_jax.model.cables import cable_forces, rest_lengths
+    from sccm_jax.model.cables_tangent import cable_force_jacobians
     from sccm_jax.model.friction import hole_wrap_angles
 
     batch = case["batch"]
@@ -519,6 +520,11 @@ def profile(case: dict) -> Iterator[dict]:
 
     def jac(th, td, m):
         return dy.force_jacobians(lambda a, b, _t: force_fn(a, b, m), th, td, 0.0)
+
+    rest = rest_lengths(arm)
+
+    def jac_closed(th, td, m):
+        return cable_force_jacobians(arm, th, td, m, rest)
 
     def chain_terms(th, td, m):
         return chain.mass_matrix(arm, th, tool=True), chain.bias_forces(arm, th, td, tool=True)
@@ -582,7 +588,8 @@ def profile(case: dict) -> Iterator[dict]:
     parts = [
         ("step: cable_forces", force_fn, motor),
         ("step: hole_wrap_angles", lambda th, td, m: hole_wrap_angles(arm, th), motor),
-        ("step: force_jacobians (K, D)", jac, motor),
+        ("step: force_jacobians (K, D), jax.jacfwd", jac, motor),
+        ("step: cable_force_jacobians (K, D), closed form", jac_closed, motor),
         ("step: mass_matrix + bias_forces", chain_terms, motor),
         ("step: 60 x 60 solve", solve, motor),
         ("step: 60 x 60 solve from a window's inverse (refined)", refined, inverse),

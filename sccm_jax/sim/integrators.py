@@ -102,8 +102,7 @@ def cable_force_model(
     the breakaway share `breakaway` of "elastoplastic", presliding length `presliding_length`
     [m]; the arm-only constants computed once; closed-form Jacobians,
     `stick_slip_tangent.stick_slip_jacobians`) or "regularized" (`cables.cable_forces`,
-    kappa = tanh(v / v_s), no state)."""
-    from sccm_jax.model.cables import cable_forces
+    kappa = tanh(v / v_s), no state; closed-form Jacobians, `linear_implicit.CableForce`)."""
     from sccm_jax.model.stick_slip import (
         constants,
         hinge_forces,
@@ -113,7 +112,14 @@ def cable_force_model(
     from sccm_jax.model.stick_slip_tangent import stick_slip_jacobians
 
     if law == "regularized":
-        return stateless(lambda th, td, t: cable_forces(arm, th, td, motor_at(plan_time, motor, t)))
+        from sccm_jax.sim.linear_implicit import cable_force_fn  # it imports this module
+
+        cable = cable_force_fn(arm, plan_time, motor)
+
+        def closed_form(theta, theta_dot, t, state, forced=None):
+            return cable.jacobians(theta, theta_dot, t)
+
+        return stateless(cable)._replace(jacobians=closed_form)
     consts = constants(arm)
     extra = (presliding_length, consts, hole_law, breakaway)
 

@@ -51,6 +51,7 @@ is frozen at the last good one; `simulate` then raises `PhysicalFailure` naming 
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from typing import NamedTuple
 
@@ -61,6 +62,7 @@ from sccm_jax.errors import InputError
 from sccm_jax.model import linalg
 from sccm_jax.model.arm import Arm
 from sccm_jax.model.cables import cable_forces, rest_lengths
+from sccm_jax.model.cables_tangent import cable_force_jacobians
 from sccm_jax.model.chain import bias_forces, mass_matrix
 from sccm_jax.sim.planning import motor_at
 from sccm_jax.sim.settings import INTEGRATORS, Settings, failure_code
@@ -89,9 +91,13 @@ def initial_carry(theta0, theta_dot0) -> Carry:
 def force_jacobians(
     force_fn: ForceFn, theta: jax.Array, theta_dot: jax.Array, t: jax.Array
 ) -> tuple[jax.Array, jax.Array]:
-    """``K = -df/dtheta`` [N m/rad] and ``D = -df/dtheta_dot`` [N m s/rad], (2N, 2N) each, by
-    forward-mode autodiff of the generalized force (one pass each: the velocity tangents are
-    much cheaper than the angle tangents, which move the cable geometry)."""
+    """``K = -df/dtheta`` [N m/rad] and ``D = -df/dtheta_dot`` [N m s/rad], (2N, 2N) each: the
+    force's own ``jacobians(theta, theta_dot, t)`` where it has one (`CableForce`: closed
+    form), else by forward-mode autodiff of the generalized force (one pass each: the velocity
+    tangents are much cheaper than the angle tangents, which move the cable geometry)."""
+    closed_form = getattr(force_fn, "jacobians", None)
+    if closed_form is not None:
+        return closed_form(theta, theta_dot, t)
     df_dx = jax.jacfwd(force_fn, argnums=0)(theta, theta_dot, t)
     df_dv = jax.jacfwd(force_fn, argnums=1)(theta, theta_dot, t)
     return -df_dx, -df_dv
@@ -337,16 +343,31 @@ def cable_force_model(arm: Arm, plan_time: jax.Array, motor: jax.Array, settings
     )
 
 
-def cable_force_fn(arm: Arm, plan_time: jax.Array, motor: jax.Array) -> ForceFn:
-    """f(theta, theta_dot, t) of the cable network (`cables.cable_forces`) driven by the motor
-    take-up knots `motor` (K, W) [m] at `plan_time` (K,) [s], linear in between (`motor_at`).
-    The arm-only rest lengths l0 (Eq. 32) are computed once here, not in every force call."""
-    rest = rest_lengths(arm)
+@dataclasses.dataclass(frozen=True)
+class CableForce:
+    """f(theta, theta_dot, t) [N m] of the cable network (`cables.cable_forces`, regularized
+    friction) driven by the motor take-up knots `motor` (K, W) [m] at `plan_time` (K,) [s],
+    linear in between (`motor_at`), and its closed-form ``jacobians(theta, theta_dot, t) ->
+    (K, D)`` (`cables_tangent.cable_force_jacobians`, the same values as `jax.jacfwd`).
+    rest: the arm-only rest lengths l0 (Eq. 32), computed once, not in every force call."""
 
-    def force(theta, theta_dot, t):
-        return cable_forces(arm, theta, theta_dot, motor_at(plan_time, motor, t), rest=rest)
+    arm: Arm
+    plan_time: jax.Array
+    motor: jax.Array
+    rest: jax.Array
 
-    return force
+    def __call__(self, theta, theta_dot, t):
+        m = motor_at(self.plan_time, self.motor, t)
+        return cable_forces(self.arm, theta, theta_dot, m, rest=self.rest)
+
+    def jacobians(self, theta, theta_dot, t):
+        m = motor_at(self.plan_time, self.motor, t)
+        return cable_force_jacobians(self.arm, theta, theta_dot, m, self.rest)
+
+
+def cable_force_fn(arm: Arm, plan_time: jax.Array, motor: jax.Array) -> CableForce:
+    """The `CableForce` of the arm under the motor knots `motor` (K, W) at `plan_time` (K,)."""
+    return CableForce(arm, plan_time, motor, rest_lengths(arm))
 
 
 def motor_rollout(
