@@ -116,7 +116,7 @@ def window_matrices(
         arm, theta + gamma * h * theta_dot, tool=settings.tool, backend=settings.backend
     )
     lhs = mass + gamma * h * damping + (gamma * h) ** 2 * stiffness
-    return stiffness, damping, linalg.inv(lhs)
+    return stiffness, damping, linalg.inv(jax.lax.stop_gradient(lhs))  # held: no derivative
 
 
 def step(
