@@ -86,14 +86,14 @@ def cable_force_jacobians(
     g_tension_b = g_tension * big_b[..., None]
 
     def with_speed(right):  # sum_y g_yja T_yj right_yib B_y,min(i, j)
-        return lower * over_cables(g_tension, right * big_b[..., None]) + (
-            1.0 - lower
-        ) * over_cables(g_tension_b, right)
+        near = over_cables(g_tension, right * big_b[..., None])  # i <= j: B at i
+        far = over_cables(g_tension_b, right)  # i > j: B at j
+        return lower * near + (1.0 - lower) * far
 
     motor_part = over_cables(g * (factor * (dtension * stiffness)[:, None])[..., None], g)
-    wrap_part = lower * over_cables(g_tension, local[:, :, 0]) + strict * over_cables(
-        g_tension, local[:, :, 1]
-    )
+    proximal = over_cables(g_tension, local[:, :, 0])  # the hole of joint i counts for i <= j
+    distal = over_cables(g_tension, local[:, :, 1])  # and for i < j
+    wrap_part = lower * proximal + strict * distal
     own = jnp.einsum("yj,yjab->jab", tension, hessian)  # (N, 2, 2)
     diagonal = (jnp.eye(n)[:, None, :, None] * own[:, :, None, :]).reshape(2 * n, 2 * n)
     k_drive = diagonal + motor_part + wrap_part - with_speed(rate)
