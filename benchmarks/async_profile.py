@@ -124,13 +124,13 @@ def _parts(arm_of, model_of, pretension, carry, settings, repeats) -> Iterator[d
     def evaluate(f0, c):
         a = arm_of(f0)
         m = model_of(a)
-        n = integrators._newton_start(m, c, c.lu)
+        n = integrators._newton_start(m, c, c.lu, settings)
         return integrators._newton_evaluate(a, m, c, c.step * h, settings, n, True, False)
 
     def refactor(f0, c):
         a = arm_of(f0)
         m = model_of(a)
-        n = integrators._newton_start(m, c, c.lu)
+        n = integrators._newton_start(m, c, c.lu, settings)
         return integrators._newton_refactor(a, m, c, c.step * h, settings, n, False)
 
     def force(f0, c):

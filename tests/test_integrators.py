@@ -181,6 +181,84 @@ def test_newton_failure_is_reported_with_its_time(arm2, rng):
     assert np.isfinite(float(carry.failure_time))
 
 
+def test_predictor_continues_the_alternating_accelerations_and_commit_shifts_them(arm2):
+    """The Newton start ``q_dd_n + rho_inf (q_dd_(n-1) - q_dd_n)`` (rho_inf = 1: the step
+    before's); a committed step moves its start's end acceleration into
+    previous_acceleration, a failed one holds both."""
+    q, before = jnp.array([1.0, -2.0]), jnp.array([-1.0, 4.0])
+    carry = ig.AlphaCarry(*(jnp.zeros(()),) * 5, q, q, jnp.zeros(()), 0, before, None)
+    for rho in (1.0, 0.8, 0.0):
+        s = dy.Settings("generalized_alpha", 2e-3, 5, rho_inf=rho)
+        np.testing.assert_allclose(ig.predictor(carry, s), q + rho * (before - q), rtol=1e-15)
+    s = dy.Settings("generalized_alpha", 2e-3, 5)
+    new = jnp.array([3.0, 5.0])
+    ok = (jnp.full(2, 0.01), jnp.zeros(2), new, new, jnp.zeros(()), 3, jnp.asarray(True), 0.0, None)
+    moved = ig.commit(carry, 0.0, ok, s)
+    np.testing.assert_array_equal(moved.acceleration, new)
+    np.testing.assert_array_equal(moved.previous_acceleration, q)
+    bad = ok[:6] + (jnp.asarray(False),) + ok[7:]  # Newton did not converge: held
+    held = ig.commit(carry, 0.0, bad, s)
+    np.testing.assert_array_equal(held.acceleration, q)
+    np.testing.assert_array_equal(held.previous_acceleration, before)
+
+
+def test_the_rollout_does_not_move_with_the_newton_start(arm2, monkeypatch):
+    """50 steps of a bend under the sticking law, Newton started at the predictor and at
+    q_dd_n: every step is the root to newton_tol (1e-10 rad) either way, so the angles agree
+    to 1e-8 rad (measured: ~2e-9 over 200 steps)."""
+    bent = np.deg2rad([[10.0, 6.0], [-8.0, 5.0]])
+    plan = plan_trajectory(arm2, [Waypoint(0.0, 0 * bent), Waypoint(0.2, bent, leg="joint")])
+    s = dy.Settings("generalized_alpha", 2e-3, 5, friction_law="stick_slip", newton_tol=1e-10)
+    model = ig.cable_force_model(arm2, plan.time, plan.motor, "stick_slip")
+
+    def angles():
+        carry = ig.initial_carry(arm2, model, plan.joint_angles[0], None, s)
+        final, (theta, _, _) = jax.jit(lambda c: ig.advance(arm2, model, c, 10, s))(carry)
+        assert int(final.failure) == 0
+        return np.asarray(theta)
+
+    default = angles()
+    monkeypatch.setattr(ig, "predictor", lambda carry, settings: carry.acceleration)
+    last = angles()
+    assert np.abs(default - plan.joint_angles[0]).max() > 1e-2  # it moved
+    np.testing.assert_allclose(default, last, rtol=0, atol=1e-8)
+
+
+@pytest.mark.slow  # the paper arm, two compiles and 0.6 s of the trajectory each: ~1 minute
+def test_the_predictor_saves_newton_evaluations_on_the_paper_trajectory(monkeypatch):
+    """The paper trajectory (sticking law, 2 ms): the end accelerations alternate from step
+    to step, so Newton started at the predictor needs fewer evaluations and refactorings than
+    from q_dd_n (measured over 20 s: 4.43 against 5.21 and 1.26 against 1.64 per step), and
+    the rollouts agree to 1e-7 rad."""
+    from sccm_jax.config.scenario import load_scenario
+    from sccm_jax.sim import asynchronous as asy
+
+    scenario = load_scenario(ROOT / "sccm_jax" / "configs" / "scenarios" / "paper_trajectory.toml")
+    arm = scenario.arm_for(sj.load_arm(PAPER))
+    plan = dy.plan_scenario(arm, scenario)
+    s = dataclasses.replace(scenario.settings, newton_max_iter=60)
+    model = dy.cable_force_model(arm, plan.time, plan.motor, s)
+
+    def run():
+        carry = ig.initial_carry(arm, model, plan.joint_angles[0], None, s)
+        final, (theta, _, _), counts = jax.jit(lambda c: asy.advance_counted(arm, model, c, 60, s))(
+            carry
+        )
+        assert int(final.failure) == 0
+        return np.asarray(theta), int(counts.ticks), int(counts.rounds)
+
+    theta, ticks, rounds = run()
+    monkeypatch.setattr(ig, "predictor", lambda carry, settings: carry.acceleration)
+    theta_last, ticks_last, rounds_last = run()
+    np.testing.assert_allclose(theta, theta_last, rtol=0, atol=1e-7)
+    assert ticks < 0.95 * ticks_last and rounds < rounds_last, (
+        ticks,
+        ticks_last,
+        rounds,
+        rounds_last,
+    )
+
+
 @pytest.mark.slow  # reverse mode through 40 steps: 616 s at load 18 (session 5)
 def test_gradients_through_a_stick_slip_rollout_match_finite_differences(arm2):
     """d(tracking loss)/d(pretension, mu, motor knot) through 40 ms of the stick-slip law."""

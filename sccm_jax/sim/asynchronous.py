@@ -135,7 +135,7 @@ def advance_counted(
     one, zero = jnp.asarray(1), jnp.asarray(0)
     failed = carry.failure != 0  # held already: it stays so (its samples are its state)
     steps, failed_at = jnp.where(failed, n_steps, 0), jnp.where(failed, 0, -1)
-    newton = _newton_start(model, carry, carry.lu)
+    newton = _newton_start(model, carry, carry.lu, settings)
     no = jnp.asarray(False)
     start = Rollout(carry, newton, one, jnp.asarray(True), zero, steps, failed_at, empty, no)
 
@@ -182,7 +182,7 @@ def advance_counted(
             row(committed),
         )
         carry_next = _where(finish, committed, old)
-        restart = _newton_start(model, carry_next, c.lu)
+        restart = _newton_start(model, carry_next, c.lu, settings)
         newton = _where(finish | retry, restart, c)
         return Rollout(
             carry_next,
@@ -206,7 +206,7 @@ def advance_counted(
         t = now(r)
         guess, evaluations = _split_guess(arm, model, r.carry, t, settings, r.newton.lu)
         m = live(r) & r.rescue
-        restart = _newton_start(model, r.carry, r.newton.lu, guess)
+        restart = _newton_start(model, r.carry, r.newton.lu, settings, guess)
         return r._replace(
             newton=_where(m, restart, r.newton),
             tries=r.tries + m,

@@ -156,7 +156,8 @@ def coefficients(rho_inf: float) -> tuple[float, float, float, float]:
 class AlphaCarry(NamedTuple):
     """State between steps. theta, theta_dot (2N,); acceleration: q_dd at the step end;
     auxiliary: a; friction: the force model's state; step, failure, failure_time as
-    `rollout.Carry`; newton: iterations of the last step; lu: the factored iteration matrix
+    `rollout.Carry`; newton: iterations of the last step; previous_acceleration: q_dd at the
+    end of the step before (the Newton start, `predictor`); lu: the factored iteration matrix
     (`linalg.LUFactors`) in use. friction is any pytree (`stick_slip.FrictionState`, or (0,))."""
 
     theta: jax.Array
@@ -168,6 +169,7 @@ class AlphaCarry(NamedTuple):
     auxiliary: jax.Array
     friction: jax.Array
     newton: jax.Array
+    previous_acceleration: jax.Array
     lu: linalg.LUFactors
 
 
@@ -180,8 +182,24 @@ def initial_carry(arm: Arm, model: ForceModel, theta0, theta_dot0, settings, t0=
     mass = mass_matrix(arm, theta0, **chain)
     qdd = linalg.solve(mass, force - bias_forces(arm, theta0, v0, **chain))
     zero = jnp.asarray(0)
-    carry = AlphaCarry(theta0, v0, zero, zero, jnp.asarray(jnp.inf), qdd, qdd, state, zero, None)
+    carry = AlphaCarry(
+        theta0, v0, zero, zero, jnp.asarray(jnp.inf), qdd, qdd, state, zero, qdd, None
+    )
     return carry._replace(lu=iteration_matrix(arm, model, carry, jnp.asarray(t0), settings))
+
+
+def predictor(carry: AlphaCarry, settings) -> jax.Array:
+    """The Newton start of the next step's end acceleration [rad/s^2]: ``q_dd_n + rho_inf
+    (q_dd_(n-1) - q_dd_n)``. The end accelerations of the stiff cable network alternate from
+    step to step: the modes the step does not resolve have the amplification -rho_inf per
+    step, so ``q_dd_n = s + x (-rho_inf)^n`` over a smooth part s, and the value that
+    continues it is this one (the paper trajectory with the sticking law: the part of q_dd
+    that alternates is larger than q_dd itself, median 0.097 against 0.062 rad/s^2; started
+    here instead of at q_dd_n, Newton needs 4.4 instead of 5.2 evaluations and 1.2 instead of
+    1.6 refactorings per step, docs/performance.md section 16). Only the start: every step
+    is still the root to `newton_tol`."""
+    q = carry.acceleration
+    return q + settings.rho_inf * (carry.previous_acceleration - q)
 
 
 def _kinematics(carry: AlphaCarry, qdd_new, h, coef):
@@ -203,7 +221,7 @@ def iteration_matrix(arm, model: ForceModel, carry: AlphaCarry, t, settings, qdd
     h = settings.time_step
     coef = coefficients(settings.rho_inf)
     alpha_m, alpha_f, gamma, beta = coef
-    qdd = carry.acceleration if qdd is None else qdd
+    qdd = predictor(carry, settings) if qdd is None else qdd
     theta, v, _ = _kinematics(carry, qdd, h, coef)
     t_new = t + h
 
@@ -284,10 +302,10 @@ def _iterate(arm, model: ForceModel, frozen: AlphaCarry, t, settings, qdd, force
     return lhs - force, forced, classes, state, energy
 
 
-def _newton_start(model: ForceModel, frozen: AlphaCarry, lu, iterate=None) -> Newton:
-    """The iteration at the predictor q_dd' = q_dd (or at `iterate`) with the matrix `lu`,
-    nothing evaluated."""
-    q0 = frozen.acceleration if iterate is None else iterate
+def _newton_start(model: ForceModel, frozen: AlphaCarry, lu, settings, iterate=None) -> Newton:
+    """The iteration at the `predictor` (or at `iterate`) with the matrix `lu`, nothing
+    evaluated."""
+    q0 = predictor(frozen, settings) if iterate is None else iterate
     zero, no = jnp.asarray(0), jnp.asarray(False)
     shape = frozen.friction.q.shape if model.hinge is not None else (0,)
     forced, classes = jnp.zeros(shape, bool), jnp.zeros(shape, jnp.int8)
@@ -385,7 +403,7 @@ def _solve(arm, model, frozen, t, settings, lu0, at_predictor, hinge=False, star
     def refactor(c):
         return inner(_newton_refactor(arm, model, frozen, t, settings, c, hinge))
 
-    first = inner(_newton_start(model, frozen, lu0, start))
+    first = inner(_newton_start(model, frozen, lu0, settings, start))
     return jax.lax.while_loop(lambda c: c.renew, refactor, first)
 
 
@@ -417,6 +435,7 @@ def _split_guess(arm, model, frozen: AlphaCarry, t, settings, lu):
             theta=theta,
             theta_dot=v,
             acceleration=n.iterate,
+            previous_acceleration=c.acceleration,
             auxiliary=a_new,
             friction=n.state,
             lu=n.lu,
@@ -548,6 +567,7 @@ def commit(c: AlphaCarry, t, result, settings) -> AlphaCarry:
         keep(a, c.auxiliary),
         keep(state, c.friction),
         evaluations,
+        keep(c.acceleration, c.previous_acceleration),
         lu,
     )
 
