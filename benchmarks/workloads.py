@@ -164,7 +164,8 @@ def _pretensions(arm, batch: int) -> jax.Array:
 def timed_chunks(one, batched, carry, n_chunks: int, deadline: float):
     """Compile ``jit(vmap(one))(*batched, carry) -> carry`` (carry donated; the vmap axis is
     named "rollouts", for `sim.asynchronous`) and call it
-    `n_chunks` times, each call timed. Returns (compile_s, wall_s, chunks_run, failures, note):
+    `n_chunks` times, each call timed. Returns (compile_s, wall_s, chunks_run, failed, note),
+    failed: (rollout index, failure code, failure time [s]) of each rollout that stopped; it
     stops early once the next chunk would end past `deadline` (a time.perf_counter() value)
     and says so in the note; the rate is then measured on the chunks run."""
     start = time.perf_counter()
@@ -181,8 +182,20 @@ def timed_chunks(one, batched, carry, n_chunks: int, deadline: float):
         if k + 1 < n_chunks and time.perf_counter() + took > deadline:
             note = f"stopped at the time limit: {done} of {n_chunks} chunks"
             break
-    failures = int(np.sum(np.asarray(carry.failure) != 0))
-    return compile_s, wall, done, failures, note
+    codes, times = np.asarray(carry.failure), np.asarray(carry.failure_time)
+    failed = [(int(i), int(codes[i]), float(times[i])) for i in np.flatnonzero(codes)]
+    return compile_s, wall, done, failed, note
+
+
+def stopped_note(failed, pretension, listed: int = 8) -> str:
+    """The rollouts that stopped, where and when: "#i (pretension N) failure at t s", the
+    first `listed` of them."""
+    out = []
+    for i, code, t in failed[:listed]:
+        f0 = "" if pretension is None else f" ({float(pretension[i]):.4f} N)"
+        out.append(f"#{i}{f0} {dy.FAILURES[code]} at {t:.3f} s")
+    more = len(failed) - listed
+    return "stopped: " + ", ".join(out) + (f" and {more} more" if more > 0 else "")
 
 
 def rollout_rows(workload, variant, arm, force_for, thetas, pretension, case, settings):
@@ -214,12 +227,13 @@ def rollout_rows(workload, variant, arm, force_for, thetas, pretension, case, se
 
     # every leaf its own buffer: the carry is donated, and leaves of equal value may share one
     carry = jax.tree.map(jnp.copy, jax.vmap(start)(*batched, thetas))
-    compile_s, wall, done, failures, note = timed_chunks(
+    compile_s, wall, done, failed, note = timed_chunks(
         one, batched, carry, n_chunks, _deadline(case)
     )
     batch = thetas.shape[0]
     rate = batch * done * case["chunk_seconds"] / wall
-    notes = [f"{failures} diverged"]
+    stopped = stopped_note(failed, pretension)
+    notes = [f"{len(failed)} diverged"]
     if workload.startswith("trajectory"):
         notes.append(
             f"1024 x {case['seconds']:g} s would take {1024 * case['seconds'] / rate:.1f} s"
@@ -232,7 +246,7 @@ def rollout_rows(workload, variant, arm, force_for, thetas, pretension, case, se
         rate=rate,
         unit="sim s/s",
         wall_s=wall,
-        notes="; ".join(notes + ([note] if note else [])),
+        notes="; ".join(notes + ([note] if note else []) + ([stopped] if failed else [])),
     )
 
 

@@ -51,6 +51,18 @@ def test_case_that_fails_leaves_a_row(tmp_path):
     assert "| no_such_workload |" in run.table(rows)
 
 
+def test_stopped_rollouts_are_named_with_their_pretension_cause_and_time():
+    import numpy as np
+
+    from benchmarks.workloads import stopped_note
+
+    failed = [(3, 4, 1.318), (7, 2, 19.5)]
+    note = stopped_note(failed, np.linspace(25.0, 35.0, 8))
+    assert note.startswith("stopped: #3 (29.2857 N) Newton did not converge at 1.318 s, #7 (35")
+    assert "at 19.500 s" in note and "more" not in note
+    assert stopped_note(failed * 5, None, listed=8).endswith(" and 2 more")
+
+
 # compiles the full-size K_e kernel (the benchmark itself); test_case_that_fails_leaves_a_row
 # covers the harness
 @pytest.mark.slow
