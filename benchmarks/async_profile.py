@@ -118,7 +118,7 @@ def _parts(arm_of, model_of, pretension, carry, settings, repeats) -> Iterator[d
 
     def end(c):  # the step end at the predictor, and its time
         t = c.step * h
-        theta, v, _ = integrators._kinematics(c, c.acceleration, h, coef)
+        theta, v, _ = integrators._kinematics(c, integrators.predictor(c, settings), h, coef)
         return theta, v, t + h
 
     def evaluate(f0, c):

@@ -202,6 +202,7 @@ def test_predictor_continues_the_alternating_accelerations_and_commit_shifts_the
     np.testing.assert_array_equal(held.previous_acceleration, before)
 
 
+@pytest.mark.slow  # two compiles of a sticking-law rollout: ~70 s of the default run
 def test_the_rollout_does_not_move_with_the_newton_start(arm2, monkeypatch):
     """50 steps of a bend under the sticking law, Newton started at the predictor and at
     q_dd_n: every step is the root to newton_tol (1e-10 rad) either way, so the angles agree
@@ -352,7 +353,7 @@ def test_hinge_retry_completes_the_steps_plain_newton_cycles_on(monkeypatch):
     # step can complete or not by the rounding of the chain's products: it did not in session
     # 10, it does since session 11.)
     monkeypatch.setattr(ig, "cable_force_model", lambda *a, **k: kept(*a, **k)._replace(hinge=None))
-    monkeypatch.setattr(ig, "_split_guess", lambda *a: (a[2].acceleration, jnp.asarray(0)))
+    monkeypatch.setattr(ig, "_split_guess", lambda *a: (ig.predictor(a[2], a[4]), jnp.asarray(0)))
     failure, when = run()
     assert dy.FAILURES[failure] == "Newton did not converge"
     assert when == pytest.approx(1.32, abs=0.01)

@@ -21,8 +21,10 @@ committed with the step.
 
 The unknown q_dd' is found by Newton iterations on the residual r above with the iteration
 matrix ``A = M + gamma' h D + beta' h^2 K`` (``gamma' = gamma (1 - alpha_f) / (1 - alpha_m)``,
-likewise beta'; K = -df/dtheta, D = -df/dtheta_dot at the predictor: `ForceModel.jacobians`,
-closed form for the sticking law, else forward-mode autodiff), LU-factored once and reused over
+likewise beta'; K = -df/dtheta, D = -df/dtheta_dot at the predictor (`predictor`: ``q_dd_n +
+rho_inf (q_dd_(n-1) - q_dd_n)``, where the end accelerations' alternation goes next; also the
+iterations' start): `ForceModel.jacobians`, closed form for both cable laws, else
+forward-mode autodiff), LU-factored once and reused over
 the iterations and over `Settings.jacobian_every` steps (modified Newton). The iterations stop
 when the angle correction ``beta' h^2 |A^-1 r|`` is below `Settings.newton_tol` [rad], and the
 step's result is that iterate with the force-model state its evaluation gave (no evaluation
@@ -214,7 +216,7 @@ def _kinematics(carry: AlphaCarry, qdd_new, h, coef):
 
 def iteration_matrix(arm, model: ForceModel, carry: AlphaCarry, t, settings, qdd=None, forced=None):
     """`linalg.lu_factor` of ``M + gamma' h D + beta' h^2 K`` at the step's end for the end
-    acceleration `qdd` (default: the predictor q_dd' = q_dd), K and D with the hinge holes
+    acceleration `qdd` (default: the `predictor`), K and D with the hinge holes
     `forced` (`ForceModel.hinge`; None: the law's own)."""
     from sccm_jax.sim.linear_implicit import force_jacobians  # it imports this module
 

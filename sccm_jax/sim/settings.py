@@ -29,8 +29,9 @@ INTEGRATORS: dict[str, float | None] = {
 # resolved vibration's energy in 1 s at 2 ms
 DEFAULT_INTEGRATOR = "generalized_alpha"
 FRICTION_LAWS = ("stick_slip", "regularized")  # model.stick_slip / cables.cable_forces
-# the friction law when none is named, for every integrator (stick_slip: ~40x slower per step,
-# docs/dynamics.md "Defaults")
+# the friction law when none is named, for every integrator (stick_slip under generalized-alpha
+# takes ~4x the regularized law's time on the CPU and ~8x on one H100, session 15:
+# docs/performance.md section 16; docs/dynamics.md "Defaults")
 DEFAULT_FRICTION_LAW = "regularized"
 
 # failure codes of `Carry.failure`
