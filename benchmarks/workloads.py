@@ -232,7 +232,6 @@ def rollout_rows(workload, variant, arm, force_for, thetas, pretension, case, se
     )
     batch = thetas.shape[0]
     rate = batch * done * case["chunk_seconds"] / wall
-    stopped = stopped_note(failed, pretension)
     notes = [f"{len(failed)} diverged"]
     if workload.startswith("trajectory"):
         notes.append(
@@ -246,7 +245,11 @@ def rollout_rows(workload, variant, arm, force_for, thetas, pretension, case, se
         rate=rate,
         unit="sim s/s",
         wall_s=wall,
-        notes="; ".join(notes + ([note] if note else []) + ([stopped] if failed else [])),
+        notes="; ".join(
+            notes
+            + ([note] if note else [])
+            + ([stopped_note(failed, pretension)] if failed else [])
+        ),
     )
 
 

@@ -444,3 +444,19 @@ def test_the_split_guess_completes_a_step_every_solve_from_the_predictor_fails()
     failure, evaluations, converged = run()
     assert int(failure) == 0 and bool(converged)
     assert int(evaluations) > 3 * s.newton_max_iter
+
+
+def test_stateless_model_of_a_cable_force_keeps_its_closed_form_jacobians(arm2):
+    """`stateless` of a `linear_implicit.CableForce` (what `rollout.advance` gives
+    generalized-alpha for the regularized law) takes the force's own K and D; a plain
+    function gets none (forward mode in `iteration_matrix`)."""
+    from sccm_jax.sim.linear_implicit import cable_force_fn
+
+    motor = jnp.zeros((2, arm2.n_cables))
+    cable = cable_force_fn(arm2, jnp.array([0.0, 1.0]), motor)
+    theta, theta_dot = jnp.full(2 * arm2.n_joints, 0.02), jnp.full(2 * arm2.n_joints, 1e-3)
+    model = ig.stateless(cable)
+    got = model.jacobians(theta, theta_dot, 0.5, model.initial(theta, 0.0))
+    for a, b in zip(got, cable.jacobians(theta, theta_dot, 0.5), strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert ig.stateless(lambda th, td, t: -th).jacobians is None

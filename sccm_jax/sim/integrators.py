@@ -85,8 +85,19 @@ class ForceModel(NamedTuple):
 
 
 def stateless(force_fn) -> ForceModel:
-    """A `ForceModel` of a plain ``f(theta, theta_dot, t)`` (empty state)."""
-    return ForceModel(lambda th, td, t, s: (force_fn(th, td, t), s), lambda th, t: jnp.zeros((0,)))
+    """A `ForceModel` of a plain ``f(theta, theta_dot, t)`` (empty state), with the force's own
+    ``jacobians(theta, theta_dot, t) -> (K, D)`` where it has one (`linear_implicit.CableForce`:
+    closed form), else None (forward mode)."""
+    own = getattr(force_fn, "jacobians", None)
+
+    def jacobians(theta, theta_dot, t, state, forced=None):
+        return own(theta, theta_dot, t)
+
+    return ForceModel(
+        lambda th, td, t, s: (force_fn(th, td, t), s),
+        lambda th, t: jnp.zeros((0,)),
+        None if own is None else jacobians,
+    )
 
 
 def cable_force_model(
@@ -116,12 +127,7 @@ def cable_force_model(
     if law == "regularized":
         from sccm_jax.sim.linear_implicit import cable_force_fn  # it imports this module
 
-        cable = cable_force_fn(arm, plan_time, motor)
-
-        def closed_form(theta, theta_dot, t, state, forced=None):
-            return cable.jacobians(theta, theta_dot, t)
-
-        return stateless(cable)._replace(jacobians=closed_form)
+        return stateless(cable_force_fn(arm, plan_time, motor))
     consts = constants(arm)
     extra = (presliding_length, consts, hole_law, breakaway)
 
